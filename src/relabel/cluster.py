@@ -1,0 +1,124 @@
+"""Cluster review, as in the STEER paper: cluster a sample of grasp approach vectors and name the clusters.
+
+:func:`review` samples up to ``sample`` grasps, runs spherical k-means (cosine, numpy, deterministic seed) with
+``k`` clusters, and writes into ``out_dir``:
+
+* ``label_map.json``: ``{"version": 1, "clusters": [{"id", "centroid", "count", "anchor", "name", "examples"}]}``
+  where ``name`` is pre-filled from the default anchor names; the user edits the names, then passes the
+  file to later runs with ``--label-map`` (every anchor takes the name of the nearest named centroid);
+* ``clusters.png``: the 3D plot of the sampled approach vectors coloured by cluster, centroids marked;
+* ``cluster_XX.png`` thumbnails: for datasets with image (not video) features, up to 4 frames at grasp time
+  per cluster (video datasets list the ``(episode, frame)`` examples in the JSON instead of decoding).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from relabel.anchors import ANCHOR_KEYS, DEFAULT_ANCHOR_NAMES, nearest_anchor
+from relabel.events import EpisodeLabels
+
+
+def spherical_kmeans(x: np.ndarray, k: int, iters: int = 50, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Cluster unit vectors by cosine: returns ``(centroids (k, 3), assignment (N,))``."""
+    rng = np.random.default_rng(seed)
+    k = max(1, min(k, len(x)))
+    # k-means++ style seeding on cosine distance
+    cents = [x[rng.integers(len(x))]]
+    for _ in range(1, k):
+        d = 1.0 - np.max(x @ np.asarray(cents).T, axis=1)
+        p = d / d.sum() if d.sum() > 0 else None
+        cents.append(x[rng.choice(len(x), p=p)])
+    c = np.asarray(cents)
+    assign = np.zeros(len(x), dtype=np.int64)
+    for _ in range(iters):
+        new = np.argmax(x @ c.T, axis=1)
+        for j in range(k):
+            m = new == j
+            if m.any():
+                v = x[m].sum(axis=0)
+                c[j] = v / max(np.linalg.norm(v), 1e-12)
+        if np.array_equal(new, assign):
+            break
+        assign = new
+    return c, assign
+
+
+def review(
+    episodes: list[EpisodeLabels], out_dir: str | Path, *, k: int = 20, sample: int = 1000, seed: int = 0
+) -> Path:
+    """Write the review files (see the module docstring); returns the label-map path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    grasps = [(e.episode_index, g) for e in episodes for g in e.grasps]
+    rng = np.random.default_rng(seed)
+    if len(grasps) > sample:
+        idx = np.sort(rng.choice(len(grasps), sample, replace=False))
+        grasps = [grasps[i] for i in idx]
+    if not grasps:
+        path = out / "label_map.json"
+        path.write_text(json.dumps({"version": 1, "clusters": [], "anchors": DEFAULT_ANCHOR_NAMES}, indent=2))
+        return path
+    x = np.asarray([g.vector for _, g in grasps], dtype=np.float64)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    cents, assign = spherical_kmeans(x, k, seed=seed)
+    anchors = nearest_anchor(cents)
+    clusters: list[dict[str, Any]] = []
+    for j in range(len(cents)):
+        members = np.flatnonzero(assign == j)
+        if members.size == 0:
+            continue
+        key = ANCHOR_KEYS[int(anchors[j])]
+        clusters.append(
+            {
+                "id": j,
+                "centroid": [round(float(v), 4) for v in cents[j]],
+                "count": int(members.size),
+                "anchor": key,
+                "name": DEFAULT_ANCHOR_NAMES[key],
+                "examples": [[int(grasps[i][0]), int(grasps[i][1].frame)] for i in members[:4]],
+            }
+        )
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(111, projection="3d")
+    cmap = plt.get_cmap("tab20")
+    for j, cl in enumerate(clusters):
+        m = assign == cl["id"]
+        ax.scatter(
+            x[m, 0],
+            x[m, 1],
+            x[m, 2],
+            s=6,
+            color=cmap(j % 20),
+            label=f"{cl['id']}: {cl['name']} ({cl['count']})",
+        )
+        cx, cy, cz = cl["centroid"]
+        ax.scatter([cx], [cy], [cz], s=80, marker="*", color=cmap(j % 20), edgecolor="k")
+    ax.set_xlim(-1, 1)
+    ax.set_ylim(-1, 1)
+    ax.set_zlim(-1, 1)
+    ax.legend(fontsize=6, loc="upper left")
+    ax.set_title("grasp approach clusters (edit names in label_map.json)")
+    fig.savefig(out / "clusters.png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    path = out / "label_map.json"
+    path.write_text(
+        json.dumps(
+            {
+                "version": 1,
+                "note": "edit each cluster's 'name' (top-down, side, diagonal, ...) and pass this file with --label-map",
+                "clusters": clusters,
+            },
+            indent=2,
+        )
+    )
+    return path

@@ -1,0 +1,391 @@
+"""Event detection and segmentation: gripper closedness + approach vectors + height -> labeled segments.
+
+The per-frame work (gripper state with hysteresis and debouncing, transitions, nearest approach anchor) is
+vectorized over every frame of a shard at once; only the handful of events per episode are walked in Python.
+
+Rules (STEER, thesis chapter 8, made explicit):
+
+* **Grasp**: the debounced gripper state goes open -> closed. The grasp *time* is the first closed frame; the
+  ``grasp`` segment runs from the end of the previous segment (episode start for the first cycle) until the
+  arm starts to rise (height above the grasp height by ``lift_start_m``), or ``grasp_settle_s`` after the grasp
+  time when it never rises, so the closing of the fingers belongs to the grasp.
+* **Release**: closed -> open. Every grasp-release cycle is segmented, not only the first.
+* **Approach**: the approach vector at the grasp time, named by its nearest anchor (:mod:`relabel.anchors`).
+* **Reorientation**: while held, every frame's approach vector gets its anchor name (its *grasp mode*); runs
+  shorter than ``mode_min_s`` are merged away. A switch between two modes whose elevation differs by at least
+  ``reorient_min_deg`` is a reorientation; its segment runs from the last frame still within
+  ``reorient_settle_deg`` of the old mode's orientation to the first frame within that of the new one.
+  **Direction rule**: the approach vector becoming *more vertical* (pointing further down, e.g. side ->
+  top-down) means the held object goes from standing to lying, so the instruction is "... to be horizontal";
+  becoming *more horizontal* (top-down -> side) means "... to be vertical". (Our demonstrators reorient by
+  rotating about the finger axis while holding, which is what makes this rule right; a dataset whose robot
+  reorients differently needs its own rule.)
+* **Lift / place**: held frames before a reorientation where the arm rose by ``min_lift_m`` are ``lift``. After
+  a release the tail of the cycle is ``place`` (without a reorientation, the held frames until the arm reaches 95%
+  of its peak height are ``lift`` and the rest ``place``); a non-final ``place`` ends ``release_settle_s`` after
+  the release, where the next ``grasp`` segment starts. Held until the end of the episode: the final segment is ``lift``
+  (a warning is recorded when the arm did not rise). The last cycle's ``place`` runs to the episode end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from relabel import templates
+from relabel.anchors import ANCHOR_KEYS, ANCHORS, LabelMap, nearest_anchor
+
+
+@dataclass(frozen=True)
+class EventConfig:
+    """Thresholds of the event rules (see the module docstring). Times in seconds, distances in metres."""
+
+    min_lift_m: float = 0.03
+    lift_start_m: float = 0.005
+    grasp_settle_s: float = 0.5
+    reorient_min_deg: float = 30.0
+    reorient_settle_deg: float = 6.0
+    mode_min_s: float = 0.25
+    release_settle_s: float = 0.2
+
+
+@dataclass
+class Segment:
+    """One labeled sub-trajectory, frames ``[start, end)`` relative to the episode."""
+
+    label: str
+    start: int
+    end: int
+    instruction: str
+    approach: str | None = None
+    direction: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: v for k, v in asdict(self).items() if v is not None}
+
+
+@dataclass
+class GraspInfo:
+    """A detected grasp: its frame, approach vector, nearest anchor and name."""
+
+    frame: int
+    vector: list[float]
+    anchor: str
+    approach: str
+
+
+@dataclass
+class EpisodeLabels:
+    """Everything the relabeler found in one episode (frames relative to the episode start)."""
+
+    episode_index: int
+    length: int
+    task: str
+    object: str | None = None
+    segments: list[Segment] = field(default_factory=list)
+    grasps: list[GraspInfo] = field(default_factory=list)
+    release_frames: list[int] = field(default_factory=list)
+    reorientations: list[dict[str, Any]] = field(default_factory=list)
+    skipped: str | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def grasp_frames(self) -> list[int]:
+        return [g.frame for g in self.grasps]
+
+    def frame_instructions(self) -> list[str]:
+        """The dense instruction of every frame (the original task where no segment covers it)."""
+        out = [self.task] * self.length
+        for s in self.segments:
+            out[s.start : s.end] = [s.instruction] * (s.end - s.start)
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "episode_index": self.episode_index,
+            "length": self.length,
+            "task": self.task,
+            "object": self.object,
+            "segments": [s.to_dict() for s in self.segments],
+            "grasp_frames": self.grasp_frames,
+            "release_frames": list(self.release_frames),
+            "grasps": [asdict(g) for g in self.grasps],
+            "reorientations": list(self.reorientations),
+            "skipped": self.skipped,
+            "warnings": list(self.warnings),
+        }
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Vectorized per-frame parts
+
+
+def gripper_state(
+    closedness: np.ndarray,
+    starts: np.ndarray,
+    stops: np.ndarray,
+    close_threshold: float,
+    open_threshold: float,
+    min_run: int,
+) -> np.ndarray:
+    """Debounced binary gripper state (``1`` closed) for all frames of several episodes at once.
+
+    Hysteresis: closed from ``closedness >= close_threshold``, open again from ``<= open_threshold``; in between
+    (and on NaN) the previous state holds; each episode starts open unless its first frame is closed. Then
+    runs shorter than ``min_run`` frames that touch neither end of their episode are flipped (flicker).
+    """
+    c = np.asarray(closedness, dtype=np.float64)
+    n = c.size
+    s = np.full(n, np.nan)
+    s[c >= close_threshold] = 1.0
+    s[c <= open_threshold] = 0.0
+    first = s[starts]
+    s[starts] = np.where(np.isnan(first), 0.0, first)
+    idx = np.where(np.isnan(s), 0, np.arange(n))
+    np.maximum.accumulate(idx, out=idx)
+    state = s[idx].astype(np.int8)
+    if min_run > 1 and n:
+        boundary = np.zeros(n, dtype=bool)
+        boundary[1:] = state[1:] != state[:-1]
+        boundary[starts] = True
+        run_starts = np.flatnonzero(boundary)
+        run_stops = np.append(run_starts[1:], n)
+        lengths = run_stops - run_starts
+        ep_end = np.zeros(n, dtype=bool)
+        ep_end[stops - 1] = True
+        touches_start = boundary[run_starts] & np.isin(run_starts, starts)
+        touches_end = ep_end[run_stops - 1]
+        short = (lengths < min_run) & ~touches_start & ~touches_end
+        if short.any():
+            run_id = np.cumsum(boundary) - 1
+            flip = short[run_id]
+            state = np.where(flip, 1 - state, state).astype(np.int8)
+    return state
+
+
+def transitions(state: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Global frame indices of grasps (open -> closed) and releases (closed -> open), never across episodes."""
+    d = np.zeros(state.size, dtype=np.int8)
+    d[1:] = np.diff(state)
+    d[starts] = 0
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def elevation_deg(v: np.ndarray) -> np.ndarray:
+    """Downward elevation of unit vectors in degrees (+90 straight down, 0 horizontal, -90 up)."""
+    return np.degrees(np.arcsin(np.clip(-np.asarray(v)[..., 2], -1.0, 1.0)))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-12 else v
+
+
+def _angles_deg(vs: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(vs @ ref, -1.0, 1.0)))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Per-episode segmentation
+
+
+def _runs(codes: np.ndarray, min_len: int) -> list[list[int]]:
+    """``[code, start, stop]`` runs of ``codes``, short interior runs merged into their predecessor."""
+    if codes.size == 0:
+        return []
+    cut = np.flatnonzero(codes[1:] != codes[:-1]) + 1
+    st = np.concatenate(([0], cut))
+    sp = np.append(cut, codes.size)
+    runs = [[int(codes[a]), int(a), int(b)] for a, b in zip(st, sp, strict=True)]
+    merged: list[list[int]] = []
+    for r in runs:
+        if merged and (r[2] - r[1] < min_len or merged[-1][0] == r[0]):
+            merged[-1][2] = r[2]
+        else:
+            merged.append(r)
+    # a short first run is merged forward
+    if len(merged) > 1 and merged[0][2] - merged[0][1] < min_len:
+        merged[1][1] = merged[0][1]
+        merged.pop(0)
+    # merging can make neighbours equal again
+    out: list[list[int]] = []
+    for r in merged:
+        if out and out[-1][0] == r[0]:
+            out[-1][2] = r[2]
+        else:
+            out.append(r)
+    return out
+
+
+def detect_reorientations(
+    approach: np.ndarray, names: np.ndarray, fps: float, cfg: EventConfig
+) -> list[tuple[int, int, str]]:
+    """Reorientations ``(start, end, direction)`` within one held window (frames relative to the window)."""
+    n = approach.shape[0]
+    if n < 2:
+        return []
+    _, codes = np.unique(names, return_inverse=True)
+    min_len = max(1, round(cfg.mode_min_s * fps))
+    runs = _runs(codes.astype(np.int64), min_len)
+    out: list[tuple[int, int, str]] = []
+    prev_end = 0
+    for (_, a0, b0), (_, a1, b1) in zip(runs[:-1], runs[1:], strict=True):
+        k = max(1, min(min_len, b0 - a0))
+        old_ref = _unit(approach[a0 : a0 + k].mean(axis=0))
+        k1 = max(1, min(min_len, b1 - a1))
+        new_ref = _unit(approach[b1 - k1 : b1].mean(axis=0))
+        d_el = float(elevation_deg(new_ref) - elevation_deg(old_ref))
+        if abs(d_el) < cfg.reorient_min_deg:
+            continue
+        before = _angles_deg(approach[prev_end:a1], old_ref) < cfg.reorient_settle_deg
+        near_old = np.flatnonzero(before)
+        start = prev_end + int(near_old[-1]) if near_old.size else prev_end
+        after = _angles_deg(approach[a1:b1], new_ref) < cfg.reorient_settle_deg
+        near_new = np.flatnonzero(after)
+        end = a1 + int(near_new[0]) + 1 if near_new.size else b1
+        direction = "horizontal" if d_el > 0 else "vertical"
+        if out and out[-1][2] == direction and start - out[-1][1] <= min_len:
+            # passing through an intermediate mode (side -> diagonal -> top-down) is one reorientation
+            start = out.pop()[0]
+        out.append((start, max(end, start + 1), direction))
+        prev_end = end
+    return out
+
+
+def segment_episode(
+    *,
+    episode_index: int,
+    task: str,
+    obj: str,
+    state: np.ndarray,
+    approach: np.ndarray,
+    anchor_idx: np.ndarray,
+    height: np.ndarray,
+    fps: float,
+    label_map: LabelMap,
+    cfg: EventConfig,
+) -> EpisodeLabels:
+    """Segment one episode; all arrays are that episode's frames. Sets ``skipped`` instead of raising."""
+    length = int(state.size)
+    out = EpisodeLabels(episode_index=episode_index, length=length, task=task, object=obj)
+    if length < 2:
+        out.skipped = f"episode has {length} frame(s); at least 2 are needed to see a grasp"
+        return out
+    d = np.diff(state.astype(np.int8))
+    grasp_frames = (np.flatnonzero(d == 1) + 1).tolist()
+    release_frames = (np.flatnonzero(d == -1) + 1).tolist()
+    if not grasp_frames:
+        out.skipped = (
+            "no grasp: the gripper never went from open to closed"
+            + (" (it is closed from the first frame)" if state[0] == 1 else "")
+            + "; check the profile's gripper feature, open/closed values and thresholds"
+        )
+        return out
+    names = label_map.names[anchor_idx]
+    settle = max(1, round(cfg.grasp_settle_s * fps))
+    cursor = 0
+    segments: list[Segment] = []
+    for k, g in enumerate(grasp_frames):
+        nxt_grasp = grasp_frames[k + 1] if k + 1 < len(grasp_frames) else length
+        rel = [r for r in release_frames if g < r <= nxt_grasp]
+        r = rel[0] if rel else None
+        last = k + 1 == len(grasp_frames)
+        hold_end = r if r is not None else length
+        vec = approach[g]
+        name = str(names[g])
+        out.grasps.append(
+            GraspInfo(
+                frame=int(g),
+                vector=[round(float(x), 5) for x in vec],
+                anchor=ANCHOR_KEYS[int(anchor_idx[g])],
+                approach=name,
+            )
+        )
+        if name not in templates.APPROACH_PHRASES:
+            out.skipped = (
+                f"grasp at frame {g} has approach {name!r} (anchor {ANCHOR_KEYS[int(anchor_idx[g])]}) with no "
+                f"instruction phrase (known: {', '.join(templates.APPROACH_PHRASES)}); rename it in a label map "
+                "(--label-map) or check the profile's approach_axis"
+            )
+            return out
+        if r is not None:
+            out.release_frames.append(int(r))
+        # grasp segment: until the arm starts rising, else settle time
+        rise = np.flatnonzero(height[g:hold_end] - height[g] > cfg.lift_start_m)
+        gs = g + int(rise[0]) if rise.size else min(g + settle, hold_end)
+        gs = max(gs, g + 1)
+        segments.append(Segment("grasp", cursor, gs, templates.grasp_instruction(obj, name), approach=name))
+        cursor = gs
+        if cursor >= hold_end and r is None:
+            continue
+        # reorientations while held
+        window = slice(g, hold_end)
+        reos = detect_reorientations(approach[window], names[window], fps, cfg)
+        for rs, re_, direction in reos:
+            rs, re_ = rs + g, re_ + g
+            rs = max(rs, cursor)
+            if rs > cursor:
+                rose = height[cursor:rs].max() - height[cursor] >= cfg.min_lift_m
+                if rose:
+                    segments.append(Segment("lift", cursor, rs, templates.lift_instruction(obj)))
+                else:
+                    rs = cursor  # short hold before the turn belongs to the reorientation
+            re_ = max(re_, rs + 1)
+            re_ = min(re_, hold_end)
+            if re_ <= rs:
+                continue
+            segments.append(
+                Segment(
+                    "reorient", rs, re_, templates.reorient_instruction(obj, direction), direction=direction
+                )
+            )
+            out.reorientations.append({"start": int(rs), "end": int(re_), "direction": direction})
+            cursor = re_
+        if r is None:
+            # held until the end
+            if cursor < length:
+                if height[cursor:].max() - height[cursor] < cfg.min_lift_m and not reos:
+                    out.warnings.append(
+                        f"held from frame {g} to the end without lifting by {cfg.min_lift_m} m"
+                    )
+                segments.append(Segment("lift", cursor, length, templates.lift_instruction(obj)))
+                cursor = length
+            continue
+        place_end = length if last else min(r + max(1, round(cfg.release_settle_s * fps)), nxt_grasp)
+        if not reos and cursor < r:
+            h = height[cursor:r]
+            h0 = h[0]
+            if h.max() - h0 >= cfg.min_lift_m:
+                peak = int(np.flatnonzero(h >= h0 + 0.95 * (h.max() - h0))[0]) + cursor
+                peak = max(peak, cursor + 1)
+                segments.append(Segment("lift", cursor, peak, templates.lift_instruction(obj)))
+                cursor = peak
+        if place_end > cursor:
+            segments.append(Segment("place", cursor, place_end, templates.place_instruction(obj)))
+            cursor = place_end
+    if cursor < length and segments:
+        segments[-1].end = length
+    out.segments = [s for s in segments if s.end > s.start]
+    return out
+
+
+def anchors_for(approach: np.ndarray) -> np.ndarray:
+    """Nearest-anchor index per frame (alias of :func:`relabel.anchors.nearest_anchor`)."""
+    return nearest_anchor(approach)
+
+
+__all__ = [
+    "ANCHORS",
+    "EpisodeLabels",
+    "EventConfig",
+    "GraspInfo",
+    "Segment",
+    "anchors_for",
+    "detect_reorientations",
+    "elevation_deg",
+    "gripper_state",
+    "segment_episode",
+    "transitions",
+]
