@@ -46,7 +46,7 @@ class EventConfig:
     lift_start_m: float = 0.005
     grasp_settle_s: float = 0.5
     reorient_min_deg: float = 30.0
-    reorient_settle_deg: float = 6.0
+    reorient_settle_deg: float = 3.0
     mode_min_s: float = 0.25
     release_settle_s: float = 0.2
 

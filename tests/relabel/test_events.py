@@ -1,0 +1,149 @@
+"""Event detection on synthetic trajectories with known events (numpy only, no dataset)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from relabel.anchors import LabelMap, nearest_anchor
+from relabel.events import EventConfig, gripper_state, segment_episode
+from relabel.profiles import BUILTIN_PROFILES
+from relabel.signals import approach_vectors, gripper_closedness, orientation_matrices
+from relabel.synthetic import Cycle, make_episode
+
+PROFILE = BUILTIN_PROFILES["steer-sim"]
+
+
+def label(cycles, flicker=False, seed=0):
+    arrays, gt = make_episode(cycles, rng=np.random.default_rng(seed), flicker=flicker)
+    n = arrays["state"].shape[0]
+    starts, stops = np.array([0]), np.array([n])
+    closed = gripper_closedness(arrays["action"], PROFILE.gripper)
+    state = gripper_state(closed, starts, stops, 0.75, 0.3, 3)
+    approach = approach_vectors(
+        orientation_matrices(arrays["state"], PROFILE.orientation), PROFILE.approach_axis
+    )
+    ep = segment_episode(
+        episode_index=0,
+        task=gt["task"],
+        obj="pink cup",
+        state=state,
+        approach=approach,
+        anchor_idx=nearest_anchor(approach),
+        height=arrays["state"][:, 2].astype(float),
+        fps=20,
+        label_map=LabelMap(),
+        cfg=EventConfig(),
+    )
+    return ep, gt
+
+
+@pytest.mark.parametrize("approach", ["top-down", "side", "diagonal"])
+def test_pick_grasp_frame_approach_and_final_lift(approach):
+    ep, gt = label([Cycle("pick", approach)])
+    assert ep.skipped is None
+    assert ep.grasp_frames == gt["grasp_frames"]
+    assert ep.release_frames == []
+    assert [s.label for s in ep.segments] == ["grasp", "lift"]
+    assert ep.grasps[0].approach == approach
+    assert ep.segments[0].instruction.startswith("grasp the pink cup")
+    assert ep.segments[-1].end == gt["length"]
+
+
+def test_segments_cover_every_frame_contiguously():
+    ep, gt = label([Cycle("knock_over"), Cycle("place_upright")])
+    assert ep.segments[0].start == 0 and ep.segments[-1].end == gt["length"]
+    for a, b in zip(ep.segments[:-1], ep.segments[1:], strict=True):
+        assert a.end == b.start
+    assert len(ep.frame_instructions()) == gt["length"]
+
+
+@pytest.mark.parametrize(("kind", "direction"), [("knock_over", "horizontal"), ("place_upright", "vertical")])
+def test_reorientation_direction(kind, direction):
+    ep, gt = label([Cycle(kind)])
+    assert [s.label for s in ep.segments] == ["grasp", "lift", "reorient", "place"]
+    reo = [s for s in ep.segments if s.label == "reorient"]
+    assert len(reo) == 1 and reo[0].direction == direction
+    assert reo[0].instruction == f"reorient the pink cup to be {direction}"
+    true = next(s for s in gt["segments"] if s["label"] == "reorient")
+    assert abs(reo[0].start - true["start"]) <= 3 and abs(reo[0].end - true["end"]) <= 3
+
+
+def test_move_near_is_lift_then_place_with_release():
+    ep, gt = label([Cycle("move_near", "side")])
+    assert [s.label for s in ep.segments] == ["grasp", "lift", "place"]
+    assert ep.release_frames == gt["release_frames"]
+
+
+def test_every_grasp_release_cycle_is_segmented():
+    ep, gt = label([Cycle("move_near", "side"), Cycle("pick", "top-down")])
+    assert ep.grasp_frames == gt["grasp_frames"] and len(ep.grasp_frames) == 2
+    assert [s.label for s in ep.segments] == ["grasp", "lift", "place", "grasp", "lift"]
+    assert [g.approach for g in ep.grasps] == ["side", "top-down"]
+
+
+def test_gripper_flicker_is_debounced():
+    ep, gt = label([Cycle("pick", "side")], flicker=True)
+    assert ep.grasp_frames == gt["grasp_frames"]
+
+
+def test_hysteresis_and_debounce_vectorized_across_episodes():
+    c = np.array([0, 0, 1, 0, 0, 0.6, 0.6, 1, 1, 1, 0.4, 1, 1, 0, 0, 1, 1, 1], dtype=float)
+    starts, stops = np.array([0, 15]), np.array([15, 18])
+    s = gripper_state(c, starts, stops, 0.75, 0.3, 2)
+    # frame 2 blip removed; 0.6 holds previous (open); 0.4 holds closed; second episode starts closed
+    assert s.tolist() == [0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 1, 1, 1]
+
+
+def test_length_one_and_no_grasp_are_skipped_with_reasons():
+    ep, _ = label([Cycle("pick", "side")])
+    one = segment_episode(
+        episode_index=1,
+        task="pick pink cup",
+        obj="pink cup",
+        state=np.zeros(1, dtype=np.int8),
+        approach=np.zeros((1, 3)),
+        anchor_idx=np.zeros(1, dtype=int),
+        height=np.zeros(1),
+        fps=20,
+        label_map=LabelMap(),
+        cfg=EventConfig(),
+    )
+    assert "1 frame" in one.skipped
+    none = segment_episode(
+        episode_index=2,
+        task="pick pink cup",
+        obj="pink cup",
+        state=np.zeros(30, dtype=np.int8),
+        approach=np.zeros((30, 3)),
+        anchor_idx=np.zeros(30, dtype=int),
+        height=np.zeros(30),
+        fps=20,
+        label_map=LabelMap(),
+        cfg=EventConfig(),
+    )
+    assert none.skipped.startswith("no grasp")
+    assert ep.skipped is None
+
+
+def test_unnamed_approach_skips_with_label_map_hint():
+    arrays, gt = make_episode([Cycle("pick", "top-down")])
+    n = arrays["state"].shape[0]
+    up = np.tile([0.0, 0.0, 1.0], (n, 1))  # gripper pointing up: "from-below"
+    ep = segment_episode(
+        episode_index=0,
+        task=gt["task"],
+        obj="pink cup",
+        state=gripper_state(
+            gripper_closedness(arrays["action"], PROFILE.gripper), np.array([0]), np.array([n]), 0.75, 0.3, 3
+        ),
+        approach=up,
+        anchor_idx=nearest_anchor(up),
+        height=arrays["state"][:, 2].astype(float),
+        fps=20,
+        label_map=LabelMap(),
+        cfg=EventConfig(),
+    )
+    assert ep.skipped and "from-below" in ep.skipped and "--label-map" in ep.skipped
+    renamed = LabelMap({"0,0,1": "top-down"})
+    assert renamed.label(up[:1])[0] == "top-down"
