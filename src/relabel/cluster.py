@@ -6,9 +6,10 @@
 * ``label_map.json``: ``{"version": 1, "clusters": [{"id", "centroid", "count", "anchor", "name", "examples"}]}``
   where ``name`` is pre-filled from the default anchor names; the user edits the names, then passes the
   file to later runs with ``--label-map`` (every anchor takes the name of the nearest named centroid);
-* ``clusters.png``: the 3D plot of the sampled approach vectors coloured by cluster, centroids marked;
-* ``cluster_XX.png`` thumbnails: for datasets with image (not video) features, up to 4 frames at grasp time
-  per cluster (video datasets list the ``(episode, frame)`` examples in the JSON instead of decoding).
+* ``clusters.png``: the 3D plot of the sampled approach vectors coloured by cluster, centroids marked.
+
+Each cluster lists up to 4 ``(episode, frame)`` grasp examples; frame thumbnails are not rendered yet (TODO:
+decode those frames for datasets with cameras).
 """
 
 from __future__ import annotations
