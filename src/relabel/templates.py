@@ -1,0 +1,110 @@
+"""Instruction templates: the one source of truth for the language the policy is trained on.
+
+The relabeler writes these strings into datasets, the policy is trained on them, and the skill API turns each
+call back into exactly the same string. Original (coarse, RT-1-style) task templates live here too, with a
+parser that recovers the object names from them.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+#: Grasp approaches the API and the relabeler know, with the phrase used in instructions.
+APPROACH_PHRASES: dict[str, str] = {
+    "top-down": "from the top",
+    "side": "from the side",
+    "diagonal": "diagonally",
+}
+
+#: Reorientation targets: the object ends lying ("horizontal") or standing ("vertical").
+REORIENT_TARGETS: tuple[str, ...] = ("horizontal", "vertical")
+
+PRIMITIVES: tuple[str, ...] = ("grasp", "lift", "reorient", "place")
+
+
+class TemplateError(ValueError):
+    """An instruction could not be built or parsed; the message lists the valid choices."""
+
+
+def grasp_instruction(obj: str, approach: str) -> str:
+    """``grasp the pink cup from the side``."""
+    if approach not in APPROACH_PHRASES:
+        raise TemplateError(f"unknown approach {approach!r}; valid: {', '.join(APPROACH_PHRASES)}")
+    return f"grasp the {obj} {APPROACH_PHRASES[approach]}"
+
+
+def lift_instruction(obj: str) -> str:
+    """``lift the pink cup``."""
+    return f"lift the {obj}"
+
+
+def reorient_instruction(obj: str, to: str) -> str:
+    """``reorient the pink cup to be horizontal`` (``to`` is ``horizontal`` or ``vertical``)."""
+    if to not in REORIENT_TARGETS:
+        raise TemplateError(f"unknown reorientation target {to!r}; valid: {', '.join(REORIENT_TARGETS)}")
+    return f"reorient the {obj} to be {to}"
+
+
+def place_instruction(obj: str) -> str:
+    """``place the pink cup``."""
+    return f"place the {obj}"
+
+
+def primitive_instruction(primitive: str, obj: str, arg: str | None = None) -> str:
+    """Build the instruction for ``primitive`` (grasp needs an approach, reorient a target)."""
+    if primitive == "grasp":
+        return grasp_instruction(obj, arg or "")
+    if primitive == "reorient":
+        return reorient_instruction(obj, arg or "")
+    if primitive == "lift":
+        return lift_instruction(obj)
+    if primitive == "place":
+        return place_instruction(obj)
+    raise TemplateError(f"unknown primitive {primitive!r}; valid: {', '.join(PRIMITIVES)}")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Original (coarse) tasks, as in RT-1's data.
+
+ORIGINAL_TASKS: dict[str, str] = {
+    "pick": "pick {obj}",
+    "knock_over": "knock {obj} over",
+    "place_upright": "place {obj} upright",
+    "move_near": "move {obj} near {obj2}",
+}
+
+_ORIGINAL_PATTERNS: list[tuple[str, re.Pattern[str]]] = [
+    ("knock_over", re.compile(r"^knock (?:the )?(?P<obj>.+?) over$")),
+    ("place_upright", re.compile(r"^place (?:the )?(?P<obj>.+?) upright$")),
+    ("move_near", re.compile(r"^move (?:the )?(?P<obj>.+?) near (?:the )?(?P<obj2>.+)$")),
+    ("pick", re.compile(r"^pick(?: up)? (?:the )?(?P<obj>.+?)(?: from .+)?$")),
+]
+
+
+@dataclass(frozen=True)
+class ParsedTask:
+    """An original task string split into its kind and object names."""
+
+    kind: str
+    obj: str
+    obj2: str | None = None
+
+
+def original_task(kind: str, obj: str, obj2: str | None = None) -> str:
+    """Build a coarse task string such as ``knock pink cup over``."""
+    if kind not in ORIGINAL_TASKS:
+        raise TemplateError(f"unknown task {kind!r}; valid: {', '.join(ORIGINAL_TASKS)}")
+    if kind == "move_near" and not obj2:
+        raise TemplateError("move_near needs a second object (obj2)")
+    return ORIGINAL_TASKS[kind].format(obj=obj, obj2=obj2)
+
+
+def parse_original_task(task: str) -> ParsedTask | None:
+    """Recover kind and object names from a coarse task string, or ``None`` if it fits no template."""
+    text = " ".join(task.strip().lower().rstrip(".").split())
+    for kind, pattern in _ORIGINAL_PATTERNS:
+        m = pattern.match(text)
+        if m:
+            return ParsedTask(kind, m.group("obj"), m.groupdict().get("obj2"))
+    return None

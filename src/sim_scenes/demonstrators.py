@@ -1,0 +1,275 @@
+"""Scripted demonstrators for the RT-1-style original tasks, with ground truth of what they did.
+
+``run_demo`` executes one task with a sampled grasp strategy and operator style and returns the recorded
+frames plus a :class:`GroundTruth` (approach, the frames each primitive began and ended, grasp and release
+frames). The coarse task string hides all of that; recovering it is the relabeler's job.
+
+Tasks and how they are done:
+- ``pick <obj>``: grasp (top-down, side or diagonal), lift. Ends holding it lifted.
+- ``knock <obj> over``: side grasp, reorient to horizontal in the hand, place. Ends lying.
+- ``place <obj> upright``: the object starts lying; top-down grasp, reorient to vertical, place.
+- ``move <obj> near <obj2>``: grasp, lift, carry and place beside ``obj2``.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sim_scenes import checkers, scripted
+from sim_scenes.errors import DemonstrationFailed, SceneError
+from sim_scenes.objects import KIND_APPROACHES, REORIENTABLE
+from sim_scenes.scripted import Style
+from sim_scenes.tabletop import TabletopEnv
+
+#: Coarse task string formats, as in RT-1's data (``relabel.templates`` parses the same strings).
+TASK_FORMATS: dict[str, str] = {
+    "pick": "pick {obj}",
+    "knock_over": "knock {obj} over",
+    "place_upright": "place {obj} upright",
+    "move_near": "move {obj} near {obj2}",
+}
+
+_TASK_PATTERNS = [
+    ("knock_over", re.compile(r"^knock (?P<obj>.+) over$")),
+    ("place_upright", re.compile(r"^place (?P<obj>.+) upright$")),
+    ("move_near", re.compile(r"^move (?P<obj>.+) near (?P<obj2>.+)$")),
+    ("pick", re.compile(r"^pick (?P<obj>.+)$")),
+]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One original task: its kind and the objects it names."""
+
+    kind: str
+    obj: str
+    obj2: str | None = None
+
+    @property
+    def text(self) -> str:
+        return TASK_FORMATS[self.kind].format(obj=self.obj, obj2=self.obj2)
+
+
+def parse_task(text: str, env_objects: list[str] | None = None) -> Task:
+    """Parse ``"knock pink cup over"`` into a :class:`Task`, checking object names against the scene."""
+    t = " ".join(text.strip().lower().split())
+    for kind, pat in _TASK_PATTERNS:
+        m = pat.match(t)
+        if m:
+            task = Task(kind, m.group("obj"), m.groupdict().get("obj2"))
+            break
+    else:
+        formats = "; ".join(TASK_FORMATS.values())
+        raise SceneError(f"unknown task {text!r}; valid forms: {formats}")
+    if env_objects is not None:
+        for o in (task.obj, task.obj2):
+            if o is not None and o not in env_objects:
+                raise SceneError(f"unknown object {o!r} in task {text!r}; scene objects: {', '.join(env_objects)}")
+    return task
+
+
+def allowed_tasks(env_specs: dict) -> list[Task]:
+    """Every original task the demonstrators can do in a scene (``env_specs``: name -> ObjectSpec)."""
+    tasks = []
+    names = list(env_specs)
+    for n, spec in env_specs.items():
+        if spec.kind in ("cup", "can", "fruit", "block", "kettle"):
+            tasks.append(Task("pick", n))
+        if spec.kind in REORIENTABLE:
+            tasks += [Task("knock_over", n), Task("place_upright", n)]
+            tasks += [Task("move_near", n, o) for o in names if env_specs[o].kind == "bowl"]
+    return tasks
+
+
+def validate_task(task: Task, env_specs: dict) -> None:
+    """Raise :class:`SceneError` listing the valid tasks if the demonstrators cannot do ``task``."""
+    valid = allowed_tasks(env_specs)
+    if task not in valid:
+        raise SceneError(f"no demonstrator for {task.text!r}; valid tasks: {', '.join(t.text for t in valid)}")
+
+
+@dataclass
+class Segment:
+    """One primitive the demonstrator executed, over frames ``[start, end)``."""
+
+    label: str
+    start: int
+    end: int
+    approach: str | None = None
+    direction: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        d = {"label": self.label, "start": self.start, "end": self.end}
+        if self.approach:
+            d["approach"] = self.approach
+        if self.direction:
+            d["direction"] = self.direction
+        return d
+
+
+@dataclass
+class GroundTruth:
+    """What the demonstrator knew about one episode (the collector's sidecar row)."""
+
+    task: str
+    kind: str
+    object: str
+    object2: str | None
+    approach: str
+    approach_vector: list[float]
+    length: int = 0
+    success: bool = False
+    segments: list[Segment] = field(default_factory=list)
+    grasp_frames: list[int] = field(default_factory=list)
+    release_frames: list[int] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "kind": self.kind,
+            "object": self.object,
+            "object2": self.object2,
+            "approach": self.approach,
+            "approach_vector": [round(float(v), 5) for v in self.approach_vector],
+            "length": self.length,
+            "success": self.success,
+            "segments": [s.to_json() for s in self.segments],
+            "grasp_frames": self.grasp_frames,
+            "release_frames": self.release_frames,
+        }
+
+
+@dataclass
+class Demo:
+    """A recorded demonstration: per-frame observations and actions, plus ground truth."""
+
+    observations: list[dict[str, Any]]
+    actions: list[np.ndarray]
+    truth: GroundTruth
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def choose_approach(task: Task, env: TabletopEnv, rng: np.random.Generator) -> str:
+    """The grasp strategy a random operator would pick for ``task``."""
+    kind = env.specs[task.obj].kind
+    if task.kind == "knock_over":
+        return "side"
+    if task.kind == "place_upright":
+        return "top-down"
+    return str(rng.choice(KIND_APPROACHES[kind]))
+
+
+def near_spot(env: TabletopEnv, obj: str, other: str, rng: np.random.Generator) -> np.ndarray:
+    """A free spot on the table beside ``other``, on the side facing ``obj``, within the robot's reach."""
+    p_obj = env.last_obs["objects"][obj][:2]
+    p_other = env.last_obs["objects"][other][:2]
+    gap = env.geometry[obj].radius + env.geometry[other].radius + rng.uniform(0.035, 0.06)
+    d = p_obj - p_other
+    base = np.arctan2(d[1], d[0])
+    best, best_clear = None, -1.0
+    for da in np.linspace(-1.2, 1.2, 13):
+        spot = p_other + gap * np.array([np.cos(base + da), np.sin(base + da)])
+        if not (-0.2 < spot[0] < 0.2 and -0.3 < spot[1] < 0.3):
+            continue
+        others = [env.last_obs["objects"][n][:2] for n in env.object_names if n not in (obj, other)]
+        clear = min(
+            (np.linalg.norm(spot - q) - env.geometry[n].radius for q, n in zip(others, [n for n in env.object_names if n not in (obj, other)], strict=True)),
+            default=1.0,
+        )
+        if clear > best_clear:
+            best, best_clear = spot, clear
+    if best is None:
+        raise DemonstrationFailed(f"no free spot near {other}")
+    return best
+
+
+def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.random.Generator):
+    """The primitive sequence for ``task``: a list of ``(label, extra, generator factory)``."""
+    o = task.obj
+    if task.kind == "pick":
+        return [
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.1, 0.15)))),
+        ]
+    if task.kind == "knock_over":
+        return [
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("reorient", {"direction": "horizontal"}, lambda: scripted.reorient(env, o, "horizontal", style)),
+            ("place", {}, lambda: scripted.place(env, o, style)),
+        ]
+    if task.kind == "place_upright":
+        return [
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("reorient", {"direction": "vertical"}, lambda: scripted.reorient(env, o, "vertical", style)),
+            ("place", {}, lambda: scripted.place(env, o, style)),
+        ]
+    if task.kind == "move_near":
+        return [
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
+            ("place", {}, lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng))),
+        ]
+    raise SceneError(f"no demonstrator for task kind {task.kind!r}")
+
+
+def run_demo(
+    env: TabletopEnv,
+    task: Task,
+    seed: int,
+    approach: str | None = None,
+    style: Style | None = None,
+    record: bool = True,
+    max_steps: int = 600,
+) -> Demo:
+    """Reset ``env`` with ``seed`` and execute ``task``; returns the demo (check ``demo.truth.success``).
+
+    Args:
+        approach: force a grasp strategy instead of sampling one.
+        style: force an operator style instead of sampling one (``Style()`` is noise-free).
+        record: keep per-frame observations (False saves memory when only success matters).
+    """
+    validate_task(task, env.specs)
+    rng = np.random.default_rng(seed)
+    options = {"lying": [task.obj]} if task.kind == "place_upright" else {}
+    obs = env.reset(seed=seed, options=options)
+    approach = approach or choose_approach(task, env, rng)
+    style = style or Style.sample(rng)
+    truth = GroundTruth(
+        task=task.text,
+        kind=task.kind,
+        object=task.obj,
+        object2=task.obj2,
+        approach=approach,
+        approach_vector=list(scripted.grasp_pose(env, task.obj, approach)[1][:, 2]),
+    )
+    observations, actions = [], []
+    for label, extra, factory in plan(task, env, approach, style, rng):
+        start = len(actions)
+        gen: Iterator[np.ndarray] = factory()
+        for action in gen:
+            if record:
+                observations.append(obs)
+            actions.append(action)
+            obs, *_ = env.step(action)
+            if len(actions) >= max_steps:
+                break
+        truth.segments.append(Segment(label, start, len(actions), **extra))
+        if label == "grasp":
+            truth.grasp_frames.append(len(actions) - 1)
+            if not env.is_grasped(task.obj):
+                break
+    truth.length = len(actions)
+    grip = np.array([a[6] for a in actions])
+    releases = np.nonzero((grip[1:] < 0) & (grip[:-1] > 0))[0] + 1
+    truth.release_frames = [int(r) for r in releases]
+    truth.success = checkers.task_success(env, task.kind, task.obj, task.obj2)
+    if task.kind == "place_upright" or task.kind == "knock_over":
+        truth.success = truth.success and env.touched is not None
+    return Demo(observations, actions, truth)

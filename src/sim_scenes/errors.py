@@ -1,0 +1,9 @@
+"""Exceptions raised by ``sim_scenes``."""
+
+
+class SceneError(ValueError):
+    """A scene, object or task was asked for that does not exist; the message lists the valid ones."""
+
+
+class DemonstrationFailed(RuntimeError):
+    """A scripted demonstrator could not finish its task (the episode is discarded unless asked for)."""

@@ -1,0 +1,320 @@
+"""Scripted motion primitives for the tabletop: grasp (top-down, side, diagonal), lift, reorient, place.
+
+Each primitive is a generator of actions that reads ``env.last_obs`` after every step, so demonstrators and the
+skill API's reference backend drive the real simulation the same way::
+
+    for action in grasp(env, "pink cup", "side", style):
+        env.step(action)
+
+A :class:`Style` carries the per-demonstration variation (speed, action noise, corrective overshoots) that
+makes collected datasets look like several human operators rather than one script.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_scenes.errors import DemonstrationFailed, SceneError
+from sim_scenes.objects import KIND_APPROACHES, REORIENTABLE
+from sim_scenes.tabletop import ROBOT_BASE_XY, TABLE_TOP_Z, TabletopEnv
+from steer_common.rotations import axis_angle_to_matrix, matrix_to_axis_angle, quat_to_matrix
+
+POS_SCALE = 0.05  # metres per unit action (OSC output_max)
+ROT_SCALE = 0.5  # radians per unit action
+
+Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass
+class Style:
+    """How one demonstration is executed.
+
+    Attributes:
+        speed: fraction of the maximum end-effector speed used while moving.
+        noise: standard deviation of Gaussian noise added to translation/rotation actions.
+        correction_prob: chance that an approach first overshoots to a wrong spot and then corrects.
+        rng: random generator for noise and corrections.
+    """
+
+    speed: float = 0.8
+    noise: float = 0.0
+    correction_prob: float = 0.0
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> Style:
+        """A random operator: speed 0.5-1.0, noise 0.02-0.08, corrections in 30% of approaches."""
+        return cls(
+            speed=float(rng.uniform(0.5, 1.0)),
+            noise=float(rng.uniform(0.02, 0.08)),
+            correction_prob=0.3,
+            rng=rng,
+        )
+
+
+def gripper_frame(approach: np.ndarray, finger: np.ndarray) -> np.ndarray:
+    """Rotation matrix whose +z is ``approach`` and +y is ``finger`` (orthogonalised)."""
+    z = approach / np.linalg.norm(approach)
+    y = finger - np.dot(finger, z) * z
+    y /= np.linalg.norm(y)
+    return np.stack([np.cross(y, z), y, z], axis=1)
+
+
+def approach_vector(env: TabletopEnv, name: str, approach: str) -> np.ndarray:
+    """World-frame unit vector the gripper points along for ``approach`` to object ``name``."""
+    pos = env.last_obs["objects"][name][:3]
+    radial = pos[:2] - ROBOT_BASE_XY
+    radial /= np.linalg.norm(radial)
+    # Side approaches run across the workspace, from the robot's midline outwards: pointing the hand
+    # straight away from the base would need the Panda's wrist beyond its joint limits at table height.
+    sign = 1.0 if pos[1] >= ROBOT_BASE_XY[1] else -1.0
+    horizontal = sign * np.array([-radial[1], radial[0], 0.0])
+    if approach == "top-down":
+        return -Z.copy()
+    if approach == "side":
+        return horizontal
+    if approach == "diagonal":
+        v = horizontal - Z
+        return v / np.linalg.norm(v)
+    raise SceneError(f"unknown approach {approach!r}; valid: top-down, side, diagonal")
+
+
+def object_axis(env: TabletopEnv, name: str) -> np.ndarray:
+    """The object's own up axis (its +z) in the world."""
+    return quat_to_matrix(env.last_obs["objects"][name][3:])[:, 2]
+
+
+def object_base(env: TabletopEnv, name: str) -> np.ndarray:
+    """World position of the centre of the object's base (bottom face)."""
+    pose = env.last_obs["objects"][name]
+    return pose[:3] - object_axis(env, name) * env.geometry[name].height / 2
+
+
+def is_lying(env: TabletopEnv, name: str) -> bool:
+    return abs(object_axis(env, name)[2]) < 0.5
+
+
+def _rotation_error(current_quat: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector taking the current orientation to ``target``."""
+    return matrix_to_axis_angle(target @ quat_to_matrix(current_quat).T)
+
+
+def servo(
+    env: TabletopEnv,
+    target_pos: np.ndarray,
+    target_rot: np.ndarray,
+    gripper: float,
+    style: Style,
+    pos_tol: float = 0.006,
+    rot_tol: float = 0.06,
+    max_steps: int = 120,
+    speed: float | None = None,
+) -> Iterator[np.ndarray]:
+    """Move the end effector to a pose with a proportional law until within tolerance."""
+    speed = style.speed if speed is None else speed
+    integral = np.zeros(3)
+    for _ in range(max_steps):
+        obs = env.last_obs
+        dp = target_pos - obs["eef_pos"]
+        dr = _rotation_error(obs["eef_quat"], target_rot)
+        if np.linalg.norm(dp) < pos_tol and np.linalg.norm(dr) < rot_tol:
+            return
+        # The integral term removes the OSC's steady-state offset (a few millimetres matter when grasping).
+        if np.linalg.norm(dp) < 0.03:
+            integral = np.clip(integral + dp, -0.05, 0.05)
+        a_pos = (dp * 1.5 + integral * 0.4) / POS_SCALE
+        n = np.linalg.norm(a_pos)
+        a_pos = a_pos * min(1.0, 0.6 * speed / n) if n > 0 else a_pos
+        a_rot = dr / ROT_SCALE * 0.8
+        nr = np.linalg.norm(a_rot)
+        a_rot = a_rot * min(1.0, 0.4 * speed / nr) if nr > 0 else a_rot
+        noise = style.rng.normal(0, style.noise, 6) if style.noise > 0 else np.zeros(6)
+        # Noise fades near the goal so that demonstrations still converge.
+        fade = min(1.0, np.linalg.norm(dp) / 0.03)
+        yield np.concatenate([a_pos + noise[:3] * fade, a_rot + noise[3:] * fade, [gripper]])
+
+
+def move_linear(
+    env: TabletopEnv,
+    target_pos: np.ndarray,
+    target_rot: np.ndarray,
+    gripper: float,
+    style: Style,
+    spacing: float = 0.015,
+    pos_tol: float = 0.004,
+    speed: float | None = None,
+) -> Iterator[np.ndarray]:
+    """Move along the straight line to ``target_pos`` through waypoints, so the hand does not swing wide."""
+    start = env.last_obs["eef_pos"].copy()
+    n = max(1, int(np.ceil(np.linalg.norm(target_pos - start) / spacing)))
+    for i in range(1, n + 1):
+        last = i == n
+        yield from servo(
+            env,
+            start + (target_pos - start) * i / n,
+            target_rot,
+            gripper,
+            style,
+            pos_tol=pos_tol if last else 0.008,
+            rot_tol=0.05 if last else 0.1,
+            max_steps=80 if last else 15,
+            speed=speed,
+        )
+
+
+def hold(env: TabletopEnv, gripper: float, steps: int) -> Iterator[np.ndarray]:
+    """Keep the pose and command the gripper for ``steps`` steps (closing/opening takes ~8)."""
+    for _ in range(steps):
+        yield np.array([0, 0, 0, 0, 0, 0, gripper], dtype=np.float64)
+
+
+def _current_rot(env: TabletopEnv) -> np.ndarray:
+    return quat_to_matrix(env.last_obs["eef_quat"])
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Primitives
+
+
+def grasp_pose(env: TabletopEnv, name: str, approach: str) -> tuple[np.ndarray, np.ndarray]:
+    """Grasp point and gripper orientation for ``approach`` on object ``name`` as it lies now."""
+    spec = env.specs[name]
+    geom = env.geometry[name]
+    a = approach_vector(env, name, approach)
+    base = object_base(env, name)
+    axis = object_axis(env, name)
+    cur_finger = _current_rot(env)[:, 1]
+    if is_lying(env, name):
+        if approach != "top-down":
+            raise SceneError(f"{name} is lying down: only a top-down grasp is scripted for it")
+        # Fingers across the body, oriented so that turning the object upright ends in a reachable side grasp.
+        finger = np.cross(Z, axis)
+        point = base + axis * geom.grasp_height_side + Z * 0.004
+    elif approach == "top-down":
+        if geom.handle_yaw is not None:
+            bar = quat_to_matrix(env.last_obs["objects"][name][3:])[:, 0]
+            finger = np.cross(bar, Z)  # close across the handle bar
+        else:
+            finger = cur_finger - np.dot(cur_finger, Z) * Z
+        point = base + Z * geom.grasp_height_top
+    else:
+        # Palm facing down-and-in (z x a): the Panda reaches this wrist pose without hitting joint limits.
+        finger = np.cross(Z, a)
+        if approach == "side":
+            point = base + Z * geom.grasp_height_side
+        else:
+            # Fingertips reach over the rim-side of the object at 45 degrees.
+            point = base + Z * (geom.grasp_height_top - 0.005) + a * 0.004
+    if np.linalg.norm(finger) < 1e-6:
+        finger = np.array([0.0, -1.0, 0.0])
+    finger = finger / np.linalg.norm(finger)
+    if approach == "top-down" and not is_lying(env, name) and np.dot(finger, cur_finger) < 0:
+        finger = -finger  # the two finger directions are equivalent; turn the wrist less
+    if spec.kind == "fruit":
+        point = base + Z * geom.radius
+    return point, gripper_frame(a, finger)
+
+
+def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[np.ndarray]:
+    """Approach object ``name`` along ``approach`` with the gripper open and close on it."""
+    kind = env.specs[name].kind
+    if approach not in KIND_APPROACHES[kind] and not (is_lying(env, name) and approach == "top-down"):
+        raise SceneError(f"{name} ({kind}) allows approaches {', '.join(KIND_APPROACHES[kind])}, not {approach!r}")
+    point, rot = grasp_pose(env, name, approach)
+    a = rot[:, 2]
+    # Pre-grasp: back off along the approach and stay above everything on the table.
+    standoff = 0.12 if approach != "top-down" else 0.10
+    pre = point - a * standoff
+    pre[2] = max(pre[2], point[2] + 0.06)
+    above = env.last_obs["eef_pos"].copy()
+    above[2] = max(above[2], pre[2] + 0.02)
+    start_rot = _current_rot(env)
+    if approach == "top-down":
+        yield from servo(env, above, rot, -1.0, style, pos_tol=0.03, rot_tol=0.25)
+    else:
+        # Move over first, then turn the hand towards the object in stages (the OSC follows a turn of
+        # up to 90 degrees poorly in one go).
+        yield from servo(env, pre, start_rot, -1.0, style, pos_tol=0.02, rot_tol=0.25)
+        for frac in (0.33, 0.66, 1.0):
+            mid = axis_angle_to_matrix(matrix_to_axis_angle(rot @ start_rot.T) * frac) @ start_rot
+            yield from servo(env, pre, mid, -1.0, style, pos_tol=0.02, rot_tol=0.15, max_steps=60)
+    if style.correction_prob and style.rng.random() < style.correction_prob:
+        wrong = pre + style.rng.uniform(-0.04, 0.04, 3) * np.array([1, 1, 0.5])
+        yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01)
+    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006)
+    yield from move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5))
+    yield from hold(env, 1.0, 10)
+
+
+def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Iterator[np.ndarray]:
+    """Raise the held object by ``height`` metres, keeping the gripper's orientation."""
+    target = env.last_obs["eef_pos"] + Z * height
+    rot = _current_rot(env)
+    yield from servo(env, target, rot, 1.0, style, pos_tol=0.01)
+
+
+def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.ndarray]:
+    """Rotate the held object 90 degrees about the finger axis so it ends ``horizontal`` or ``vertical``.
+
+    The hand first rises if needed so that the rotating object clears the table.
+    """
+    if env.specs[name].kind not in REORIENTABLE:
+        raise SceneError(f"{name} cannot be reoriented; reorientable kinds: {', '.join(REORIENTABLE)}")
+    rot = _current_rot(env)
+    finger = rot[:, 1]
+    axis = object_axis(env, name)
+    if to == "horizontal":
+        # Tip the object's top away from the robot: choose the rotation sign that sends the top outward.
+        outward = np.append(env.last_obs["eef_pos"][:2] - ROBOT_BASE_XY, 0.0)
+        outward /= np.linalg.norm(outward)
+        candidates = [axis_angle_to_matrix(finger * s * np.pi / 2) for s in (1, -1)]
+        r = max(candidates, key=lambda m: np.dot(m @ axis, outward) - 2 * max(0.0, (m @ rot[:, 2])[2]))
+    elif to == "vertical":
+        candidates = [axis_angle_to_matrix(finger * s * np.pi / 2) for s in (1, -1)]
+        r = max(candidates, key=lambda m: (m @ axis)[2])
+    else:
+        raise SceneError(f"unknown reorientation target {to!r}; valid: horizontal, vertical")
+    target_rot = r @ rot
+    geom = env.geometry[name]
+    pos = env.last_obs["eef_pos"].copy()
+    pos[2] = max(pos[2], TABLE_TOP_Z + geom.height + 0.03)
+    yield from servo(env, pos, rot, 1.0, style, pos_tol=0.015, rot_tol=0.2)
+    # Rotate in a few intermediate steps so the OSC follows a smooth arc.
+    for frac in (0.34, 0.67, 1.0):
+        mid = axis_angle_to_matrix(matrix_to_axis_angle(r) * frac) @ rot
+        yield from servo(env, pos, mid, 1.0, style, pos_tol=0.02, rot_tol=0.12 if frac < 1 else 0.05, max_steps=60)
+
+
+def place(env: TabletopEnv, name: str, style: Style, at_xy: np.ndarray | None = None) -> Iterator[np.ndarray]:
+    """Set the held object down (keeping its orientation), open the gripper and retreat.
+
+    ``at_xy`` moves it to another spot first; otherwise it is set down below where it is held.
+    """
+    rot = _current_rot(env)
+    eef = env.last_obs["eef_pos"].copy()
+    obj_pos = env.last_obs["objects"][name][:3]
+    offset = eef - obj_pos  # keep the grasp offset while carrying
+    if at_xy is not None:
+        carry = np.array([at_xy[0], at_xy[1], 0.0]) + offset
+        carry[2] = max(eef[2], TABLE_TOP_Z + env.geometry[name].height + 0.06)
+        yield from servo(env, carry, rot, 1.0, style, pos_tol=0.01)
+    geom = env.geometry[name]
+    axis = object_axis(env, name)
+    # Height of the object's centre when resting in its current orientation.
+    rest_center_z = TABLE_TOP_Z + (geom.radius if abs(axis[2]) < 0.5 else geom.height / 2)
+    target = env.last_obs["eef_pos"].copy()
+    target[2] = rest_center_z + offset[2] + 0.008
+    yield from servo(env, target, rot, 1.0, style, pos_tol=0.006, speed=min(style.speed, 0.6))
+    yield from hold(env, -1.0, 8)
+    retreat = env.last_obs["eef_pos"] - rot[:, 2] * 0.08
+    retreat[2] = max(retreat[2], env.last_obs["eef_pos"][2]) + 0.08
+    yield from servo(env, retreat, rot, -1.0, style, pos_tol=0.02, rot_tol=0.3)
+
+
+def ensure(condition: bool, message: str) -> None:
+    """Raise :class:`DemonstrationFailed` with ``message`` unless ``condition`` holds."""
+    if not condition:
+        raise DemonstrationFailed(message)

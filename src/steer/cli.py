@@ -1,0 +1,42 @@
+"""The ``steer`` command: one entry point, one subcommand module per job.
+
+Each subcommand lives in ``steer/commands/<name>.py`` and defines ``add_parser(subparsers)`` and
+``run(args) -> int``. Modules are imported only when their subcommand runs (and for ``--help`` they are
+imported for their parser alone), so ``steer --help`` never imports torch, robosuite or lerobot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: Subcommand modules under ``steer.commands``, in the order ``--help`` lists them.
+COMMANDS: tuple[str, ...] = ("collect", "relabel")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="steer",
+        description="Language-steerable robot skills: collect demonstrations, relabel them with STEER "
+        "primitives, train and evaluate steerable policies, and drive them from planners.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        module = importlib.import_module(f"steer.commands.{name}")
+        p = module.add_parser(sub)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_module", None):
+        parser.print_help()
+        return 2
+    return int(args._module.run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
