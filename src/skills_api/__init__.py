@@ -1,1 +1,109 @@
-"""skills_api."""
+"""The skill API: the System 2 interface through which a human or a code-writing model steers the robot.
+
+A :class:`Session` exposes ``grasp(obj, approach)``, ``lift(obj)``, ``reorient(obj, to)``, ``place(obj)``,
+``reset()``, ``objects()`` and ``image()``; each primitive call becomes the exact instruction the policy was
+trained on (:mod:`relabel.templates`) and returns a typed :class:`CallResult`. Planners (``stub``, ``human``,
+``openai``) write programs, the sandbox (:mod:`skills_api.sandbox`) checks and runs them, and
+:mod:`skills_api.server` serves the same API over HTTP (``steer serve``).
+
+Import is light: numpy and the standard library; robosuite loads when a session first builds its scene, and
+FastAPI only with :mod:`skills_api.server`.
+
+Example::
+
+    from skills_api import Session, make_planner, run_task
+    s = Session()
+    outcome = run_task(s, "pour the balls from the pink cup into the bowl", make_planner("stub"), seed=0)
+    print(outcome.success)
+"""
+
+from skills_api.backends import (
+    BACKEND_NAMES,
+    Backend,
+    BackendResult,
+    PolicyBackend,
+    ReferenceBackend,
+    ReferenceConfig,
+    make_backend,
+)
+from skills_api.errors import (
+    BackendUnavailable,
+    InvalidCall,
+    PlannerError,
+    ProgramBudgetExceeded,
+    ProgramError,
+    ProgramRejected,
+    SessionBusy,
+    SkillsApiError,
+    StepBudgetExceeded,
+    UnknownApproachError,
+    UnknownObjectError,
+    WorkspaceError,
+)
+from skills_api.orchestrate import TaskOutcome, format_call, run_task
+from skills_api.planners import (
+    PLANNER_NAMES,
+    HumanPlanner,
+    OpenAIConfig,
+    OpenAIPlanner,
+    Plan,
+    PlanContext,
+    Planner,
+    StubPlanner,
+    extract_code,
+    make_planner,
+)
+from skills_api.recording import load_rollout
+from skills_api.sandbox import ProgramRun, SandboxLimits, run_in_session, run_program, validate
+from skills_api.session import PROGRAM_API, CallResult, SceneObject, Session, SessionConfig, api_description
+from skills_api.tasks import TASK_KINDS, TaskSpec, parse_task
+
+__all__ = [
+    "BACKEND_NAMES",
+    "PLANNER_NAMES",
+    "PROGRAM_API",
+    "TASK_KINDS",
+    "Backend",
+    "BackendResult",
+    "BackendUnavailable",
+    "CallResult",
+    "HumanPlanner",
+    "InvalidCall",
+    "OpenAIConfig",
+    "OpenAIPlanner",
+    "Plan",
+    "PlanContext",
+    "Planner",
+    "PlannerError",
+    "PolicyBackend",
+    "ProgramBudgetExceeded",
+    "ProgramError",
+    "ProgramRejected",
+    "ProgramRun",
+    "ReferenceBackend",
+    "ReferenceConfig",
+    "SandboxLimits",
+    "SceneObject",
+    "Session",
+    "SessionBusy",
+    "SessionConfig",
+    "SkillsApiError",
+    "StepBudgetExceeded",
+    "StubPlanner",
+    "TaskOutcome",
+    "TaskSpec",
+    "UnknownApproachError",
+    "UnknownObjectError",
+    "WorkspaceError",
+    "api_description",
+    "extract_code",
+    "format_call",
+    "load_rollout",
+    "make_backend",
+    "make_planner",
+    "parse_task",
+    "run_in_session",
+    "run_program",
+    "run_task",
+    "validate",
+]

@@ -1,0 +1,252 @@
+"""Execution backends: what actually moves the robot for one skill call.
+
+A backend receives the exact instruction string the policy was trained on (built by
+:mod:`relabel.templates`), plus the structured call it came from, and steps the environment until the
+primitive terminates or ``max_steps`` is reached. Two backends exist:
+
+- :class:`ReferenceBackend` (``"reference"``): the scripted demonstrator primitives of
+  :mod:`sim_scenes.scripted`, noise-free. It is the *reference* backend: it shows what a perfect System 1
+  would do, so planners and programs can be tested apart from policy quality. It reads the structured call,
+  not the instruction text.
+- :class:`PolicyBackend` (``"policy"``): the learned language-conditioned policy, loaded lazily with
+  ``steer.load_policy(path)`` (issue 4). It only ever sees the instruction string and observations.
+
+Every step goes through the ``step`` callable the session passes in, so that recording, workspace checks
+and step budgets apply to all backends the same way.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from skills_api.errors import BackendUnavailable
+
+StepFn = Callable[[np.ndarray], dict[str, Any]]
+
+#: Backend names accepted by :func:`make_backend` (``auto`` = policy when a checkpoint is given, else reference).
+BACKEND_NAMES: tuple[str, ...] = ("auto", "reference", "policy")
+
+
+class StopCall(Exception):
+    """Raised by a session's ``step`` callable to end the current call early (budget or workspace)."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
+
+
+@dataclass
+class BackendResult:
+    """What a backend reports for one call.
+
+    Attributes:
+        steps: control steps it took.
+        terminated: the primitive reached its own termination (False when cut off by ``max_steps``).
+    """
+
+    steps: int
+    terminated: bool
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """Executes one primitive call on an environment."""
+
+    name: str
+
+    def execute(
+        self,
+        env: Any,
+        instruction: str,
+        primitive: str,
+        obj: str,
+        arg: str | None,
+        max_steps: int,
+        step: StepFn,
+    ) -> BackendResult:
+        """Run ``instruction`` (primitive ``primitive`` on ``obj`` with ``arg``) for at most ``max_steps`` steps.
+
+        Args:
+            env: a :class:`sim_scenes.tabletop.TabletopEnv` (``env.last_obs`` is the latest observation).
+            instruction: the policy-language string, e.g. ``"grasp the pink cup from the side"``.
+            primitive: ``grasp``, ``lift``, ``reorient`` or ``place``.
+            obj: the object's scene name.
+            arg: the approach for grasp, the target for reorient, the object to place near for place, else None.
+            max_steps: hard cap on control steps for this call.
+            step: apply one action (7 values); raises :class:`StopCall` to end the call early.
+        """
+        ...
+
+
+@dataclass
+class ReferenceConfig:
+    """Settings of the scripted reference backend.
+
+    Attributes:
+        lift_height: metres the object is raised by ``lift``.
+        pour_tilt_deg: after ``reorient(cup, "horizontal")`` on a cup that holds balls, tilt this many degrees
+            past horizontal, hold ``pour_hold_steps`` steps and come back to horizontal. Workaround:
+            ``sim_scenes.scripted.reorient`` stops exactly at horizontal, where the balls stay in the cup,
+            so no scripted pour ever empties it. 0 disables the tilt.
+        pour_hold_steps: steps held at the tilted pose so the balls roll out.
+        place_near_seed: seed of the spot chooser for ``place(obj, near=...)`` (deterministic spots).
+    """
+
+    lift_height: float = 0.12
+    pour_tilt_deg: float = 30.0
+    pour_hold_steps: int = 15
+    place_near_seed: int = 0
+
+
+class ReferenceBackend:
+    """The scripted demonstrator as a backend (the *reference* backend; noise-free ``Style()``)."""
+
+    name = "reference"
+
+    def __init__(self, config: ReferenceConfig | None = None):
+        self.config = config or ReferenceConfig()
+
+    def _actions(self, env: Any, primitive: str, obj: str, arg: str | None):
+        from sim_scenes import scripted
+        from sim_scenes.scripted import Style
+
+        style = Style()
+        if primitive == "grasp":
+            return scripted.grasp(env, obj, arg or "", style)
+        if primitive == "lift":
+            return scripted.lift(env, obj, style, height=self.config.lift_height)
+        if primitive == "reorient":
+            return self._reorient(env, obj, arg or "", style)
+        if primitive == "place":
+            at_xy = None
+            if arg is not None:
+                from sim_scenes.demonstrators import near_spot
+
+                at_xy = near_spot(env, obj, arg, np.random.default_rng(self.config.place_near_seed))
+            return scripted.place(env, obj, style, at_xy=at_xy)
+        raise ValueError(f"unknown primitive {primitive!r}")
+
+    def _reorient(self, env: Any, obj: str, to: str, style: Any):
+        from sim_scenes import checkers, scripted
+        from steer_common.rotations import axis_angle_to_matrix, quat_to_matrix
+
+        yield from scripted.reorient(env, obj, to, style)
+        cfg = self.config
+        if to != "horizontal" or cfg.pour_tilt_deg <= 0 or env.specs[obj].kind != "cup":
+            return
+        if not len(env.ball_positions()) or checkers.balls_in_cup(env, obj) == 0:
+            return
+        rot = quat_to_matrix(env.last_obs["eef_quat"])
+        axis = scripted.object_axis(env, obj)
+        angle = np.deg2rad(cfg.pour_tilt_deg)
+        candidates = [axis_angle_to_matrix(rot[:, 1] * s * angle) for s in (1.0, -1.0)]
+        tilt = min(candidates, key=lambda m: (m @ axis)[2])  # mouth down
+        pos = env.last_obs["eef_pos"].copy()
+        yield from scripted.servo(env, pos, tilt @ rot, 1.0, style, pos_tol=0.02, rot_tol=0.05, max_steps=60)
+        yield from scripted.hold(env, 1.0, cfg.pour_hold_steps)
+        yield from scripted.servo(env, pos, rot, 1.0, style, pos_tol=0.02, rot_tol=0.05, max_steps=60)
+
+    def execute(
+        self,
+        env: Any,
+        instruction: str,
+        primitive: str,
+        obj: str,
+        arg: str | None,
+        max_steps: int,
+        step: StepFn,
+    ) -> BackendResult:
+        """Run the scripted primitive for the call (``instruction`` is recorded by the session, not parsed)."""
+        n = 0
+        for action in self._actions(env, primitive, obj, arg):
+            if n >= max_steps:
+                return BackendResult(n, False)
+            step(action)
+            n += 1
+        return BackendResult(n, True)
+
+
+class PolicyBackend:
+    """The learned policy as a backend, loaded lazily with ``steer.load_policy(checkpoint)``.
+
+    The policy object is expected to provide ``reset()`` (optional), ``act(obs, instruction) -> action`` (7
+    values) and optionally ``done(obs, instruction) -> bool`` for the primitive's termination; without
+    ``done`` a call runs for ``max_steps``. This is the contract issue 4's ``steer.load_policy`` must meet.
+    """
+
+    name = "policy"
+
+    def __init__(self, checkpoint: str | os.PathLike[str]):
+        self.checkpoint = str(checkpoint)
+        self._policy: Any = None
+
+    def load(self) -> Any:
+        """Load (once) and return the policy; raises :class:`BackendUnavailable` with the fix if it cannot."""
+        if self._policy is not None:
+            return self._policy
+        import steer
+
+        loader = getattr(steer, "load_policy", None)
+        if loader is None:
+            raise BackendUnavailable(
+                "the learned-policy backend needs steer.load_policy(path), which this version of steer does "
+                "not provide yet (the policy issue); use the reference backend (--backend reference)"
+            )
+        if not os.path.exists(self.checkpoint):
+            raise BackendUnavailable(
+                f"policy checkpoint {self.checkpoint!r} does not exist; pass --checkpoint PATH"
+            )
+        self._policy = loader(self.checkpoint)
+        return self._policy
+
+    def execute(
+        self,
+        env: Any,
+        instruction: str,
+        primitive: str,
+        obj: str,
+        arg: str | None,
+        max_steps: int,
+        step: StepFn,
+    ) -> BackendResult:
+        """Feed ``instruction`` and observations to the policy until it says done or ``max_steps``."""
+        if primitive == "place" and arg is not None:
+            raise BackendUnavailable(
+                f"the policy's language has no placement target ({instruction!r}); place(obj, near=...) "
+                "needs the reference backend, or call place(obj) without near"
+            )
+        policy = self.load()
+        if hasattr(policy, "reset"):
+            policy.reset()
+        done = getattr(policy, "done", None)
+        obs = env.last_obs
+        for n in range(max_steps):
+            if done is not None and done(obs, instruction):
+                return BackendResult(n, True)
+            obs = step(np.asarray(policy.act(obs, instruction), dtype=np.float64))
+        return BackendResult(max_steps, done is None)
+
+
+def make_backend(name: str = "auto", checkpoint: str | None = None) -> Backend:
+    """Backend by name: ``reference``, ``policy`` (needs ``checkpoint``) or ``auto``.
+
+    ``auto`` picks the learned policy when a checkpoint is given (argument or ``STEER_POLICY`` environment
+    variable) and the reference backend otherwise.
+    """
+    checkpoint = checkpoint or os.environ.get("STEER_POLICY") or None
+    if name == "auto":
+        name = "policy" if checkpoint else "reference"
+    if name == "reference":
+        return ReferenceBackend()
+    if name == "policy":
+        if not checkpoint:
+            raise BackendUnavailable(
+                "the policy backend needs a checkpoint: pass --checkpoint PATH or set STEER_POLICY"
+            )
+        return PolicyBackend(checkpoint)
+    raise BackendUnavailable(f"unknown backend {name!r}; valid: {', '.join(BACKEND_NAMES)}")

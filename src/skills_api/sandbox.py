@@ -1,0 +1,544 @@
+"""The sandbox for planner-written programs: parse, validate against an allow-list, then run with budgets.
+
+A program may only call the skill API (``grasp``, ``lift``, ``reorient``, ``place``, ``objects``) and a few
+harmless builtins (``range``, ``len``, ``min``, ``max``, ``abs``, ``round``, ``print``, ``str``, ``int``,
+``float``, ``bool``), assign plain names, read documented fields of API results (``r.success``,
+``o.position``...), index lists, and use ``if``/``for``/``while``/``break``/``continue``/``pass`` with literals
+and arithmetic. Everything else is refused before anything runs: imports, function/class definitions, lambdas,
+comprehensions, ``try``/``with``/``raise``/``global``/``del``, ``**``, method calls, any attribute outside the
+result fields, names starting with ``_`` (dunders included), ``exec``/``eval``/``open``/``getattr``... Each
+refusal says what was refused, on which line, and what to write instead.
+
+At run time the program executes with no builtins but the allowed ones, under a wall-time budget, a cap on
+API calls and loop iterations, and with arithmetic and ``range`` guarded against huge values; the robot's own
+step budget is the session's.
+
+Example::
+
+    from skills_api.sandbox import validate, run_in_session
+    validate('grasp("pink cup", "side")\\nlift("pink cup")')      # raises ProgramRejected if refused
+    run = run_in_session(session, source)                          # ProgramRun with calls and output
+"""
+
+from __future__ import annotations
+
+import ast
+import operator
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from skills_api.errors import ProgramBudgetExceeded, ProgramRejected, SkillsApiError
+
+FILENAME = "<program>"
+
+#: Builtins a program may call.
+SAFE_BUILTIN_NAMES: tuple[str, ...] = (
+    "range",
+    "len",
+    "min",
+    "max",
+    "abs",
+    "round",
+    "print",
+    "str",
+    "int",
+    "float",
+    "bool",
+)
+CONSTANT_NAMES = ("True", "False", "None")
+
+_FORBIDDEN_CALLS = {
+    "exec": "running code from strings",
+    "eval": "running code from strings",
+    "compile": "running code from strings",
+    "open": "file access",
+    "__import__": "imports",
+    "input": "reading from the terminal",
+    "breakpoint": "the debugger",
+    "exit": "exiting the process",
+    "quit": "exiting the process",
+    "getattr": "introspection",
+    "setattr": "introspection",
+    "delattr": "introspection",
+    "hasattr": "introspection",
+    "globals": "introspection",
+    "locals": "introspection",
+    "vars": "introspection",
+    "dir": "introspection",
+    "type": "introspection",
+    "object": "introspection",
+    "help": "introspection",
+    "memoryview": "raw memory",
+}
+
+_STATEMENT_HINTS = {
+    ast.Import: "imports are not allowed: the API functions are already available",
+    ast.ImportFrom: "imports are not allowed: the API functions are already available",
+    ast.FunctionDef: "defining functions is not allowed: write the calls out, or use a for loop",
+    ast.AsyncFunctionDef: "defining functions is not allowed",
+    ast.ClassDef: "defining classes is not allowed",
+    ast.Lambda: "lambda is not allowed",
+    ast.With: "'with' is not allowed (no files or resources)",
+    ast.AsyncWith: "'async with' is not allowed",
+    ast.Try: "try/except is not allowed: check results with 'if not r.success:' instead",
+    ast.Raise: "raise is not allowed: stop with 'break' or let the program end",
+    ast.Global: "global is not allowed",
+    ast.Nonlocal: "nonlocal is not allowed",
+    ast.Delete: "del is not allowed",
+    ast.Assert: "assert is not allowed: use 'if' instead",
+    ast.ListComp: "comprehensions are not allowed: use a for loop",
+    ast.SetComp: "comprehensions are not allowed: use a for loop",
+    ast.DictComp: "comprehensions are not allowed: use a for loop",
+    ast.GeneratorExp: "generator expressions are not allowed: use a for loop",
+    ast.Yield: "yield is not allowed",
+    ast.YieldFrom: "yield is not allowed",
+    ast.Await: "await is not allowed",
+    ast.AsyncFor: "async for is not allowed",
+    ast.NamedExpr: "the walrus operator := is not allowed: assign on its own line",
+    ast.Starred: "*args unpacking is not allowed: pass arguments one by one",
+    ast.Set: "set literals are not allowed: use a list",
+}
+
+_ALLOWED_NODES: tuple[type, ...] = (
+    ast.Module,
+    ast.Expr,
+    ast.Assign,
+    ast.AugAssign,
+    ast.For,
+    ast.While,
+    ast.If,
+    ast.Break,
+    ast.Continue,
+    ast.Pass,
+    ast.Call,
+    ast.keyword,
+    ast.Name,
+    ast.Constant,
+    ast.List,
+    ast.Tuple,
+    ast.Dict,
+    ast.Compare,
+    ast.BoolOp,
+    ast.UnaryOp,
+    ast.BinOp,
+    ast.IfExp,
+    ast.Subscript,
+    ast.Slice,
+    ast.Attribute,
+    ast.JoinedStr,
+    ast.FormattedValue,
+    ast.Load,
+    ast.Store,
+    ast.boolop,
+    ast.cmpop,
+    ast.unaryop,
+    ast.operator,
+)
+
+_BINOPS: dict[type, Callable[[Any, Any], Any]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.FloorDiv: operator.floordiv,
+    ast.Mod: operator.mod,
+}
+
+
+@dataclass
+class SandboxLimits:
+    """Budgets of one program.
+
+    Attributes:
+        max_seconds: wall time for the whole program (checked before each API call and loop iteration).
+        max_calls: API calls (grasp, lift, reorient, place, objects) per program.
+        max_iterations: loop iterations over the whole program.
+        max_source_chars: longest accepted source.
+        max_nodes: largest accepted syntax tree.
+        max_int: largest integer magnitude arithmetic may produce.
+        max_len: longest string or list arithmetic or ``range`` may produce.
+    """
+
+    max_seconds: float = 300.0
+    max_calls: int = 40
+    max_iterations: int = 1000
+    max_source_chars: int = 20_000
+    max_nodes: int = 5_000
+    max_int: int = 10**12
+    max_len: int = 10_000
+
+
+@dataclass
+class ProgramRun:
+    """What running a program did.
+
+    Attributes:
+        calls: results of the API calls that changed the robot (grasp, lift, reorient, place), in order.
+        output: lines the program printed.
+        completed: it ran to its end without error, budget stop or failure stop.
+        error: why it stopped early (a budget, a failed call with ``stop_on_failure``, an API error, a
+            Python error in the program), with the line; None when completed.
+        duration_s: wall time.
+    """
+
+    calls: list[Any] = field(default_factory=list)
+    output: list[str] = field(default_factory=list)
+    completed: bool = False
+    error: str | None = None
+    duration_s: float = 0.0
+
+    @property
+    def all_succeeded(self) -> bool:
+        return self.completed and all(getattr(c, "success", True) for c in self.calls)
+
+
+class _Validator(ast.NodeVisitor):
+    def __init__(self, api_names: set[str], attributes: frozenset[str]):
+        self.api = api_names
+        self.attributes = attributes
+        self.problems: list[str] = []
+        self.stored: set[str] = set()
+
+    def refuse(self, node: ast.AST, message: str) -> None:
+        self.problems.append(f"line {getattr(node, 'lineno', '?')}: {message}")
+
+    def generic_visit(self, node: ast.AST) -> None:
+        hint = _STATEMENT_HINTS.get(type(node))
+        if hint:
+            self.refuse(node, hint)
+            return
+        if not isinstance(node, _ALLOWED_NODES):
+            self.refuse(node, f"{type(node).__name__} is not allowed in programs")
+            return
+        super().generic_visit(node)
+
+    def visit_Name(self, node: ast.Name) -> None:
+        name = node.id
+        if name.startswith("_"):
+            self.refuse(node, f"name {name!r} is not allowed: names starting with '_' are reserved")
+        elif isinstance(node.ctx, ast.Store):
+            if name in self.api or name in SAFE_BUILTIN_NAMES or name in _FORBIDDEN_CALLS:
+                self.refuse(
+                    node, f"assigning to {name!r} is not allowed: it is a built-in name; pick another"
+                )
+            self.stored.add(name)
+        elif name in _FORBIDDEN_CALLS:
+            self.refuse(node, f"{name!r} is not allowed (no {_FORBIDDEN_CALLS[name]} in programs)")
+
+    def visit_Call(self, node: ast.Call) -> None:
+        f = node.func
+        if isinstance(f, ast.Name):
+            if f.id in _FORBIDDEN_CALLS:
+                self.refuse(
+                    node, f"calling {f.id}() is not allowed (no {_FORBIDDEN_CALLS[f.id]} in programs)"
+                )
+            elif f.id not in self.api and f.id not in SAFE_BUILTIN_NAMES and not f.id.startswith("_"):
+                allowed = ", ".join([*sorted(self.api), *SAFE_BUILTIN_NAMES])
+                self.refuse(node, f"calling {f.id}() is not allowed; callable: {allowed}")
+        elif isinstance(f, ast.Attribute):
+            self.refuse(node, f"method calls (.{f.attr}()) are not allowed: call API functions directly")
+        else:
+            self.refuse(node, "only named functions can be called")
+        for kw in node.keywords:
+            if kw.arg is None:
+                self.refuse(node, "**kwargs unpacking is not allowed: pass keyword arguments one by one")
+        self.generic_visit(node)
+
+    def visit_Attribute(self, node: ast.Attribute) -> None:
+        if node.attr.startswith("_"):
+            self.refuse(node, f"attribute {node.attr!r} is not allowed: no underscore or dunder attributes")
+        elif node.attr not in self.attributes:
+            self.refuse(
+                node,
+                f"attribute .{node.attr} is not allowed: only fields of API results "
+                f"({', '.join(sorted(self.attributes))})",
+            )
+        elif isinstance(node.ctx, ast.Store):
+            self.refuse(node, f"assigning to .{node.attr} is not allowed: results are read-only")
+        self.generic_visit(node)
+
+    def visit_BinOp(self, node: ast.BinOp) -> None:
+        if type(node.op) not in _BINOPS:
+            self.refuse(node, f"operator {type(node.op).__name__} is not allowed; allowed: + - * / // %")
+        self.generic_visit(node)
+
+    def visit_FormattedValue(self, node: ast.FormattedValue) -> None:
+        if node.format_spec is not None:
+            self.refuse(node, "format specifications in f-strings are not allowed: use round() or str()")
+        self.generic_visit(node)
+
+    def visit_Subscript(self, node: ast.Subscript) -> None:
+        if isinstance(node.ctx, ast.Store):
+            self.refuse(node, "assigning to an item (x[i] = ...) is not allowed: assign a new name")
+        self.generic_visit(node)
+
+    def visit_Constant(self, node: ast.Constant) -> None:
+        if isinstance(node.value, bytes):
+            self.refuse(node, "bytes literals are not allowed")
+
+
+def validate(
+    source: str,
+    api_names: tuple[str, ...] | set[str] | None = None,
+    attributes: frozenset[str] | None = None,
+    limits: SandboxLimits | None = None,
+) -> ast.Module:
+    """Parse and check ``source``; returns the tree or raises :class:`ProgramRejected` listing every refusal.
+
+    Args:
+        api_names: callable API functions (default: :data:`skills_api.session.PROGRAM_API`).
+        attributes: readable result fields (default: :data:`skills_api.session.RESULT_ATTRIBUTES`).
+    """
+    from skills_api.session import PROGRAM_API, RESULT_ATTRIBUTES
+
+    limits = limits or SandboxLimits()
+    api = set(PROGRAM_API if api_names is None else api_names)
+    attributes = RESULT_ATTRIBUTES if attributes is None else attributes
+    if not isinstance(source, str):
+        raise ProgramRejected([f"a program must be text, got {type(source).__name__}"])
+    if len(source) > limits.max_source_chars:
+        raise ProgramRejected(
+            [f"program is {len(source)} characters; the limit is {limits.max_source_chars}"]
+        )
+    try:
+        tree = ast.parse(source, filename=FILENAME, mode="exec")
+    except SyntaxError as err:
+        raise ProgramRejected([f"line {err.lineno}: syntax error: {err.msg}"]) from None
+    n_nodes = sum(1 for _ in ast.walk(tree))
+    if n_nodes > limits.max_nodes:
+        raise ProgramRejected([f"program has {n_nodes} syntax nodes; the limit is {limits.max_nodes}"])
+    v = _Validator(api, attributes)
+    v.visit(tree)
+    known = api | set(SAFE_BUILTIN_NAMES) | set(CONSTANT_NAMES) | v.stored | set(_FORBIDDEN_CALLS)
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Name)
+            and isinstance(node.ctx, ast.Load)
+            and node.id not in known
+            and not node.id.startswith("_")
+        ):
+            v.refuse(
+                node, f"unknown name {node.id!r}: only API functions, allowed builtins and your own variables"
+            )
+    if v.problems:
+        raise ProgramRejected(sorted(set(v.problems), key=_line_key))
+    return tree
+
+
+def _line_key(problem: str) -> tuple[int, str]:
+    try:
+        return int(problem.split(":", 1)[0].removeprefix("line ")), problem
+    except ValueError:
+        return 0, problem
+
+
+class _Guard(ast.NodeTransformer):
+    """Rewrites arithmetic and attribute reads into guarded helper calls and ticks every loop iteration."""
+
+    def visit_BinOp(self, node: ast.BinOp) -> ast.AST:
+        self.generic_visit(node)
+        call = ast.Call(
+            ast.Name("_sb_binop", ast.Load()),
+            [ast.Constant(type(node.op).__name__), node.left, node.right],
+            [],
+        )
+        return ast.copy_location(call, node)
+
+    def visit_AugAssign(self, node: ast.AugAssign) -> ast.AST:
+        self.generic_visit(node)
+        target = node.target
+        value = ast.Call(
+            ast.Name("_sb_binop", ast.Load()),
+            [ast.Constant(type(node.op).__name__), ast.Name(target.id, ast.Load()), node.value],
+            [],
+        )
+        return ast.copy_location(ast.Assign([ast.Name(target.id, ast.Store())], value), node)
+
+    def visit_Attribute(self, node: ast.Attribute) -> ast.AST:
+        self.generic_visit(node)
+        call = ast.Call(ast.Name("_sb_getattr", ast.Load()), [node.value, ast.Constant(node.attr)], [])
+        return ast.copy_location(call, node)
+
+    def _tick(self, node: ast.For | ast.While) -> ast.AST:
+        self.generic_visit(node)
+        tick = ast.Expr(ast.Call(ast.Name("_sb_tick", ast.Load()), [], []))
+        node.body.insert(0, ast.copy_location(tick, node))
+        return node
+
+    visit_For = _tick
+    visit_While = _tick
+
+
+class _StopProgram(Exception):
+    pass
+
+
+def run_program(
+    source: str,
+    api: Mapping[str, Callable[..., Any]],
+    limits: SandboxLimits | None = None,
+    line_hook: Callable[[int | None], None] | None = None,
+    stop_on_failure: bool = True,
+    result_types: tuple[type, ...] | None = None,
+    on_result: Callable[[Any], None] | None = None,
+) -> ProgramRun:
+    """Validate and run ``source`` with ``api`` as its only functions.
+
+    Args:
+        api: name -> callable exposed to the program (calls returning an object with ``success`` are the
+            robot calls recorded in :attr:`ProgramRun.calls`).
+        line_hook: called with the program line before each API call (and None after the run).
+        stop_on_failure: end the program at the first call whose result has ``success`` False.
+        result_types: types whose documented fields programs may read (default: the session's result types).
+        on_result: called with each robot call's result as soon as it returns (for live printing).
+
+    Raises:
+        ProgramRejected: validation refused the program (nothing ran).
+    """
+    from skills_api.session import RESULT_ATTRIBUTES, RESULT_TYPES
+
+    limits = limits or SandboxLimits()
+    result_types = RESULT_TYPES if result_types is None else result_types
+    tree = validate(source, tuple(api), RESULT_ATTRIBUTES, limits)
+    tree = ast.fix_missing_locations(_Guard().visit(tree))
+    code = compile(tree, FILENAME, "exec")
+    run = ProgramRun()
+    t0 = time.monotonic()
+    state = {"calls": 0, "iterations": 0}
+
+    def check_time() -> None:
+        if time.monotonic() - t0 > limits.max_seconds:
+            raise ProgramBudgetExceeded(f"time budget of {limits.max_seconds:g} s used up")
+
+    def tick() -> None:
+        state["iterations"] += 1
+        if state["iterations"] > limits.max_iterations:
+            raise ProgramBudgetExceeded(f"loop budget of {limits.max_iterations} iterations used up")
+        check_time()
+
+    def check_size(value: Any) -> Any:
+        if isinstance(value, int) and abs(value) > limits.max_int:
+            raise ProgramBudgetExceeded(f"arithmetic result larger than {limits.max_int} refused")
+        if isinstance(value, str | list | tuple) and len(value) > limits.max_len:
+            raise ProgramBudgetExceeded(f"a string or list longer than {limits.max_len} refused")
+        return value
+
+    def binop(op: str, a: Any, b: Any) -> Any:
+        fn = _BINOPS[getattr(ast, op)]
+        if op == "Mult":
+            seq, times = (a, b) if isinstance(a, str | list | tuple) else (b, a)
+            if (
+                isinstance(seq, str | list | tuple)
+                and isinstance(times, int)
+                and len(seq) * times > limits.max_len
+            ):
+                raise ProgramBudgetExceeded(f"a string or list longer than {limits.max_len} refused")
+        numbers = isinstance(a, int | float) and isinstance(b, int | float)
+        if numbers and max(abs(a), abs(b)) > limits.max_int:
+            raise ProgramBudgetExceeded(f"arithmetic on numbers larger than {limits.max_int} refused")
+        return check_size(fn(a, b))
+
+    def getattr_(obj: Any, name: str) -> Any:
+        if not isinstance(obj, result_types) or name not in RESULT_ATTRIBUTES or not hasattr(obj, name):
+            raise SkillsApiError(
+                f"attribute .{name} is only readable on API results, not on {type(obj).__name__}"
+            )
+        return getattr(obj, name)
+
+    def safe_range(*args: int) -> range:
+        r = range(*args)
+        if len(r) > limits.max_len:
+            raise ProgramBudgetExceeded(f"range of {len(r)} items refused (limit {limits.max_len})")
+        return r
+
+    def safe_print(*args: Any) -> None:
+        text = " ".join(str(a) for a in args)
+        run.output.append(text[: limits.max_len])
+
+    def wrap(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def call(*args: Any, **kwargs: Any) -> Any:
+            state["calls"] += 1
+            if state["calls"] > limits.max_calls:
+                raise ProgramBudgetExceeded(f"call budget of {limits.max_calls} API calls used up")
+            check_time()
+            if line_hook is not None:
+                line_hook(sys._getframe(1).f_lineno)
+            result = fn(*args, **kwargs)
+            if hasattr(result, "success"):
+                run.calls.append(result)
+                if on_result is not None:
+                    on_result(result)
+                if stop_on_failure and not result.success:
+                    raise _StopProgram(
+                        f"line {sys._getframe(1).f_lineno}: {name}() failed"
+                        + (f" ({result.reason})" if getattr(result, "reason", None) else "")
+                        + "; program stopped"
+                    )
+            return result
+
+        call.__name__ = name
+        return call
+
+    builtins = {
+        "range": safe_range,
+        "len": len,
+        "min": min,
+        "max": max,
+        "abs": abs,
+        "round": round,
+        "print": safe_print,
+        "str": str,
+        "int": int,
+        "float": float,
+        "bool": bool,
+    }
+    namespace: dict[str, Any] = {"__builtins__": builtins, "__name__": "program"}
+    namespace.update({n: wrap(n, f) for n, f in api.items()})
+    namespace.update({"_sb_binop": binop, "_sb_getattr": getattr_, "_sb_tick": tick})
+    try:
+        exec(code, namespace)  # the tree was validated and guarded above
+        run.completed = True
+    except _StopProgram as stop:
+        run.error = str(stop)
+    except ProgramBudgetExceeded as err:
+        run.error = f"line {_program_line(err)}: budget exceeded: {err}"
+    except SkillsApiError as err:
+        run.error = f"line {_program_line(err)}: {type(err).__name__}: {err}"
+    except Exception as err:  # a Python error in the program's own code
+        run.error = f"line {_program_line(err)}: {type(err).__name__}: {err}"
+    finally:
+        if line_hook is not None:
+            line_hook(None)
+    run.duration_s = round(time.monotonic() - t0, 4)
+    return run
+
+
+def _program_line(err: BaseException) -> int | str:
+    tb = err.__traceback__
+    line: int | str = "?"
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename == FILENAME:
+            line = tb.tb_lineno
+        tb = tb.tb_next
+    return line
+
+
+def run_in_session(
+    session: Any,
+    source: str,
+    limits: SandboxLimits | None = None,
+    stop_on_failure: bool = True,
+    on_result: Callable[[Any], None] | None = None,
+) -> ProgramRun:
+    """Run ``source`` against a :class:`skills_api.session.Session` (calls are tagged with their line)."""
+    from skills_api.session import PROGRAM_API
+
+    api = {name: getattr(session, name) for name in PROGRAM_API}
+
+    def hook(line: int | None) -> None:
+        session.current_line = line
+
+    return run_program(source, api, limits, hook, stop_on_failure, on_result=on_result)

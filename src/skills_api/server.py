@@ -1,0 +1,500 @@
+"""The skill API over HTTP (``steer serve``): FastAPI + uvicorn, pydantic models, an OpenAPI schema.
+
+Endpoints (JSON; the schema is at ``/openapi.json``, interactive docs at ``/docs``):
+
+- ``GET /health``; ``GET /status`` (busy?, current command, calls so far, steps, recording; never blocks)
+- ``GET /scene`` objects and state; ``GET /scene/image`` a PNG; ``POST /reset``
+- ``POST /grasp``, ``/lift``, ``/reorient``, ``/place``: one primitive each, answering a ``CallResult``
+- ``POST /validate`` check a program; ``POST /program`` run one through the sandbox; ``POST /task`` plan and
+  run a task with the ``stub`` or ``openai`` planner
+- ``POST /recording/start`` and ``/recording/stop``: record rollouts under the server's record directory
+
+Safety: binds 127.0.0.1 by default; binding anywhere else requires a token, which clients then send as
+``Authorization: Bearer <token>`` (401 otherwise). One command at a time per robot: a command that arrives
+while another runs gets 409 with the running command's name. All simulation work happens on one worker
+thread (MuJoCo and its GL context stay on one thread).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import secrets
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from fastapi import Depends, FastAPI, Header, Request
+from fastapi.responses import JSONResponse, Response
+from pydantic import BaseModel, Field
+
+from skills_api.errors import (
+    BackendUnavailable,
+    ProgramRejected,
+    SessionBusy,
+    SkillsApiError,
+)
+from skills_api.session import Session
+
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+# --------------------------------------------------------------------------------------------------------
+# Models
+
+
+class ObjectModel(BaseModel):
+    name: str
+    kind: str
+    position: tuple[float, float, float]
+    quat: tuple[float, float, float, float]
+    upright: bool
+    lying: bool
+    held: bool
+    in_workspace: bool
+
+
+class SceneModel(BaseModel):
+    objects: list[ObjectModel]
+    seed: int | None
+    total_steps: int
+    backend: str
+
+
+class CallResultModel(BaseModel):
+    index: int
+    primitive: str
+    object: str
+    arg: str | None
+    instruction: str = Field(description="the exact instruction the policy received")
+    success: bool = Field(description="success estimate from the simulator state")
+    steps: int
+    terminated: bool
+    reason: str | None
+    duration_s: float
+    line: int | None
+    state: ObjectModel
+    eef_pos: tuple[float, float, float]
+    gripper_closed: bool
+
+
+class ResetRequest(BaseModel):
+    seed: int | None = 0
+    lying: list[str] = Field(default_factory=list, description="objects to lay on their side")
+
+
+class GraspRequest(BaseModel):
+    object: str = Field(examples=["pink cup"])
+    approach: str = Field("top-down", examples=["side"])
+
+
+class ObjectRequest(BaseModel):
+    object: str = Field(examples=["pink cup"])
+
+
+class ReorientRequest(BaseModel):
+    object: str = Field(examples=["pink cup"])
+    to: str = Field(examples=["horizontal"])
+
+
+class PlaceRequest(BaseModel):
+    object: str = Field(examples=["pink cup"])
+    near: str | None = None
+
+
+class ProgramRequest(BaseModel):
+    source: str = Field(description="program text (checked by the sandbox before anything runs)")
+    task: str | None = Field(None, description="task description, for the success check and the recording")
+    stop_on_failure: bool = True
+
+
+class ValidateResponse(BaseModel):
+    ok: bool
+    problems: list[str]
+
+
+class ProgramResponse(BaseModel):
+    completed: bool
+    error: str | None
+    calls: list[CallResultModel]
+    output: list[str]
+    success: bool
+    duration_s: float
+
+
+class TaskRequest(BaseModel):
+    task: str = Field(examples=["pour the balls from the pink cup into the bowl"])
+    planner: str = Field("stub", description="stub or openai")
+    seed: int | None = 0
+    record: bool = False
+
+
+class TaskResponse(BaseModel):
+    task: str | None
+    planner: str
+    program: str
+    success: bool
+    completed: bool
+    error: str | None
+    calls: list[CallResultModel]
+    steps: int
+    duration_s: float
+    record: str | None
+
+
+class RecordingStart(BaseModel):
+    name: str = Field(
+        description="rollout directory name under the server's record directory ([A-Za-z0-9_.-])"
+    )
+    task: str | None = None
+
+
+class RecordingStop(BaseModel):
+    success: bool | None = None
+
+
+class RecordingResponse(BaseModel):
+    recording: bool
+    manifest: str | None = None
+
+
+class StatusModel(BaseModel):
+    busy: bool
+    command: str | None
+    busy_for_s: float | None
+    calls: int
+    total_steps: int
+    recording: bool
+    last_error: str | None
+
+
+class ErrorModel(BaseModel):
+    error: str
+    detail: str
+    problems: list[str] | None = None
+
+
+# --------------------------------------------------------------------------------------------------------
+
+
+class RobotService:
+    """One robot session behind a lock and a single worker thread.
+
+    Args:
+        session_factory: builds the :class:`Session` (called once, on the worker thread).
+        record_dir: where ``/recording/start`` and ``/task`` with ``record`` write rollouts.
+    """
+
+    def __init__(self, session_factory: Callable[[], Session], record_dir: str | Path = "rollouts"):
+        self._factory = session_factory
+        self._session: Session | None = None
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="robot")
+        self._lock = threading.Lock()
+        self.command: str | None = None
+        self.since: float | None = None
+        self.last_error: str | None = None
+        self.record_dir = Path(record_dir)
+
+    @property
+    def session(self) -> Session:
+        if self._session is None:
+            self._session = self._factory()
+        return self._session
+
+    def run(self, command: str, fn: Callable[[Session], Any]) -> Any:
+        """Run ``fn(session)`` on the worker thread, or raise :class:`SessionBusy` if a command is running."""
+        if not self._lock.acquire(blocking=False):
+            busy_for = time.monotonic() - (self.since or time.monotonic())
+            raise SessionBusy(
+                f"the robot is busy with {self.command!r} (for {busy_for:.1f} s); one command at a time: "
+                "retry when GET /status shows busy=false"
+            )
+        self.command, self.since = command, time.monotonic()
+        try:
+            return self._executor.submit(lambda: fn(self.session)).result()
+        except Exception as err:
+            self.last_error = f"{type(err).__name__}: {err}"
+            raise
+        finally:
+            self.command, self.since = None, None
+            self._lock.release()
+
+    def status(self) -> StatusModel:
+        s = self._session
+        return StatusModel(
+            busy=self._lock.locked(),
+            command=self.command,
+            busy_for_s=None if self.since is None else round(time.monotonic() - self.since, 3),
+            calls=len(s.history) if s else 0,
+            total_steps=s.total_steps if s else 0,
+            recording=bool(s and s.recording),
+            last_error=self.last_error,
+        )
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=False, cancel_futures=True)
+
+
+def _scene(session: Session) -> SceneModel:
+    return SceneModel(
+        objects=[ObjectModel(**o.to_dict()) for o in session.objects()],
+        seed=session.seed,
+        total_steps=session.total_steps,
+        backend=session.backend.name,
+    )
+
+
+def _call_model(result: Any) -> CallResultModel:
+    return CallResultModel.model_validate(result.to_dict())
+
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
+
+
+def create_app(
+    session_factory: Callable[[], Session] | Session | None = None,
+    token: str | None = None,
+    record_dir: str | Path = "rollouts",
+    planner_kwargs: dict[str, Any] | None = None,
+) -> FastAPI:
+    """The FastAPI app over one robot session.
+
+    Args:
+        session_factory: a :class:`Session`, or a callable building one (default ``Session()``).
+        token: when set, every endpoint but ``/health`` and the docs requires ``Authorization: Bearer <token>``.
+        record_dir: root of recorded rollouts.
+        planner_kwargs: keyword arguments for planners made by ``/task`` (e.g. an OpenAI config).
+    """
+    if isinstance(session_factory, Session):
+        existing = session_factory
+        factory: Callable[[], Session] = lambda: existing  # noqa: E731
+    else:
+        factory = session_factory or Session
+    service = RobotService(factory, record_dir)
+    planner_kwargs = planner_kwargs or {}
+
+    def check_token(authorization: str | None = Header(None)) -> None:
+        if token is None:
+            return
+        expected = f"Bearer {token}"
+        if authorization is None or not secrets.compare_digest(authorization.encode(), expected.encode()):
+            raise _HTTPError(
+                401, "Unauthorized", "missing or wrong token: send 'Authorization: Bearer <token>'"
+            )
+
+    app = FastAPI(
+        title="steer skill API",
+        version="1",
+        description="Steer a robot through language-steerable skills: grasp, lift, reorient, place.",
+        responses={400: {"model": ErrorModel}, 401: {"model": ErrorModel}, 409: {"model": ErrorModel}},
+    )
+    app.state.service = service
+    auth = [Depends(check_token)]
+
+    @app.exception_handler(SkillsApiError)
+    async def _skills_error(request: Request, err: SkillsApiError) -> JSONResponse:
+        code = 409 if isinstance(err, SessionBusy) else 503 if isinstance(err, BackendUnavailable) else 400
+        problems = err.problems if isinstance(err, ProgramRejected) else None
+        return JSONResponse(
+            ErrorModel(error=type(err).__name__, detail=str(err), problems=problems).model_dump(), code
+        )
+
+    @app.exception_handler(_HTTPError)
+    async def _http_error(request: Request, err: _HTTPError) -> JSONResponse:
+        return JSONResponse(ErrorModel(error=err.error, detail=err.detail).model_dump(), err.status)
+
+    @app.get("/health")
+    def health() -> dict[str, bool]:
+        return {"ok": True}
+
+    @app.get("/status", dependencies=auth)
+    def status() -> StatusModel:
+        """Whether a command runs, which, and progress so far (never blocks)."""
+        return service.status()
+
+    @app.get("/scene", dependencies=auth)
+    def scene() -> SceneModel:
+        """Objects with poses and state, the seed, steps used and the backend."""
+        return service.run("scene", _scene)
+
+    @app.get("/scene/image", dependencies=auth, response_class=Response)
+    def image(camera: str = "agentview", size: int = 256) -> Response:
+        """PNG image of the scene."""
+        if not 16 <= size <= 1024:
+            raise _HTTPError(422, "InvalidSize", f"size must be between 16 and 1024, got {size}")
+        png = service.run("image", lambda s: s.image_png(camera, size))
+        return Response(png, media_type="image/png")
+
+    @app.post("/reset", dependencies=auth)
+    def reset(req: ResetRequest) -> SceneModel:
+        """Reset the scene from ``seed`` (optionally with objects lying) and the step budget."""
+
+        def fn(s: Session) -> SceneModel:
+            s.reset(req.seed, {"lying": req.lying} if req.lying else None)
+            return _scene(s)
+
+        return service.run("reset", fn)
+
+    @app.post("/grasp", dependencies=auth)
+    def grasp(req: GraspRequest) -> CallResultModel:
+        return _call_model(service.run(f"grasp {req.object}", lambda s: s.grasp(req.object, req.approach)))
+
+    @app.post("/lift", dependencies=auth)
+    def lift(req: ObjectRequest) -> CallResultModel:
+        return _call_model(service.run(f"lift {req.object}", lambda s: s.lift(req.object)))
+
+    @app.post("/reorient", dependencies=auth)
+    def reorient(req: ReorientRequest) -> CallResultModel:
+        return _call_model(service.run(f"reorient {req.object}", lambda s: s.reorient(req.object, req.to)))
+
+    @app.post("/place", dependencies=auth)
+    def place(req: PlaceRequest) -> CallResultModel:
+        return _call_model(service.run(f"place {req.object}", lambda s: s.place(req.object, req.near)))
+
+    for fn, primitive in ((grasp, "grasp"), (lift, "lift"), (reorient, "reorient"), (place, "place")):
+        fn.__doc__ = (getattr(Session, primitive).__doc__ or "") + " Answers the call's typed result."
+
+    @app.post("/validate", dependencies=auth)
+    def validate_program(req: ProgramRequest) -> ValidateResponse:
+        """Check a program with the sandbox without running it."""
+        from skills_api.sandbox import validate
+
+        try:
+            validate(req.source)
+        except ProgramRejected as err:
+            return ValidateResponse(ok=False, problems=err.problems)
+        return ValidateResponse(ok=True, problems=[])
+
+    @app.post("/program", dependencies=auth)
+    def program(req: ProgramRequest) -> ProgramResponse:
+        """Run a program through the sandbox on the current scene (400 with the refusals if refused)."""
+        from skills_api.sandbox import run_in_session, validate
+        from skills_api.tasks import parse_task
+
+        validate(req.source)
+
+        def fn(s: Session) -> ProgramResponse:
+            run = run_in_session(s, req.source, stop_on_failure=req.stop_on_failure)
+            success = run.all_succeeded
+            if req.task:
+                kinds = {n: s.env.specs[n].kind for n in s.env.object_names}
+                with contextlib.suppress(SkillsApiError):
+                    success = bool(parse_task(req.task, kinds).success(s.env))
+            return ProgramResponse(
+                completed=run.completed,
+                error=run.error,
+                calls=[_call_model(c) for c in run.calls],
+                output=run.output,
+                success=success,
+                duration_s=run.duration_s,
+            )
+
+        return service.run("program", fn)
+
+    @app.post("/task", dependencies=auth)
+    def task(req: TaskRequest) -> TaskResponse:
+        """Plan a task with the ``stub`` or ``openai`` planner on a fresh scene, then run it."""
+        from skills_api.orchestrate import run_task
+        from skills_api.planners import make_planner
+
+        if req.planner not in ("stub", "openai"):
+            raise _HTTPError(
+                422, "InvalidPlanner", f"planner must be 'stub' or 'openai' over HTTP, got {req.planner!r}"
+            )
+        planner = make_planner(req.planner, **planner_kwargs)
+
+        def fn(s: Session) -> TaskResponse:
+            record = service.record_dir / f"task-{int(time.time() * 1000)}" if req.record else None
+            o = run_task(s, req.task, planner, seed=req.seed, record=record)
+            return TaskResponse(
+                task=o.task,
+                planner=o.planner,
+                program=o.program,
+                success=o.success,
+                completed=bool(o.run and o.run.completed),
+                error=o.run.error if o.run else None,
+                calls=[_call_model(c) for c in (o.run.calls if o.run else [])],
+                steps=o.steps,
+                duration_s=round(o.duration_s, 3),
+                record=o.record,
+            )
+
+        return service.run(f"task {req.task}", fn)
+
+    @app.post("/recording/start", dependencies=auth)
+    def recording_start(req: RecordingStart) -> RecordingResponse:
+        """Record the following calls into ``<record_dir>/<name>``."""
+        if not _SAFE_NAME.match(req.name) or req.name in (".", ".."):
+            raise _HTTPError(
+                422, "InvalidName", f"recording name {req.name!r} must match [A-Za-z0-9_.-]{{1,100}}"
+            )
+        path = service.record_dir / req.name
+        service.run("recording/start", lambda s: s.start_recording(path, task=req.task, planner="http"))
+        return RecordingResponse(recording=True)
+
+    @app.post("/recording/stop", dependencies=auth)
+    def recording_stop(req: RecordingStop) -> RecordingResponse:
+        """Write the rollout being recorded; answers its manifest path."""
+        path = service.run("recording/stop", lambda s: s.stop_recording(success=req.success))
+        return RecordingResponse(recording=False, manifest=str(path) if path else None)
+
+    @app.on_event("shutdown")
+    def _shutdown() -> None:
+        service.close()
+
+    return app
+
+
+class _HTTPError(Exception):
+    def __init__(self, status: int, error: str, detail: str):
+        self.status, self.error, self.detail = status, error, detail
+        super().__init__(detail)
+
+
+def check_bind(host: str, token: str | None) -> None:
+    """Refuse to bind a non-loopback address without a token (the robot would be open to the network)."""
+    if host not in LOOPBACK_HOSTS and not token:
+        raise SkillsApiError(
+            f"binding {host!r} exposes the robot to the network; pass --token TOKEN (or set STEER_TOKEN), "
+            "or bind 127.0.0.1"
+        )
+
+
+def serve(app: FastAPI, host: str = "127.0.0.1", port: int = 8765, token: str | None = None) -> None:
+    """Run the app with uvicorn in the foreground (after :func:`check_bind`)."""
+    import uvicorn
+
+    check_bind(host, token)
+    uvicorn.run(app, host=host, port=port, log_level="info")
+
+
+class BackgroundServer:
+    """A real uvicorn server on a background thread (tests and benchmarks): ``with BackgroundServer(app) as url``."""
+
+    def __init__(self, app: FastAPI, host: str = "127.0.0.1", port: int = 0, token: str | None = None):
+        import uvicorn
+
+        check_bind(host, token)
+        self.config = uvicorn.Config(app, host=host, port=port, log_level="warning", lifespan="on")
+        self.server = uvicorn.Server(self.config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+        self.url = ""
+
+    def __enter__(self) -> str:
+        self.thread.start()
+        deadline = time.monotonic() + 20
+        while not self.server.started:
+            if time.monotonic() > deadline or not self.thread.is_alive():
+                raise RuntimeError("uvicorn did not start within 20 s")
+            time.sleep(0.02)
+        sock = self.server.servers[0].sockets[0]
+        host, port = sock.getsockname()[:2]
+        self.url = f"http://{host}:{port}"
+        return self.url
+
+    def __exit__(self, *exc: object) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
