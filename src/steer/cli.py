@@ -12,7 +12,7 @@ import importlib
 import sys
 
 #: Subcommand modules under ``steer.commands``, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("collect", "relabel")
+COMMANDS: tuple[str, ...] = ("collect", "relabel", "run", "serve", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:
