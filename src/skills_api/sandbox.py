@@ -307,11 +307,18 @@ def validate(
         tree = ast.parse(source, filename=FILENAME, mode="exec")
     except SyntaxError as err:
         raise ProgramRejected([f"line {err.lineno}: syntax error: {err.msg}"]) from None
+    except (RecursionError, MemoryError, ValueError) as err:
+        raise ProgramRejected(
+            [f"program cannot be parsed safely ({type(err).__name__}): nest less deeply"]
+        ) from None
     n_nodes = sum(1 for _ in ast.walk(tree))
     if n_nodes > limits.max_nodes:
         raise ProgramRejected([f"program has {n_nodes} syntax nodes; the limit is {limits.max_nodes}"])
     v = _Validator(api, attributes)
-    v.visit(tree)
+    try:
+        v.visit(tree)
+    except RecursionError:
+        raise ProgramRejected(["program is nested too deeply to check: write simpler expressions"]) from None
     known = api | set(SAFE_BUILTIN_NAMES) | set(CONSTANT_NAMES) | v.stored | set(_FORBIDDEN_CALLS)
     for node in ast.walk(tree):
         if (

@@ -22,7 +22,7 @@ import re
 import secrets
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -285,7 +285,13 @@ def create_app(
                 401, "Unauthorized", "missing or wrong token: send 'Authorization: Bearer <token>'"
             )
 
+    @contextlib.asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        service.close()
+
     app = FastAPI(
+        lifespan=lifespan,
         title="steer skill API",
         version="1",
         description="Steer a robot through language-steerable skills: grasp, lift, reorient, place.",
@@ -440,10 +446,6 @@ def create_app(
         """Write the rollout being recorded; answers its manifest path."""
         path = service.run("recording/stop", lambda s: s.stop_recording(success=req.success))
         return RecordingResponse(recording=False, manifest=str(path) if path else None)
-
-    @app.on_event("shutdown")
-    def _shutdown() -> None:
-        service.close()
 
     return app
 

@@ -1,0 +1,129 @@
+"""``steer serve``'s app over real HTTP: a uvicorn server on 127.0.0.1 with the real tabletop session."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import httpx
+import pytest
+
+from skills_api import Session, SessionConfig, SkillsApiError
+from skills_api.server import BackgroundServer, check_bind, create_app
+
+TOKEN = "test-token"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    from sim_scenes.tabletop import TabletopEnv, scene_config
+
+    env = TabletopEnv(scene_config("tabletop"))
+    session = Session(SessionConfig(backend="reference", max_steps_per_call=300), env=env)
+    app = create_app(session, token=TOKEN, record_dir=tmp_path_factory.mktemp("rec"))
+    with (
+        BackgroundServer(app) as url,
+        httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=120) as client,
+    ):
+        yield client
+    env.close()
+
+
+def test_bind_rules() -> None:
+    check_bind("127.0.0.1", None)
+    with pytest.raises(SkillsApiError, match="--token"):
+        check_bind("0.0.0.0", None)
+    check_bind("0.0.0.0", "secret")
+
+
+def test_openapi_schema_and_auth(server: httpx.Client) -> None:
+    schema = server.get("/openapi.json").json()
+    for path in (
+        "/scene",
+        "/grasp",
+        "/lift",
+        "/reorient",
+        "/place",
+        "/program",
+        "/task",
+        "/status",
+        "/recording/start",
+    ):
+        assert path in schema["paths"], path
+    assert "GraspRequest" in schema["components"]["schemas"]
+    assert server.get("/health").json() == {"ok": True}
+    anon = httpx.get(f"{server.base_url}/scene")
+    assert anon.status_code == 401 and "Bearer" in anon.json()["detail"]
+    wrong = httpx.get(f"{server.base_url}/scene", headers={"Authorization": "Bearer nope"})
+    assert wrong.status_code == 401
+
+
+def test_scene_reset_and_errors(server: httpx.Client) -> None:
+    scene = server.post("/reset", json={"seed": 0}).json()
+    assert [o["name"] for o in scene["objects"]] == ["pink cup", "blue bowl", "red can", "green block"]
+    assert scene["backend"] == "reference" and scene["total_steps"] == 0
+    r = server.post("/grasp", json={"object": "kettle", "approach": "side"})
+    assert (
+        r.status_code == 400
+        and r.json()["error"] == "UnknownObjectError"
+        and "'pink cup'" in r.json()["detail"]
+    )
+    r = server.post("/grasp", json={"object": "pink cup", "approach": "sideways"})
+    assert r.status_code == 400 and "'top-down', 'side', 'diagonal'" in r.json()["detail"]
+    r = server.post("/program", json={"source": "import os"})
+    assert r.status_code == 400 and r.json()["error"] == "ProgramRejected"
+    assert r.json()["problems"] == [
+        "line 1: imports are not allowed: the API functions are already available"
+    ]
+    assert server.post("/validate", json={"source": 'lift("pink cup")'}).json() == {
+        "ok": True,
+        "problems": [],
+    }
+    png = server.get("/scene/image", params={"size": 64})
+    assert png.status_code == 200 and png.content[:4] == b"\x89PNG"
+
+
+def test_primitive_call_lock_and_recording(server: httpx.Client) -> None:
+    server.post("/reset", json={"seed": 1})
+    assert server.post("/recording/start", json={"name": "../x"}).status_code == 422
+    assert server.post("/recording/start", json={"name": "http-grasp", "task": "pick up the red can"}).json()[
+        "recording"
+    ]
+    results: dict[str, httpx.Response] = {}
+    t = threading.Thread(
+        target=lambda: results.setdefault(
+            "grasp", server.post("/grasp", json={"object": "red can", "approach": "side"})
+        )
+    )
+    t.start()
+    deadline = time.monotonic() + 20
+    while not server.get("/status").json()["busy"]:
+        assert time.monotonic() < deadline, "the grasp never started"
+        time.sleep(0.01)
+    busy = server.post("/lift", json={"object": "red can"})
+    assert busy.status_code == 409 and "busy with 'grasp red can'" in busy.json()["detail"]
+    assert server.get("/scene").status_code == 409
+    t.join()
+    call = results["grasp"].json()
+    assert results["grasp"].status_code == 200
+    assert call["instruction"] == "grasp the red can from the side" and call["steps"] > 0
+    assert call["state"]["name"] == "red can"
+    lift = server.post("/lift", json={"object": "red can"}).json()
+    assert lift["instruction"] == "lift the red can" and lift["index"] == 1
+    stop = server.post("/recording/stop", json={"success": lift["success"]}).json()
+    assert stop["manifest"].endswith("http-grasp/manifest.json")
+    status = server.get("/status").json()
+    assert status["busy"] is False and status["calls"] == 2 and status["recording"] is False
+
+
+def test_program_runs_through_the_sandbox(server: httpx.Client) -> None:
+    server.post("/reset", json={"seed": 0})
+    r = server.post(
+        "/program",
+        json={"source": 'x = objects()\nprint(len(x), x[0].name)\nplace("pink cup", near="blue bowl")'},
+    )
+    body = r.json()
+    assert r.status_code == 200
+    assert body["output"] == ["4 pink cup"]
+    assert body["calls"][0]["instruction"] == "place the pink cup"
+    assert body["calls"][0]["line"] == 3

@@ -1,0 +1,147 @@
+"""The skill API session on the real robosuite tabletop: instructions, typed results, errors, limits,
+recording and the demo's pieces (one environment for the whole module)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from relabel import templates
+from skills_api import (
+    BackendUnavailable,
+    InvalidCall,
+    PolicyBackend,
+    Session,
+    SessionConfig,
+    StepBudgetExceeded,
+    UnknownApproachError,
+    UnknownObjectError,
+    WorkspaceError,
+    load_rollout,
+    make_backend,
+    make_planner,
+    run_task,
+)
+from skills_api.demo import run_demo
+
+POUR_TASK = "pour the balls from the pink cup into the bowl"
+
+
+@pytest.fixture(scope="module")
+def env():
+    from sim_scenes.tabletop import TabletopEnv, scene_config
+
+    e = TabletopEnv(scene_config("tabletop"))
+    yield e
+    e.close()
+
+
+@pytest.fixture
+def session(env) -> Session:
+    s = Session(SessionConfig(backend="reference"), env=env)
+    s.reset(0)
+    return s
+
+
+def test_objects_and_api_errors_list_the_valid_choices(session: Session) -> None:
+    objs = {o.name: o for o in session.objects()}
+    assert set(objs) == {"pink cup", "blue bowl", "red can", "green block"}
+    assert objs["pink cup"].kind == "cup" and objs["pink cup"].upright and not objs["pink cup"].held
+    with pytest.raises(UnknownObjectError, match="'pink cup', 'blue bowl', 'red can', 'green block'"):
+        session.grasp("kettle", "side")
+    with pytest.raises(UnknownObjectError, match="did you mean 'pink cup'"):
+        session.lift("cup")
+    with pytest.raises(UnknownApproachError, match="valid approaches: 'top-down', 'side', 'diagonal'"):
+        session.grasp("pink cup", "from the side")
+    with pytest.raises(UnknownApproachError, match="valid for it: 'top-down'"):
+        session.grasp("blue bowl", "side")
+    with pytest.raises(UnknownApproachError, match="valid: 'horizontal', 'vertical'"):
+        session.reorient("pink cup", "upside down")
+    with pytest.raises(InvalidCall, match="reorientable kinds: cup, can"):
+        session.reorient("green block", "horizontal")
+    with pytest.raises(InvalidCall, match="near itself"):
+        session.place("red can", near="red can")
+    assert session.history == [] and session.total_steps == 0
+
+
+def test_workspace_and_step_limits(env) -> None:
+    narrow = Session(SessionConfig(backend="reference", workspace_x=(0.5, 0.6)), env=env)
+    narrow.reset(0)
+    assert not any(o.in_workspace for o in narrow.objects())
+    with pytest.raises(WorkspaceError, match="outside the workspace"):
+        narrow.grasp("red can", "side")
+    short = Session(SessionConfig(backend="reference", max_steps_per_call=5, max_total_steps=8), env=env)
+    short.reset(0)
+    r = short.grasp("red can", "side")
+    assert (r.steps, r.terminated, r.success) == (5, False, False)
+    assert "step limit (5)" in r.reason
+    r2 = short.grasp("red can", "side")
+    assert r2.steps == 3  # the session budget caps the second call
+    with pytest.raises(StepBudgetExceeded, match="reset"):
+        short.grasp("red can", "side")
+    short.reset(0)
+    assert short.total_steps == 0
+
+
+def test_policy_backend_is_lazy_and_explains_what_is_missing(env, tmp_path) -> None:
+    import steer
+
+    assert make_backend("auto").name == "reference"
+    with pytest.raises(BackendUnavailable, match="needs a checkpoint"):
+        make_backend("policy")
+    ckpt = tmp_path / "policy.pt"
+    ckpt.write_bytes(b"")
+    s = Session(SessionConfig(), env=env, backend=PolicyBackend(ckpt))
+    s.reset(0)
+    if not hasattr(steer, "load_policy"):
+        with pytest.raises(BackendUnavailable, match="steer.load_policy"):
+            s.grasp("pink cup", "side")
+
+
+def test_pour_translates_each_call_and_records_the_rollout(session: Session, tmp_path) -> None:
+    out = tmp_path / "pour"
+    outcome = run_task(session, POUR_TASK, make_planner("stub"), seed=1, record=out)
+    calls = outcome.run.calls
+    assert [c.instruction for c in calls] == [
+        templates.grasp_instruction("pink cup", "side"),
+        templates.lift_instruction("pink cup"),
+        templates.reorient_instruction("pink cup", "horizontal"),
+        templates.reorient_instruction("pink cup", "vertical"),
+        templates.place_instruction("pink cup"),
+    ]
+    assert calls[0].instruction == "grasp the pink cup from the side"
+    assert [c.line for c in calls] == [2, 3, 4, 5, 6]
+    assert all(c.success for c in calls), [c.reason for c in calls]
+    assert outcome.success, "scripted pour on seed 1 should empty the cup"
+    manifest, arrays = load_rollout(out)
+    assert manifest["format"] == "steer-rollout" and manifest["success"] is True
+    assert (
+        manifest["task"] == POUR_TASK and manifest["planner"] == "stub" and manifest["backend"] == "reference"
+    )
+    assert [o["name"] for o in manifest["objects"]] == session.object_names
+    t = manifest["n_steps"]
+    assert t == sum(c.steps for c in calls) == outcome.steps
+    assert arrays["eef_pos"].shape == (t, 3) and arrays["object_poses"].shape == (t, 4, 7)
+    assert arrays["gripper_qpos"].shape == (t, 2) and arrays["instruction"].shape == (t,)
+    first = manifest["calls"][0]
+    assert set(arrays["instruction"][first["start_step"] : first["end_step"]]) == {first["instruction"]}
+    assert list(np.unique(arrays["program_line"])) == [2, 3, 4, 5, 6]
+    json.dumps(manifest)
+
+
+def test_demo_pieces_on_a_short_budget(env, tmp_path) -> None:
+    s = Session(SessionConfig(backend="reference", max_steps_per_call=40), env=env)
+    lines: list[str] = []
+    result = run_demo(
+        s, tmp_path / "demo", ["pick up the red can", "knock the red can over"], [0], echo=lines.append
+    )
+    assert len(result.outcomes) == 2
+    summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
+    assert summary["tasks"] == 2
+    dirs = sorted(p.name for p in (tmp_path / "demo").iterdir() if p.is_dir())
+    assert dirs == ["01_pick-up-the-red-can_seed0", "02_knock-the-red-can-over_seed0"]
+    manifest, _ = load_rollout(tmp_path / "demo" / dirs[0])
+    assert manifest["calls"][0]["instruction"] == "grasp the red can from the side"
+    assert any('grasp("red can", "side")' in ln for ln in lines)
