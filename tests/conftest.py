@@ -13,3 +13,4 @@ os.environ["HF_HUB_OFFLINE"] = "1"
 os.environ.setdefault("HF_HOME", os.path.join(_HF_TMP, "hf_home"))
 os.environ.setdefault("HF_DATASETS_CACHE", os.path.join(_HF_TMP, "datasets_cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("MUJOCO_GL", "egl")

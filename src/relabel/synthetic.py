@@ -22,48 +22,15 @@ import numpy as np
 
 from relabel import templates
 from steer_common import rotations as rot
+from steer_common import sim_layout as layout
 
-STATE_NAMES = [
-    "eef_pos.x",
-    "eef_pos.y",
-    "eef_pos.z",
-    "eef_quat.x",
-    "eef_quat.y",
-    "eef_quat.z",
-    "eef_quat.w",
-    "gripper_qpos.left",
-    "gripper_qpos.right",
-]
-ACTION_NAMES = ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]
 APPROACH_THETA = {"side": 0.0, "diagonal": 45.0, "top-down": 90.0}  # degrees below the horizon
 A, C, L, R, M, D, O, E, H = 25, 6, 16, 24, 16, 14, 4, 10, 10  # noqa: E741  (phase lengths, see the docstring)
 
 
-def slug(name: str) -> str:
-    return name.replace(" ", "_")
-
-
 def sim_features(objects: list[str], image_shape: tuple[int, int, int] | None = None) -> dict[str, Any]:
     """LeRobot feature spec of our sim layout for ``objects`` (optionally with one video camera)."""
-    env_names = []
-    for o in objects:
-        env_names += [f"{slug(o)}.pos.{a}" for a in "xyz"] + [f"{slug(o)}.quat.{a}" for a in "xyzw"]
-    feats: dict[str, Any] = {
-        "observation.state": {"dtype": "float32", "shape": (9,), "names": STATE_NAMES},
-        "observation.environment_state": {
-            "dtype": "float32",
-            "shape": (7 * len(objects),),
-            "names": env_names,
-        },
-        "action": {"dtype": "float32", "shape": (7,), "names": ACTION_NAMES},
-    }
-    if image_shape is not None:
-        feats["observation.images.agentview"] = {
-            "dtype": "video",
-            "shape": image_shape,
-            "names": ["height", "width", "channels"],
-        }
-    return feats
+    return layout.sim_features(objects, {"agentview": image_shape} if image_shape is not None else None)
 
 
 def _matrix(theta_deg: np.ndarray, yaw: float) -> np.ndarray:

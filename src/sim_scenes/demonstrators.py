@@ -163,7 +163,8 @@ def choose_approach(task: Task, env: TabletopEnv, rng: np.random.Generator) -> s
         return "side"
     if task.kind == "place_upright":
         return "top-down"
-    return str(rng.choice(KIND_APPROACHES[kind]))
+    options = KIND_APPROACHES[kind]
+    return options[int(rng.integers(len(options)))]
 
 
 def near_spot(env: TabletopEnv, obj: str, other: str, rng: np.random.Generator) -> np.ndarray:
@@ -236,7 +237,7 @@ def run_demo(
         record: keep per-frame observations (False saves memory when only success matters).
     """
     validate_task(task, env.specs)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng([seed, 7])  # decorrelated from the scene's placement stream
     options = {"lying": [task.obj]} if task.kind == "place_upright" else {}
     obs = env.reset(seed=seed, options=options)
     approach = approach or choose_approach(task, env, rng)
@@ -261,15 +262,12 @@ def run_demo(
             if len(actions) >= max_steps:
                 break
         truth.segments.append(Segment(label, start, len(actions), **extra))
-        if label == "grasp":
-            truth.grasp_frames.append(len(actions) - 1)
-            if not env.is_grasped(task.obj):
-                break
+        if label == "grasp" and not env.is_grasped(task.obj):
+            break
     truth.length = len(actions)
-    grip = np.array([a[6] for a in actions])
-    releases = np.nonzero((grip[1:] < 0) & (grip[:-1] > 0))[0] + 1
-    truth.release_frames = [int(r) for r in releases]
+    # Grasp and release frames: the first frame of each close / open command, as the relabeler defines them.
+    grip = np.array([a[6] for a in actions]) if actions else np.zeros(0)
+    truth.grasp_frames = [int(f) for f in np.nonzero((grip[1:] > 0) & (grip[:-1] < 0))[0] + 1]
+    truth.release_frames = [int(f) for f in np.nonzero((grip[1:] < 0) & (grip[:-1] > 0))[0] + 1]
     truth.success = checkers.task_success(env, task.kind, task.obj, task.obj2)
-    if task.kind == "place_upright" or task.kind == "knock_over":
-        truth.success = truth.success and env.touched is not None
     return Demo(observations, actions, truth)

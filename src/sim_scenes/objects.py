@@ -172,8 +172,10 @@ def build_mujoco_object(spec: ObjectSpec, density: float = 300.0, friction: floa
         geom_quats=[tuple(g.get("quat", (1, 0, 0, 0))) for g in geoms],
         geom_names=[g["name"] for g in geoms],
         geom_rgbas=[tuple(g["rgba"]) for g in geoms],
-        geom_frictions=[(friction, 0.01, 0.0001)] * len(geoms),
-        geom_condims=[4] * len(geoms),
+        # Rolling friction (condim 6) keeps a lying can or cup from rolling away before it is grasped;
+        # torsional friction keeps a held object from pivoting between the fingers while it is reoriented.
+        geom_frictions=[(friction, 0.03, 0.002)] * len(geoms),
+        geom_condims=[6] * len(geoms),
         density=density,
         locations_relative_to_center=True,
         obj_types="all",

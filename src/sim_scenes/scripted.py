@@ -71,7 +71,11 @@ def approach_vector(env: TabletopEnv, name: str, approach: str) -> np.ndarray:
     # Side approaches run across the workspace, from the robot's midline outwards: pointing the hand
     # straight away from the base would need the Panda's wrist beyond its joint limits at table height.
     sign = 1.0 if pos[1] >= ROBOT_BASE_XY[1] else -1.0
-    horizontal = sign * np.array([-radial[1], radial[0], 0.0])
+    tangent = np.array([-radial[1], radial[0], 0.0])
+    # Come from the other side when a neighbour stands in the way of the preferred one.
+    if not _corridor_clear(env, name, sign * tangent) and _corridor_clear(env, name, -sign * tangent):
+        sign = -sign
+    horizontal = sign * tangent
     if approach == "top-down":
         return -Z.copy()
     if approach == "side":
@@ -80,6 +84,21 @@ def approach_vector(env: TabletopEnv, name: str, approach: str) -> np.ndarray:
         v = horizontal - Z
         return v / np.linalg.norm(v)
     raise SceneError(f"unknown approach {approach!r}; valid: top-down, side, diagonal")
+
+
+def _corridor_clear(env: TabletopEnv, name: str, direction: np.ndarray, length: float = 0.2) -> bool:
+    """No other object within a hand's width of the path that ends at ``name`` travelling along ``direction``."""
+    end = env.last_obs["objects"][name][:2]
+    start = end - direction[:2] * length
+    seg = end - start
+    for other, pose in env.last_obs["objects"].items():
+        if other == name:
+            continue
+        p = pose[:2]
+        t = np.clip(np.dot(p - start, seg) / np.dot(seg, seg), 0.0, 1.0)
+        if np.linalg.norm(p - (start + t * seg)) < env.geometry[other].radius + 0.06:
+            return False
+    return True
 
 
 def object_axis(env: TabletopEnv, name: str) -> np.ndarray:
@@ -227,8 +246,15 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
     a = rot[:, 2]
     # Pre-grasp: back off along the approach and stay above everything on the table.
     standoff = 0.12 if approach != "top-down" else 0.10
-    pre = point - a * standoff
-    pre[2] = max(pre[2], point[2] + 0.06)
+
+    def pre_grasp(point: np.ndarray) -> np.ndarray:
+        # Side grasps come in level (fingers clear the rim); the others from above.
+        pre = point - a * standoff
+        if approach != "side":
+            pre[2] = max(pre[2], point[2] + 0.06)
+        return pre
+
+    pre = pre_grasp(point)
     above = env.last_obs["eef_pos"].copy()
     above[2] = max(above[2], pre[2] + 0.02)
     start_rot = _current_rot(env)
@@ -236,15 +262,20 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
         yield from servo(env, above, rot, -1.0, style, pos_tol=0.03, rot_tol=0.25)
     else:
         # Move over first, then turn the hand towards the object in stages (the OSC follows a turn of
-        # up to 90 degrees poorly in one go).
-        yield from servo(env, pre, start_rot, -1.0, style, pos_tol=0.02, rot_tol=0.25)
+        # up to 90 degrees poorly in one go), high enough that the turning hand clears everything.
+        high = pre + Z * max(0.0, point[2] + 0.07 - pre[2])
+        yield from servo(env, high, start_rot, -1.0, style, pos_tol=0.02, rot_tol=0.25)
         for frac in (0.33, 0.66, 1.0):
             mid = axis_angle_to_matrix(matrix_to_axis_angle(rot @ start_rot.T) * frac) @ start_rot
-            yield from servo(env, pre, mid, -1.0, style, pos_tol=0.02, rot_tol=0.15, max_steps=60)
+            yield from servo(env, high, mid, -1.0, style, pos_tol=0.02, rot_tol=0.15, max_steps=60)
     if style.correction_prob and style.rng.random() < style.correction_prob:
         wrong = pre + style.rng.uniform(-0.04, 0.04, 3) * np.array([1, 1, 0.5])
         yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01)
     yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006)
+    # Look again before the final approach: the object may have been nudged or rolled meanwhile.
+    point, _ = grasp_pose(env, name, approach)
+    pre = pre_grasp(point)
+    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40)
     yield from move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5))
     yield from hold(env, 1.0, 10)
 
@@ -256,27 +287,47 @@ def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Ite
     yield from servo(env, target, rot, 1.0, style, pos_tol=0.01)
 
 
-def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.ndarray]:
-    """Rotate the held object 90 degrees about the finger axis so it ends ``horizontal`` or ``vertical``.
+#: A "horizontal" reorientation tips the object's top this far below the horizon, so that a cup pours out.
+POUR_TILT = np.deg2rad(20.0)
 
-    The hand first rises if needed so that the rotating object clears the table.
+
+def _signed_angle(u: np.ndarray, v: np.ndarray, k: np.ndarray) -> float:
+    """Angle rotating ``u`` onto ``v`` about unit axis ``k`` (both projected onto the plane normal to ``k``)."""
+    u = u - np.dot(u, k) * k
+    v = v - np.dot(v, k) * k
+    return float(np.arctan2(np.dot(k, np.cross(u, v)), np.dot(u, v)))
+
+
+def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.ndarray]:
+    """Rotate the held object about the finger axis until it is ``horizontal`` or ``vertical``.
+
+    "horizontal" tips the object's top outwards (away from the robot's midline) to ``POUR_TILT`` below the
+    horizon, which empties a cup; "vertical" stands it back up. The hand first rises so the rotating
+    object clears the table.
     """
     if env.specs[name].kind not in REORIENTABLE:
         raise SceneError(f"{name} cannot be reoriented; reorientable kinds: {', '.join(REORIENTABLE)}")
+    if to not in ("horizontal", "vertical"):
+        raise SceneError(f"unknown reorientation target {to!r}; valid: horizontal, vertical")
     rot = _current_rot(env)
     finger = rot[:, 1]
     axis = object_axis(env, name)
     if to == "horizontal":
-        # Tip the object's top away from the robot: choose the rotation sign that sends the top outward.
+        across = np.cross(finger, Z)
+        across /= np.linalg.norm(across)
         outward = np.append(env.last_obs["eef_pos"][:2] - ROBOT_BASE_XY, 0.0)
-        outward /= np.linalg.norm(outward)
-        candidates = [axis_angle_to_matrix(finger * s * np.pi / 2) for s in (1, -1)]
-        r = max(candidates, key=lambda m: np.dot(m @ axis, outward) - 2 * max(0.0, (m @ rot[:, 2])[2]))
-    elif to == "vertical":
-        candidates = [axis_angle_to_matrix(finger * s * np.pi / 2) for s in (1, -1)]
-        r = max(candidates, key=lambda m: (m @ axis)[2])
+        outward = outward / np.linalg.norm(outward)
+        best = None
+        for d in (across, -across):
+            goal = np.cos(POUR_TILT) * d - np.sin(POUR_TILT) * Z
+            r = axis_angle_to_matrix(finger * _signed_angle(axis, goal, finger))
+            # Prefer the top going outwards and never a hand pointing upwards.
+            score = np.dot(r @ axis, outward) - 2 * max(0.0, (r @ rot[:, 2])[2])
+            if best is None or score > best[0]:
+                best = (score, r)
+        r = best[1]
     else:
-        raise SceneError(f"unknown reorientation target {to!r}; valid: horizontal, vertical")
+        r = axis_angle_to_matrix(finger * _signed_angle(axis, Z, finger))
     target_rot = r @ rot
     geom = env.geometry[name]
     pos = env.last_obs["eef_pos"].copy()
@@ -286,6 +337,8 @@ def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.
     for frac in (0.34, 0.67, 1.0):
         mid = axis_angle_to_matrix(matrix_to_axis_angle(r) * frac) @ rot
         yield from servo(env, pos, mid, 1.0, style, pos_tol=0.02, rot_tol=0.12 if frac < 1 else 0.05, max_steps=60)
+    if to == "horizontal":
+        yield from hold(env, 1.0, 6)  # let anything inside run out
 
 
 def place(env: TabletopEnv, name: str, style: Style, at_xy: np.ndarray | None = None) -> Iterator[np.ndarray]:

@@ -26,8 +26,8 @@ TABLE_TOP_Z = 0.8
 TABLE_SIZE = (0.9, 1.0, 0.05)
 ROBOT_BASE_XY = np.array([-0.56, 0.0])
 #: Reachable, uncluttered region where objects are placed (x, y ranges in world coordinates).
-PLACEMENT_X = (-0.14, 0.14)
-PLACEMENT_Y = (-0.26, 0.26)
+PLACEMENT_X = (-0.18, 0.04)
+PLACEMENT_Y = (-0.24, 0.24)
 
 BALL_RADIUS = 0.011
 
@@ -74,6 +74,10 @@ class TabletopConfig:
     control_freq: int = 20
     clutter: tuple[str, ...] = ()
     clutter_center: str | None = None
+
+    @property
+    def objects_by_name(self) -> dict[str, ObjectSpec]:
+        return {o.name: o for o in self.objects}
 
     def __post_init__(self) -> None:
         names = [o.name for o in self.objects]
@@ -126,6 +130,24 @@ def _make_robosuite_env(config: TabletopConfig):
                 mujoco_robots=[r.robot_model for r in self.robots],
                 mujoco_objects=[*self.scene_objects.values(), *self.balls],
             )
+            self._add_ball_contacts()
+
+        def _add_ball_contacts(self):
+            # Balls roll freely inside containers: explicit contact pairs override the containers' high
+            # (grip-friendly) sliding and rolling friction for ball contacts only.
+            import xml.etree.ElementTree as ET
+
+            containers = [
+                o for n, o in self.scene_objects.items() if self.scene_config.objects_by_name[n].kind in ("cup", "bowl")
+            ]
+            for ball in self.balls:
+                for bg in ball.contact_geoms:
+                    for obj in containers:
+                        for og in obj.contact_geoms:
+                            pair = ET.Element(
+                                "pair", geom1=bg, geom2=og, condim="3", friction="0.2 0.2 0.005 0.0001 0.0001"
+                            )
+                            self.model.contact.append(pair)
 
         def reward(self, action=None):
             return 0.0
@@ -272,7 +294,7 @@ class TabletopEnv:
                     xy = c + rng.uniform(0.075, 0.09) * np.array([np.cos(ang), np.sin(ang)])
                 else:
                     xy = np.array([rng.uniform(*PLACEMENT_X), rng.uniform(*PLACEMENT_Y)])
-                margin = 0.005 if name in self.config.clutter else 0.035
+                margin = 0.005 if name in self.config.clutter else 0.06
                 if name in pinned or all(np.linalg.norm(xy - p) > footprint + r + margin for p, r in placed.values()):
                     break
             else:

@@ -1,0 +1,81 @@
+"""``steer collect``: record scripted tabletop demonstrations as a LeRobot v3 dataset.
+
+Each episode performs one coarse RT-1-style task ("pick pink cup", "knock red can over", "place red can
+upright", "move pink cup near blue bowl") with a grasp strategy and operator style chosen at random, so one
+label covers several ways of doing it. Beside the data, ``groundtruth.jsonl`` records what the demonstrator
+knew (grasp approach, primitive segments, grasp/release frames) for scoring the relabeler.
+
+Examples::
+
+    steer collect --episodes 8 --out data/sim
+    steer collect --tasks "pick pink cup" "knock red can over" --episodes 40 --workers 2 --out data/sim
+    steer collect --cameras agentview --image-size 96 --episodes 4 --out data/sim_video
+"""
+
+from __future__ import annotations
+
+import argparse
+
+DEFAULT_TASKS = [
+    "pick pink cup",
+    "pick red can",
+    "knock pink cup over",
+    "knock red can over",
+    "place pink cup upright",
+    "place red can upright",
+    "move red can near blue bowl",
+    "move pink cup near blue bowl",
+]
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "collect",
+        help="record scripted demonstrations into a LeRobot dataset",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--scene", default="tabletop", help="scene preset: tabletop (default) or tabletop_novel")
+    p.add_argument("--tasks", nargs="+", default=DEFAULT_TASKS, metavar="TASK", help="coarse task strings")
+    p.add_argument("--episodes", type=int, default=16, help="successful episodes to record (default 16)")
+    p.add_argument("--out", required=True, help="new dataset directory (refused if it exists)")
+    p.add_argument("--seed", type=int, default=0, help="base seed; the same seed gives the same dataset")
+    p.add_argument("--workers", type=int, default=1, help="parallel simulation processes (default 1)")
+    p.add_argument("--cameras", nargs="*", default=[], help="cameras to record as video, e.g. agentview")
+    p.add_argument("--image-size", type=int, default=84, help="camera resolution in pixels (default 84)")
+    p.add_argument("--keep-failures", action="store_true", help="keep failed demos instead of retrying")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
+    p.add_argument("--repo-id", default="local/steer_sim", help="LeRobot repo id stored in the metadata")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from sim_scenes import SceneError
+    from sim_scenes.collect import CollectConfig, collect
+
+    cfg = CollectConfig(
+        out=Path(args.out),
+        tasks=list(args.tasks),
+        episodes=args.episodes,
+        scene=args.scene,
+        seed=args.seed,
+        workers=args.workers,
+        cameras=tuple(args.cameras),
+        image_size=args.image_size,
+        keep_failures=args.keep_failures,
+        overwrite=args.overwrite,
+        repo_id=args.repo_id,
+    )
+    try:
+        with tqdm(total=cfg.episodes, desc="collect", unit="episode") as bar:
+            summary = collect(cfg, progress=bar.update)
+    except SceneError as e:
+        print(f"steer collect: error: {e}", file=sys.stderr)
+        return 2
+    print(summary.format())
+    return 0

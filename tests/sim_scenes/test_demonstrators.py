@@ -1,0 +1,68 @@
+"""Every scripted demonstrator succeeds in at least 90% of 20 seeded episodes; pick varies its strategy."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim_scenes import SceneError
+from sim_scenes.demonstrators import Task, parse_task, run_demo
+from sim_scenes.tabletop import TabletopEnv
+
+SEEDS = range(20)
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = TabletopEnv()
+    yield e
+    e.close()
+
+
+def _sweep(env, kind: str, obj2: str | None = None):
+    results = []
+    for seed in SEEDS:
+        obj = "pink cup" if seed % 2 else "red can"
+        demo = run_demo(env, Task(kind, obj, obj2), seed=seed, record=False)
+        results.append(demo.truth)
+    return results
+
+
+@pytest.mark.parametrize(
+    "kind,obj2", [("pick", None), ("knock_over", None), ("place_upright", None), ("move_near", "blue bowl")]
+)
+def test_demonstrator_success_rate(env, kind, obj2):
+    truths = _sweep(env, kind, obj2)
+    successes = sum(t.success for t in truths)
+    assert successes >= 18, f"{kind}: {successes}/20 succeeded"
+    if kind == "pick":
+        assert len({t.approach for t in truths}) >= 3
+    # Ground truth is consistent: segments tile the episode and the grasp happens inside the grasp segment.
+    for t in truths:
+        if not t.success:
+            continue
+        assert t.segments[0].start == 0 and t.segments[-1].end == t.length
+        for a, b in zip(t.segments, t.segments[1:], strict=False):
+            assert a.end == b.start
+        assert t.segments[0].label == "grasp"
+        assert t.segments[0].start <= t.grasp_frames[0] < t.segments[0].end
+        if kind in ("knock_over", "place_upright"):
+            labels = [s.label for s in t.segments]
+            assert labels == ["grasp", "reorient", "place"]
+            expected = "horizontal" if kind == "knock_over" else "vertical"
+            assert t.segments[1].direction == expected
+            assert len(t.release_frames) == 1
+
+
+def test_parse_task_rejects_unknown_objects_and_forms():
+    names = ["pink cup", "red can"]
+    assert parse_task("knock pink cup over", names) == Task("knock_over", "pink cup")
+    assert parse_task("move red can near pink cup", names) == Task("move_near", "red can", "pink cup")
+    with pytest.raises(SceneError, match="scene objects: pink cup, red can"):
+        parse_task("pick teapot", names)
+    with pytest.raises(SceneError, match="valid forms"):
+        parse_task("juggle the cup", names)
+
+
+def test_demonstrator_refuses_tasks_it_cannot_do(env):
+    with pytest.raises(SceneError, match="valid tasks"):
+        run_demo(env, Task("knock_over", "blue bowl"), seed=0)
