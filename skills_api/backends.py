@@ -89,17 +89,10 @@ class ReferenceConfig:
 
     Attributes:
         lift_height: metres the object is raised by ``lift``.
-        pour_tilt_deg: after ``reorient(cup, "horizontal")`` on a cup that holds balls, tilt this many degrees
-            past horizontal, hold ``pour_hold_steps`` steps and come back to horizontal. Workaround:
-            ``sim_scenes.scripted.reorient`` stops exactly at horizontal, where the balls stay in the cup,
-            so no scripted pour ever empties it. 0 disables the tilt.
-        pour_hold_steps: steps held at the tilted pose so the balls roll out.
         place_near_seed: seed of the spot chooser for ``place(obj, near=...)`` (deterministic spots).
     """
 
     lift_height: float = 0.12
-    pour_tilt_deg: float = 30.0
-    pour_hold_steps: int = 15
     place_near_seed: int = 0
 
 
@@ -121,7 +114,7 @@ class ReferenceBackend:
         if primitive == "lift":
             return scripted.lift(env, obj, style, height=self.config.lift_height)
         if primitive == "reorient":
-            return self._reorient(env, obj, arg or "", style)
+            return scripted.reorient(env, obj, arg or "", style)
         if primitive == "place":
             at_xy = None
             if arg is not None:
@@ -130,26 +123,6 @@ class ReferenceBackend:
                 at_xy = near_spot(env, obj, arg, np.random.default_rng(self.config.place_near_seed))
             return scripted.place(env, obj, style, at_xy=at_xy)
         raise ValueError(f"unknown primitive {primitive!r}")
-
-    def _reorient(self, env: Any, obj: str, to: str, style: Any):
-        from sim_scenes import checkers, scripted
-        from steer_common.rotations import axis_angle_to_matrix, quat_to_matrix
-
-        yield from scripted.reorient(env, obj, to, style)
-        cfg = self.config
-        if to != "horizontal" or cfg.pour_tilt_deg <= 0 or env.specs[obj].kind != "cup":
-            return
-        if not len(env.ball_positions()) or checkers.balls_in_cup(env, obj) == 0:
-            return
-        rot = quat_to_matrix(env.last_obs["eef_quat"])
-        axis = scripted.object_axis(env, obj)
-        angle = np.deg2rad(cfg.pour_tilt_deg)
-        candidates = [axis_angle_to_matrix(rot[:, 1] * s * angle) for s in (1.0, -1.0)]
-        tilt = min(candidates, key=lambda m: (m @ axis)[2])  # mouth down
-        pos = env.last_obs["eef_pos"].copy()
-        yield from scripted.servo(env, pos, tilt @ rot, 1.0, style, pos_tol=0.02, rot_tol=0.05, max_steps=60)
-        yield from scripted.hold(env, 1.0, cfg.pour_hold_steps)
-        yield from scripted.servo(env, pos, rot, 1.0, style, pos_tol=0.02, rot_tol=0.05, max_steps=60)
 
     def execute(
         self,

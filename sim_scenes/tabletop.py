@@ -138,7 +138,9 @@ def _make_robosuite_env(config: TabletopConfig):
             import xml.etree.ElementTree as ET
 
             containers = [
-                o for n, o in self.scene_objects.items() if self.scene_config.objects_by_name[n].kind in ("cup", "bowl")
+                o
+                for n, o in self.scene_objects.items()
+                if self.scene_config.objects_by_name[n].kind in ("cup", "bowl")
             ]
             for ball in self.balls:
                 for bg in ball.contact_geoms:
@@ -240,7 +242,9 @@ class TabletopEnv:
         lying = set(options.get("lying", ()))
         unknown = lying - set(self.object_names)
         if unknown:
-            raise SceneError(f"unknown objects {sorted(unknown)}; scene objects: {', '.join(self.object_names)}")
+            raise SceneError(
+                f"unknown objects {sorted(unknown)}; scene objects: {', '.join(self.object_names)}"
+            )
         self._env.reset()
         layout = self._sample_layout(lying, options.get("positions", {}))
         for name, (pos, quat_wxyz) in layout.items():
@@ -284,7 +288,11 @@ class TabletopEnv:
         for name in order:
             geom = self.geometry[name]
             spec = self.specs[name]
-            footprint = (geom.height / 2 + 0.01) if name in lying else geom.radius + (0.03 if spec.kind == "kettle" else 0.0)
+            footprint = (
+                (geom.height / 2 + 0.01)
+                if name in lying
+                else geom.radius + (0.03 if spec.kind == "kettle" else 0.0)
+            )
             for _attempt in range(500):
                 if name in pinned:
                     xy = np.asarray(pinned[name], dtype=float)
@@ -295,7 +303,9 @@ class TabletopEnv:
                 else:
                     xy = np.array([rng.uniform(*PLACEMENT_X), rng.uniform(*PLACEMENT_Y)])
                 margin = 0.005 if name in self.config.clutter else 0.06
-                if name in pinned or all(np.linalg.norm(xy - p) > footprint + r + margin for p, r in placed.values()):
+                if name in pinned or all(
+                    np.linalg.norm(xy - p) > footprint + r + margin for p, r in placed.values()
+                ):
                     break
             else:
                 raise SceneError(f"could not place {name!r} without overlap; use fewer or smaller objects")
@@ -351,7 +361,9 @@ class TabletopEnv:
         if name not in self._body_ids:
             raise SceneError(f"unknown object {name!r}; scene objects: {', '.join(self.object_names)}")
         bid = self._body_ids[name]
-        return np.concatenate([self.sim.data.body_xpos[bid], quat_wxyz_to_xyzw(self.sim.data.body_xquat[bid])])
+        return np.concatenate(
+            [self.sim.data.body_xpos[bid], quat_wxyz_to_xyzw(self.sim.data.body_xquat[bid])]
+        )
 
     def is_grasped(self, name: str) -> bool:
         """Both finger pads touch object ``name``."""
@@ -420,7 +432,10 @@ def scene_config(name: str, **overrides: Any) -> TabletopConfig:
     presets = {
         "tabletop": lambda: TabletopConfig(),
         "tabletop_novel": lambda: TabletopConfig(
-            objects=novel_objects(), n_balls=0, clutter=("green block", "yellow block"), clutter_center="red apple"
+            objects=novel_objects(),
+            n_balls=0,
+            clutter=("green block", "yellow block"),
+            clutter_center="red apple",
         ),
     }
     if name not in presets:

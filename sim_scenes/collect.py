@@ -148,7 +148,9 @@ def _iter_episodes(cfg: CollectConfig, jobs: list) -> Iterator[dict[str, Any]]:
             yield _record_episode(job)
         return
     ctx = mp.get_context("spawn")  # MuJoCo/EGL state must not be forked
-    with ctx.Pool(cfg.workers, initializer=_init_worker, initargs=(cfg.scene, cfg.cameras, cfg.image_size)) as pool:
+    with ctx.Pool(
+        cfg.workers, initializer=_init_worker, initargs=(cfg.scene, cfg.cameras, cfg.image_size)
+    ) as pool:
         yield from pool.imap(_record_episode, jobs, chunksize=1)
 
 

@@ -241,7 +241,9 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
     """Approach object ``name`` along ``approach`` with the gripper open and close on it."""
     kind = env.specs[name].kind
     if approach not in KIND_APPROACHES[kind] and not (is_lying(env, name) and approach == "top-down"):
-        raise SceneError(f"{name} ({kind}) allows approaches {', '.join(KIND_APPROACHES[kind])}, not {approach!r}")
+        raise SceneError(
+            f"{name} ({kind}) allows approaches {', '.join(KIND_APPROACHES[kind])}, not {approach!r}"
+        )
     point, rot = grasp_pose(env, name, approach)
     a = rot[:, 2]
     # Pre-grasp: back off along the approach and stay above everything on the table.
@@ -328,7 +330,6 @@ def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.
         r = best[1]
     else:
         r = axis_angle_to_matrix(finger * _signed_angle(axis, Z, finger))
-    target_rot = r @ rot
     geom = env.geometry[name]
     pos = env.last_obs["eef_pos"].copy()
     pos[2] = max(pos[2], TABLE_TOP_Z + geom.height + 0.03)
@@ -336,7 +337,9 @@ def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.
     # Rotate in a few intermediate steps so the OSC follows a smooth arc.
     for frac in (0.34, 0.67, 1.0):
         mid = axis_angle_to_matrix(matrix_to_axis_angle(r) * frac) @ rot
-        yield from servo(env, pos, mid, 1.0, style, pos_tol=0.02, rot_tol=0.12 if frac < 1 else 0.05, max_steps=60)
+        yield from servo(
+            env, pos, mid, 1.0, style, pos_tol=0.02, rot_tol=0.12 if frac < 1 else 0.05, max_steps=60
+        )
     if to == "horizontal":
         yield from hold(env, 1.0, 6)  # let anything inside run out
 

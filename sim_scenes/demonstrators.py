@@ -69,7 +69,9 @@ def parse_task(text: str, env_objects: list[str] | None = None) -> Task:
     if env_objects is not None:
         for o in (task.obj, task.obj2):
             if o is not None and o not in env_objects:
-                raise SceneError(f"unknown object {o!r} in task {text!r}; scene objects: {', '.join(env_objects)}")
+                raise SceneError(
+                    f"unknown object {o!r} in task {text!r}; scene objects: {', '.join(env_objects)}"
+                )
     return task
 
 
@@ -90,7 +92,9 @@ def validate_task(task: Task, env_specs: dict) -> None:
     """Raise :class:`SceneError` listing the valid tasks if the demonstrators cannot do ``task``."""
     valid = allowed_tasks(env_specs)
     if task not in valid:
-        raise SceneError(f"no demonstrator for {task.text!r}; valid tasks: {', '.join(t.text for t in valid)}")
+        raise SceneError(
+            f"no demonstrator for {task.text!r}; valid tasks: {', '.join(t.text for t in valid)}"
+        )
 
 
 @dataclass
@@ -181,7 +185,10 @@ def near_spot(env: TabletopEnv, obj: str, other: str, rng: np.random.Generator) 
             continue
         others = [env.last_obs["objects"][n][:2] for n in env.object_names if n not in (obj, other)]
         clear = min(
-            (np.linalg.norm(spot - q) - env.geometry[n].radius for q, n in zip(others, [n for n in env.object_names if n not in (obj, other)], strict=True)),
+            (
+                np.linalg.norm(spot - q) - env.geometry[n].radius
+                for q, n in zip(others, [n for n in env.object_names if n not in (obj, other)], strict=True)
+            ),
             default=1.0,
         )
         if clear > best_clear:

@@ -132,10 +132,34 @@ def object_geoms(spec: ObjectSpec) -> tuple[list[dict], Geometry]:
         dark = COLORS["black"]
         geoms = [
             dict(type="cylinder", size=(r, h / 2), pos=(0, 0, h / 2), name="body", rgba=rgba),
-            dict(type="box", size=(0.03 * s, 0.008 * s, 0.008 * s), pos=(r + 0.02 * s, 0, 0.6 * h), name="spout", rgba=rgba),
-            dict(type="box", size=(0.008 * s, 0.008 * s, (bar_z - h) / 2), pos=(post_x, 0, (h + bar_z) / 2), name="post0", rgba=dark),
-            dict(type="box", size=(0.008 * s, 0.008 * s, (bar_z - h) / 2), pos=(-post_x, 0, (h + bar_z) / 2), name="post1", rgba=dark),
-            dict(type="box", size=(post_x + 0.008 * s, bar_r, bar_r), pos=(0, 0, bar_z), name="handle", rgba=dark),
+            dict(
+                type="box",
+                size=(0.03 * s, 0.008 * s, 0.008 * s),
+                pos=(r + 0.02 * s, 0, 0.6 * h),
+                name="spout",
+                rgba=rgba,
+            ),
+            dict(
+                type="box",
+                size=(0.008 * s, 0.008 * s, (bar_z - h) / 2),
+                pos=(post_x, 0, (h + bar_z) / 2),
+                name="post0",
+                rgba=dark,
+            ),
+            dict(
+                type="box",
+                size=(0.008 * s, 0.008 * s, (bar_z - h) / 2),
+                pos=(-post_x, 0, (h + bar_z) / 2),
+                name="post1",
+                rgba=dark,
+            ),
+            dict(
+                type="box",
+                size=(post_x + 0.008 * s, bar_r, bar_r),
+                pos=(0, 0, bar_z),
+                name="handle",
+                rgba=dark,
+            ),
         ]
         # The handle bar runs along the object's x axis: fingers must close across it (along y).
         return geoms, Geometry(bar_z + bar_r, r, h / 2, bar_z, handle_yaw=0.0)
@@ -144,16 +168,26 @@ def object_geoms(spec: ObjectSpec) -> tuple[list[dict], Geometry]:
         leaf = COLORS["green"]
         geoms = [
             dict(type="cylinder", size=(r, h / 2), pos=(0, 0, h / 2), name="pot", rgba=rgba),
-            dict(type="cylinder", size=(0.006 * s, 0.02 * s), pos=(0, 0, h + 0.02 * s), name="plant_stem", rgba=leaf),
+            dict(
+                type="cylinder",
+                size=(0.006 * s, 0.02 * s),
+                pos=(0, 0, h + 0.02 * s),
+                name="plant_stem",
+                rgba=leaf,
+            ),
             dict(type="sphere", size=(0.05 * s,), pos=(0, 0, h + 0.075 * s), name="plant_leaves", rgba=leaf),
         ]
         return geoms, Geometry(h + 0.125 * s, r, 0.04 * s, h, avoid_geoms=("plant_stem", "plant_leaves"))
     if k == "fruit":
         r = 0.03 * s
-        return [dict(type="sphere", size=(r,), pos=(0, 0, r), name="body", rgba=rgba)], Geometry(2 * r, r, r, r + 0.005)
+        return [dict(type="sphere", size=(r,), pos=(0, 0, r), name="body", rgba=rgba)], Geometry(
+            2 * r, r, r, r + 0.005
+        )
     if k == "block":
         r = 0.022 * s
-        return [dict(type="box", size=(r, r, r), pos=(0, 0, r), name="body", rgba=rgba)], Geometry(2 * r, r, r, r + 0.004)
+        return [dict(type="box", size=(r, r, r), pos=(0, 0, r), name="body", rgba=rgba)], Geometry(
+            2 * r, r, r, r + 0.004
+        )
     raise ValueError(f"unknown object kind {k!r}; valid: {', '.join(KIND_APPROACHES)}")
 
 
