@@ -13,6 +13,7 @@ have_lib libEGL.so.1 || need_pkgs+=(libegl1)
 have_lib libEGL_mesa.so.0 || need_pkgs+=(libegl-mesa0 libgl1-mesa-dri)
 have_lib libOSMesa.so || need_pkgs+=(libosmesa6)
 command -v ffmpeg >/dev/null || need_pkgs+=(ffmpeg)
+command -v chromium >/dev/null || need_pkgs+=(chromium)
 if [ ${#need_pkgs[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     log "installing system packages: ${need_pkgs[*]}"

@@ -1,0 +1,129 @@
+"""Open a viewer: read the episode, get its scene geometry, start a viser server and push everything.
+
+:func:`open_viewer` is what ``steer view`` and ``bench/viewer.py`` call; it returns the running server, the
+:class:`~steer.viewer.app.ReplayViewer` and a :class:`LoadTimings` with where the load time went.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from steer.viewer.episode import Episode, load_episode
+from steer.viewer.errors import SceneGeometryError
+from steer.viewer.geometry import SceneGeometry, guess_scene, known_scenes, scene_geometry
+
+
+@dataclass
+class LoadTimings:
+    """Seconds spent in each part of opening a viewer.
+
+    Attributes:
+        read: reading the rollout or dataset episode.
+        geometry: getting the scene geometry (``geometry_cached`` says whether from the cache).
+        server: starting the viser server.
+        scene: pushing scene nodes and GUI and showing frame 0.
+        total: everything.
+        geometry_cached: the geometry came from the on-disk cache.
+    """
+
+    read: float = 0.0
+    geometry: float = 0.0
+    server: float = 0.0
+    scene: float = 0.0
+    total: float = 0.0
+    geometry_cached: bool = False
+
+    def format(self) -> str:
+        src = "cache" if self.geometry_cached else "built"
+        return (
+            f"loaded in {self.total:.2f} s (read {self.read:.2f} s, scene geometry {self.geometry:.2f} s [{src}], "
+            f"server {self.server:.2f} s, push {self.scene:.2f} s)"
+        )
+
+
+def resolve_scene(episode: Episode) -> str | None:
+    """The scene preset to draw ``episode`` in: its own when known, else guessed from its object names."""
+    if episode.scene in known_scenes():
+        return episode.scene
+    return guess_scene(episode.object_names)
+
+
+def episode_geometry(
+    episode: Episode, use_cache: bool = True, env: Any = None, warn: bool = True
+) -> SceneGeometry | None:
+    """Scene geometry for ``episode``, or ``None`` (unknown scene or build failure: a warning is printed)."""
+    scene = resolve_scene(episode)
+    if scene is None:
+        if warn:
+            print(
+                f"steer view: scene of {episode.path} unknown (objects {episode.object_names}); "
+                "drawing frames and the end-effector trail",
+                file=sys.stderr,
+            )
+        return None
+    try:
+        return scene_geometry(scene, use_cache=use_cache, env=env)
+    except SceneGeometryError as exc:
+        if warn:
+            print(f"steer view: {exc}; drawing frames and the end-effector trail", file=sys.stderr)
+        return None
+
+
+def open_viewer(
+    path: str | Path | Episode,
+    *,
+    episode: int = 0,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    use_cache: bool = True,
+    gui: bool = True,
+    geometry: SceneGeometry | None | bool = True,
+    verbose: bool = False,
+) -> tuple[Any, Any, LoadTimings]:
+    """Read ``path`` (or take an :class:`Episode`), start a viser server on ``host:port`` and replay it.
+
+    Args:
+        path: rollout directory, directory of rollouts, LeRobot dataset root, or an already read episode.
+        episode: which episode of a dataset or demo directory.
+        host: interface to listen on (``127.0.0.1`` keeps it local).
+        port: port; viser moves to the next free port when it is taken (see ``server.get_port()``).
+        use_cache: use the scene-geometry cache.
+        gui: build the GUI panel.
+        geometry: ``True`` to look it up, ``False``/``None`` to draw without the scene, or a geometry to use.
+        verbose: let viser print its banner.
+
+    Returns:
+        ``(server, viewer, timings)``; stop with ``viewer.close(); server.stop()``.
+
+    Raises:
+        EpisodeFormatError, EpisodeNotFoundError: ``path`` cannot be read.
+    """
+    import viser
+
+    from steer.viewer.app import ReplayViewer
+
+    timings = LoadTimings()
+    t0 = time.perf_counter()
+    ep = path if isinstance(path, Episode) else load_episode(path, episode)
+    t1 = time.perf_counter()
+    timings.read = t1 - t0
+    geo = episode_geometry(ep, use_cache=use_cache) if geometry is True else (geometry or None)
+    t2 = time.perf_counter()
+    timings.geometry = t2 - t1
+    timings.geometry_cached = bool(geo is not None and geo.from_cache)
+    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    t3 = time.perf_counter()
+    timings.server = t3 - t2
+    try:
+        viewer = ReplayViewer(server, ep, geo, gui=gui)
+    except BaseException:
+        server.stop()
+        raise
+    t4 = time.perf_counter()
+    timings.scene = t4 - t3
+    timings.total = t4 - t0
+    return server, viewer, timings
