@@ -53,7 +53,7 @@ LABEL_COLORS: dict[str, tuple[int, int, int]] = {
 }
 SPEEDS: tuple[str, ...] = ("0.25x", "0.5x", "1x", "2x", "4x")
 #: Camera looking at the table from the front-right, above (world coordinates, z up).
-CAMERA_POSITION = (0.75, -1.05, 1.55)
+CAMERA_POSITION = (0.55, -0.8, 1.4)
 CAMERA_LOOK_AT = (-0.12, 0.0, 0.85)
 TRAIL_STEPS = 60
 
@@ -357,7 +357,8 @@ class ReplayViewer:
             self._gui["chart"] = gui.add_uplot(
                 (x, *(ep.series[n].astype(np.float64) for n in names)),
                 tuple(series),
-                title="signals",
+                title="signals (x: seconds)",
+                scales={"x": uplot.Scale(time=False)},
                 aspect=2.0,
             )
 

@@ -321,8 +321,8 @@ def load_lerobot_episode(root: str | Path, episode: int = 0) -> Episode:
     has_env = "observation.environment_state" in feats
     if has_env:
         cols.append("observation.environment_state")
-    if "task_index" in feats:
-        cols.append("task_index")
+    import pyarrow.parquet as pq
+
     found: dict[str, np.ndarray] | None = None
     seen: set[int] = set()
     for shard in layout.data_files:
@@ -334,8 +334,9 @@ def load_lerobot_episode(root: str | Path, episode: int = 0) -> Episode:
         rows = np.flatnonzero(ep == episode)
         if rows.size == 0:
             continue
+        has_task = "task_index" in pq.ParquetFile(shard).schema_arrow.names
         try:
-            data = read_columns(shard, cols)
+            data = read_columns(shard, cols + (["task_index"] if has_task else []))
         except DatasetIOError as exc:
             raise EpisodeFormatError(str(exc)) from exc
         found = {k: v[rows] for k, v in data.items()}

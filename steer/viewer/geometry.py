@@ -18,7 +18,8 @@ arena walls are left out (the viewer draws a grid).
 
 Building robosuite costs seconds (``robosuite.make`` ~1.7 s, more on a loaded machine), so the result is cached
 as an ``.npz`` under ``$STEER_CACHE_DIR/viewer`` (default ``~/.cache/steer/viewer``), keyed by the scene name,
-the installed robosuite/mujoco versions and the source of the scene modules: a changed scene rebuilds.
+the installed robosuite/mujoco versions and the source of the scene modules and of this module: a changed
+scene (or extractor) rebuilds.
 """
 
 from __future__ import annotations
@@ -325,8 +326,7 @@ def cache_key(scene: str) -> str:
         except metadata.PackageNotFoundError:
             h.update(f"|{dist}=none".encode())
     pkg = Path(sim_scenes.__file__).parent
-    for mod in ("tabletop.py", "objects.py"):
-        src = pkg / mod
+    for src in (pkg / "tabletop.py", pkg / "objects.py", Path(__file__)):
         if src.is_file():
             h.update(src.read_bytes())
     return h.hexdigest()[:16]
