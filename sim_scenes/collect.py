@@ -177,8 +177,6 @@ def validate(cfg: CollectConfig, object_names: list[str], specs: dict) -> None:
 
 def collect(cfg: CollectConfig, progress: Callable[[int], None] | None = None) -> CollectSummary:
     """Record ``cfg.episodes`` demonstrations into a new LeRobot dataset at ``cfg.out``."""
-    from sim_scenes.demonstrators import allowed_tasks  # noqa: F401  (validated below)
-    from sim_scenes.objects import object_geoms  # noqa: F401
     from sim_scenes.tabletop import scene_config
 
     config = scene_config(cfg.scene, cameras=tuple(cfg.cameras), image_size=cfg.image_size)

@@ -176,23 +176,22 @@ def near_spot(env: TabletopEnv, obj: str, other: str, rng: np.random.Generator) 
     p_obj = env.last_obs["objects"][obj][:2]
     p_other = env.last_obs["objects"][other][:2]
     gap = env.geometry[obj].radius + env.geometry[other].radius + rng.uniform(0.035, 0.06)
-    d = p_obj - p_other
-    base = np.arctan2(d[1], d[0])
-    best, best_clear = None, -1.0
+    facing = np.arctan2(*(p_obj - p_other)[::-1])
+    bystanders = [n for n in env.object_names if n not in (obj, other)]
+    best, best_clearance = None, -np.inf
     for da in np.linspace(-1.2, 1.2, 13):
-        spot = p_other + gap * np.array([np.cos(base + da), np.sin(base + da)])
+        spot = p_other + gap * np.array([np.cos(facing + da), np.sin(facing + da)])
         if not (-0.2 < spot[0] < 0.2 and -0.3 < spot[1] < 0.3):
             continue
-        others = [env.last_obs["objects"][n][:2] for n in env.object_names if n not in (obj, other)]
-        clear = min(
+        clearance = min(
             (
-                np.linalg.norm(spot - q) - env.geometry[n].radius
-                for q, n in zip(others, [n for n in env.object_names if n not in (obj, other)], strict=True)
+                np.linalg.norm(spot - env.last_obs["objects"][n][:2]) - env.geometry[n].radius
+                for n in bystanders
             ),
             default=1.0,
         )
-        if clear > best_clear:
-            best, best_clear = spot, clear
+        if clearance > best_clearance:
+            best, best_clearance = spot, clearance
     if best is None:
         raise DemonstrationFailed(f"no free spot near {other}")
     return best

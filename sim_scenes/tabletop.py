@@ -12,7 +12,9 @@ open along its +y.
 
 from __future__ import annotations
 
+import logging
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,7 +95,11 @@ class TabletopConfig:
 def _make_robosuite_env(config: TabletopConfig):
     """Build the robosuite environment class and instance (robosuite is imported here, not at module load)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    import robosuite
+    # robosuite logs setup advice (private macro file, optional robot models) as warnings at every import.
+    logging.getLogger("robosuite_logs").addFilter(lambda record: record.levelno >= logging.ERROR)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SyntaxWarning)  # an escape sequence in robosuite's ASCII logo
+        import robosuite
     from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
     from robosuite.models.arenas import TableArena
     from robosuite.models.objects import BallObject
