@@ -13,6 +13,7 @@ has play/pause, a frame scrubber, speed, the current instruction and program lin
 the end-effector trail. The scene (table, robot base, gripper at the end-effector pose, objects, balls) is
 rebuilt from the MuJoCo model of the recording's scene; the arm links are not drawn (recordings hold the
 end-effector pose, not the joints). Scene geometry is cached under ~/.cache/steer/viewer ($STEER_CACHE_DIR).
+In a browser without a GPU (software WebGL) use --lite: the environment map alone takes it tens of seconds.
 
 Exit status: 0 ok, 2 the path cannot be read or the export failed.
 """
@@ -44,6 +45,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--export-fps", type=float, default=None, help="frames per second to export (default: all)"
     )
     p.add_argument("--play", action="store_true", help="start playing when opened")
+    p.add_argument(
+        "--lite",
+        action="store_true",
+        help="light rendering for browsers without a GPU (no shadows, no environment map)",
+    )
     p.add_argument("--no-cache", action="store_true", help="rebuild the scene geometry instead of the cache")
     p.add_argument(
         "--for", dest="duration", type=float, default=None, metavar="SECONDS", help="exit after SECONDS"
@@ -98,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
             port=args.port,
             use_cache=not args.no_cache,
             gui=not args.export,
+            lite=args.lite,
         )
     except ViewerError as exc:
         print(f"steer view: {exc}", file=sys.stderr)

@@ -147,6 +147,9 @@ class ReplayViewer:
         geometry: the scene's geoms, or ``None`` to draw frames and the trail only.
         gui: build the GUI panel (``False`` for export-only runs).
         trail_steps: length of the recent-trail segment.
+        lite: light rendering for software-WebGL clients (headless Chromium, VMs without a GPU): no shadows and
+            no environment map (whose prefiltering takes software WebGL tens of seconds), lit by an ambient and a
+            hemisphere light instead. Exported recordings inherit the choice.
     """
 
     def __init__(
@@ -157,6 +160,7 @@ class ReplayViewer:
         *,
         gui: bool = True,
         trail_steps: int = TRAIL_STEPS,
+        lite: bool = False,
     ):
         self.server = server
         self.episode = episode
@@ -178,6 +182,7 @@ class ReplayViewer:
         self._speed = 1.0
         self._loop = True
         self._show_gui = gui
+        self._lite = bool(lite)
         t0 = time.perf_counter()
         with server.atomic():
             self._build_scene()
@@ -199,7 +204,12 @@ class ReplayViewer:
         rgba = np.clip(np.asarray(g.rgba), 0.0, 1.0)
         color = tuple(int(round(c * 255)) for c in rgba[:3])
         opacity = float(rgba[3]) if rgba[3] < 0.999 else None
-        kw = {"wxyz": np.asarray(g.wxyz), "position": np.asarray(g.pos)}
+        kw = {
+            "wxyz": np.asarray(g.wxyz),
+            "position": np.asarray(g.pos),
+            "cast_shadow": not self._lite,
+            "receive_shadow": not self._lite,
+        }
         size = g.size
         if g.kind == "box":
             scene.add_box(name, color=color, dimensions=tuple(2 * s for s in size), opacity=opacity, **kw)
@@ -228,6 +238,16 @@ class ReplayViewer:
         scene = self.server.scene
         ep, geo = self.episode, self.geometry
         scene.set_up_direction("+z")
+        if self._lite:
+            scene.configure_default_lights(enabled=True, cast_shadow=False)
+            scene.configure_environment_map(hdri=None)
+            scene.add_light_ambient(self._add("/lights/ambient"), intensity=0.8)
+            scene.add_light_hemisphere(
+                self._add("/lights/hemisphere"),
+                sky_color=(255, 255, 255),
+                ground_color=(120, 110, 100),
+                intensity=1.2,
+            )
         self.server.initial_camera.position = CAMERA_POSITION
         self.server.initial_camera.look_at = CAMERA_LOOK_AT
         scene.add_grid(self._add("/floor"), width=4.0, height=4.0, cell_size=0.1, section_size=0.5)

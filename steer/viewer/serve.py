@@ -83,6 +83,7 @@ def open_viewer(
     gui: bool = True,
     geometry: SceneGeometry | None | bool = True,
     verbose: bool = False,
+    lite: bool = False,
 ) -> tuple[Any, Any, LoadTimings]:
     """Read ``path`` (or take an :class:`Episode`), start a viser server on ``host:port`` and replay it.
 
@@ -95,6 +96,7 @@ def open_viewer(
         gui: build the GUI panel.
         geometry: ``True`` to look it up, ``False``/``None`` to draw without the scene, or a geometry to use.
         verbose: let viser print its banner.
+        lite: light rendering for software-WebGL browsers (no shadows, no environment map).
 
     Returns:
         ``(server, viewer, timings)``; stop with ``viewer.close(); server.stop()``.
@@ -119,7 +121,7 @@ def open_viewer(
     t3 = time.perf_counter()
     timings.server = t3 - t2
     try:
-        viewer = ReplayViewer(server, ep, geo, gui=gui)
+        viewer = ReplayViewer(server, ep, geo, gui=gui, lite=lite)
     except BaseException:
         server.stop()
         raise
