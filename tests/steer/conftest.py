@@ -1,12 +1,15 @@
 """Fixtures of the viewer tests: one real recorded rollout, its scene geometry and free ports.
 
-The rollout is recorded once per session by the real path ``steer run --record`` takes (``skills_api.run_task``
-on a reference-backend ``Session``: scripted grasp + lift on the robosuite tabletop); its environment is reused
-to extract the scene geometry into a per-session cache (``STEER_CACHE_DIR``), so nothing builds robosuite twice.
+The rollout is recorded once per run by the real path ``steer run --record`` takes (``skills_api.run_task`` on
+a reference-backend ``Session``: scripted grasp + lift on the robosuite tabletop); its environment is reused to
+extract the scene geometry into the run's cache (``STEER_CACHE_DIR``), so nothing builds robosuite twice, even
+with pytest-xdist workers.
 """
 
 from __future__ import annotations
 
+import fcntl
+import json
 import os
 import socket
 from pathlib import Path
@@ -17,10 +20,17 @@ PROGRAM = 'grasp("pink cup", "side")\nlift("pink cup")\n'
 TASK = "pick up the pink cup"
 
 
+def _shared_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A directory shared by all pytest-xdist workers of this run (the parent of the per-worker base)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
 @pytest.fixture(scope="session")
 def viewer_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A private geometry cache directory (``STEER_CACHE_DIR``) for the whole session."""
-    path = tmp_path_factory.mktemp("viewer_cache")
+    """A private geometry cache directory (``STEER_CACHE_DIR``) for the whole run (shared by xdist workers)."""
+    path = _shared_dir(tmp_path_factory) / "viewer_cache"
+    path.mkdir(exist_ok=True)
     old = os.environ.get("STEER_CACHE_DIR")
     os.environ["STEER_CACHE_DIR"] = str(path)
     yield path
@@ -32,18 +42,33 @@ def viewer_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def recorded(tmp_path_factory: pytest.TempPathFactory, viewer_cache: Path):
-    """``(rollout_dir, outcome, geometry)``: a real scripted grasp + lift rollout and its scene geometry."""
-    from skills_api import Session, SessionConfig, run_task
+    """``(rollout_dir, outcome, geometry)``: a real scripted grasp + lift rollout and its scene geometry.
+
+    Recorded once per run: the first xdist worker records it under a lock, the others wait and reuse it (and
+    the geometry it cached). ``outcome`` is the ``TaskOutcome`` of the recording worker, else its saved summary.
+    """
     from steer.viewer.geometry import scene_geometry
 
-    out = tmp_path_factory.mktemp("rollouts") / "pick"
-    session = Session(SessionConfig(scene="tabletop", seed=0, backend="reference"))
-    try:
-        outcome = run_task(session, task=TASK, program=PROGRAM, seed=0, record=out)
-        geometry = scene_geometry("tabletop", env=session.env)  # fills the session cache
-    finally:
-        session.env.close()
-    return out, outcome, geometry
+    shared = _shared_dir(tmp_path_factory)
+    out = shared / "viewer_rollout" / "pick"
+    with open(shared / "viewer_rollout.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if not (out / "manifest.json").is_file():
+                from skills_api import Session, SessionConfig, run_task
+
+                session = Session(SessionConfig(scene="tabletop", seed=0, backend="reference"))
+                try:
+                    run_task(session, task=TASK, program=PROGRAM, seed=0, record=out)
+                    scene_geometry("tabletop", env=session.env)  # fills the shared cache
+                finally:
+                    session.env.close()
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    manifest = json.loads((out / "manifest.json").read_text())
+    geometry = scene_geometry("tabletop")
+    assert geometry.from_cache, "the geometry should come from the cache the recording filled"
+    return out, manifest, geometry
 
 
 @pytest.fixture()

@@ -18,10 +18,11 @@ def test_rollout_round_trip(recorded):
     """Everything skills_api.recording wrote comes back through the viewer's own reader."""
     from skills_api import load_rollout
 
-    path, outcome, _ = recorded
+    path, saved, _ = recorded
     manifest, arrays = load_rollout(path)
     ep = load_episode(path)
-    assert outcome.success, "the scripted grasp + lift should succeed (the recording is of a real run)"
+    assert manifest == saved
+    assert manifest["success"], "the scripted grasp + lift should succeed (the recording is of a real run)"
     assert ep.source == "rollout" and ep.scene == "tabletop" and ep.seed == 0
     assert ep.n_frames == manifest["n_steps"] == arrays["eef_pos"].shape[0] > 50
     np.testing.assert_array_equal(ep.eef_pos, arrays["eef_pos"])
