@@ -312,7 +312,7 @@ class ReplayViewer:
         self._label = scene.add_label(
             self._add("/hud/instruction"),
             self._instruction(0) or " ",
-            position=(-0.1, 0.0, 1.35),
+            position=(-0.05, 0.0, 1.2),
             anchor="bottom-center",
             font_screen_scale=1.2,
         )
