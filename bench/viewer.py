@@ -67,12 +67,21 @@ def record(out: Path, steps: int) -> Path:
     session = Session(SessionConfig(scene="tabletop", seed=0, backend="reference"))
     t0 = time.perf_counter()
     outcome = run_task(
-        session, task="pour the balls from the pink cup into the bowl", program=POUR, seed=0, record=out
+        session,
+        task="pour the balls from the pink cup into the bowl",
+        program=POUR,
+        seed=0,
+        record=out,
+        stop_on_failure=False,  # a failed call still records its steps; the length is what matters here
     )
     import json
 
-    n = json.loads((out / "manifest.json").read_text())["n_steps"]
-    print(f"recorded {out}: {n} steps in {time.perf_counter() - t0:.1f} s (success={outcome.success})")
+    manifest = json.loads((out / "manifest.json").read_text())
+    n = manifest["n_steps"]
+    calls = ", ".join(f"{c['primitive']}:{'ok' if c['success'] else 'failed'}" for c in manifest["calls"])
+    print(
+        f"recorded {out}: {n} steps in {time.perf_counter() - t0:.1f} s (task success={outcome.success}; {calls})"
+    )
     if n < steps:
         print(f"note: the rollout has {n} < {steps} steps; numbers below are for {n} steps")
     session.env.close()
