@@ -22,7 +22,9 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -114,7 +116,28 @@ def main() -> int:
     from steer.viewer.serve import open_viewer
 
     print(machine())
-    # The cache directory starts empty: the first open builds robosuite (cold) and fills it; the second is warm.
+    # Fresh processes, as a user runs it: `steer view DIR --export F` (load, export, exit), without and with the
+    # geometry cache. "loaded in" is the viewer's own timing; the wall time adds interpreter and import start-up.
+    runs = (
+        ("fresh process, --no-cache (cold)", ["--no-cache"]),
+        ("fresh process, empty cache (cold, fills it)", []),
+        ("fresh process, cached (warm)", []),
+    )
+    for label, extra in runs:
+        cmd = [sys.executable, "-m", "steer.cli", "view", str(rollout), "--export", str(tmp / "cli.viser")]
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [*cmd, "--port", str(args.port), *extra], capture_output=True, text=True, env=os.environ.copy()
+        )
+        wall = time.perf_counter() - t0
+        loaded = next(
+            (ln for ln in proc.stdout.splitlines() if ln.startswith("loaded in")), proc.stderr[-300:]
+        )
+        print(f"{label}: wall {wall:.2f} s (rc {proc.returncode}); {loaded}")
+
+    # In this process: the cache directory was filled above, so clear it for a cold in-process open.
+    shutil.rmtree(Path(os.environ["STEER_CACHE_DIR"]), ignore_errors=True)
+    # The first open builds robosuite (cold: robosuite is already imported here) and fills the cache; the second is warm.
     server, viewer, cold = open_viewer(rollout, port=args.port)
     print(f"cold (geometry built from robosuite): {viewer.episode.n_frames} frames, {cold.format()}")
     viewer.close()
