@@ -6,10 +6,12 @@
 * ``label_map.json``: ``{"version": 1, "clusters": [{"id", "centroid", "count", "anchor", "name", "examples"}]}``
   where ``name`` is pre-filled from the default anchor names; the user edits the names, then passes the
   file to later runs with ``--label-map`` (every anchor takes the name of the nearest named centroid);
-* ``clusters.png``: the 3D plot of the sampled approach vectors coloured by cluster, centroids marked.
+* ``clusters.png``: the 3D plot of the sampled approach vectors coloured by cluster, centroids marked;
+* ``review.html``: the plot beside a table of the clusters (id, count, anchor, suggested name, examples) and,
+  when ``dataset`` is given and has camera features (video or image), ``thumbs/cluster_XX.png``: a strip of
+  each cluster's example frames at grasp time, one row per camera (:mod:`relabel.thumbnails`).
 
-Each cluster lists up to 4 ``(episode, frame)`` grasp examples; frame thumbnails are not rendered yet (TODO:
-decode those frames for datasets with cameras).
+Each cluster lists up to ``examples`` ``(episode, frame)`` grasp examples.
 """
 
 from __future__ import annotations
@@ -50,9 +52,19 @@ def spherical_kmeans(x: np.ndarray, k: int, iters: int = 50, seed: int = 0) -> t
 
 
 def review(
-    episodes: list[EpisodeLabels], out_dir: str | Path, *, k: int = 20, sample: int = 1000, seed: int = 0
+    episodes: list[EpisodeLabels],
+    out_dir: str | Path,
+    *,
+    k: int = 20,
+    sample: int = 1000,
+    seed: int = 0,
+    dataset: str | Path | None = None,
+    examples: int = 4,
 ) -> Path:
-    """Write the review files (see the module docstring); returns the label-map path."""
+    """Write the review files (see the module docstring); returns the label-map path.
+
+    ``dataset``: the labeled dataset's root, for frame thumbnails at grasp time (none without it).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -86,7 +98,7 @@ def review(
                 "count": int(members.size),
                 "anchor": key,
                 "name": DEFAULT_ANCHOR_NAMES[key],
-                "examples": [[int(grasps[i][0]), int(grasps[i][1].frame)] for i in members[:4]],
+                "examples": [[int(grasps[i][0]), int(grasps[i][1].frame)] for i in members[:examples]],
             }
         )
     fig = plt.figure(figsize=(6, 6))
@@ -111,6 +123,8 @@ def review(
     ax.set_title("grasp approach clusters (edit names in label_map.json)")
     fig.savefig(out / "clusters.png", dpi=90, bbox_inches="tight")
     plt.close(fig)
+    thumbs, problems = _thumbnails(out, clusters, dataset)
+    _write_html(out, clusters, thumbs, problems)
     path = out / "label_map.json"
     path.write_text(
         json.dumps(
@@ -122,4 +136,72 @@ def review(
             indent=2,
         )
     )
+    return path
+
+
+def _thumbnails(
+    out: Path, clusters: list[dict[str, Any]], dataset: str | Path | None
+) -> tuple[dict[int, str], list[str]]:
+    """Write ``thumbs/cluster_XX.png`` per cluster (rows: cameras, columns: examples); returns id -> file."""
+    if dataset is None:
+        return {}, []
+    from PIL import Image
+
+    from relabel.thumbnails import camera_keys, grasp_frames, thumbnail_strip
+    from steer_common.lerobot_io import open_layout
+
+    layout = open_layout(dataset)
+    keys = camera_keys(layout)
+    if not keys:
+        return {}, ["the dataset has no video or image features: no thumbnails"]
+    wanted = [tuple(ex) for cl in clusters for ex in cl["examples"]]
+    frames, problems = grasp_frames(layout, wanted, keys)
+    files: dict[int, str] = {}
+    (out / "thumbs").mkdir(exist_ok=True)
+    for cl in clusters:
+        rows = []
+        for key in keys:
+            imgs = [frames[tuple(ex)][key] for ex in cl["examples"] if key in frames.get(tuple(ex), {})]
+            if imgs:
+                rows.append(thumbnail_strip(imgs))
+        if not rows:
+            continue
+        width = max(r.shape[1] for r in rows)
+        grid = np.full((sum(r.shape[0] for r in rows) + 4 * (len(rows) - 1), width, 3), 255, dtype=np.uint8)
+        y = 0
+        for r in rows:
+            grid[y : y + r.shape[0], : r.shape[1]] = r
+            y += r.shape[0] + 4
+        name = f"thumbs/cluster_{cl['id']:02d}.png"
+        Image.fromarray(grid).save(out / name)
+        files[cl["id"]] = name
+    return files, problems
+
+
+def _write_html(
+    out: Path, clusters: list[dict[str, Any]], thumbs: dict[int, str], problems: list[str]
+) -> Path:
+    import html
+
+    rows = "".join(
+        f"<tr><td>{cl['id']}</td><td>{cl['count']}</td><td>{cl['anchor']}</td><td>{html.escape(cl['name'])}</td>"
+        f"<td>{', '.join(f'ep {e} frame {f}' for e, f in cl['examples'])}</td>"
+        + (f'<td><img src="{thumbs[cl["id"]]}"></td>' if cl["id"] in thumbs else "<td>(no frames)</td>")
+        + "</tr>"
+        for cl in clusters
+    )
+    notes = "".join(f"<li>{html.escape(p)}</li>" for p in problems[:20])
+    body = f"""<!doctype html><html><head><meta charset="utf-8"><title>STEER cluster review</title>
+<style>body{{font-family:sans-serif;margin:2em}} td,th{{border:1px solid #ccc;padding:2px 6px;vertical-align:top}}
+table{{border-collapse:collapse}} .row{{display:flex;gap:2em;align-items:flex-start}}</style></head><body>
+<h1>Grasp approach clusters</h1>
+<p>Name each cluster in <code>label_map.json</code> (its <code>name</code> field), then pass the file with
+<code>--label-map</code>. Thumbnails show example frames at grasp time, one row per camera.</p>
+<div class="row"><img src="clusters.png">
+<table><tr><th>cluster</th><th>grasps</th><th>anchor</th><th>name</th><th>examples</th><th>frames at grasp</th></tr>
+{rows}</table></div>
+{f"<h2>Notes</h2><ul>{notes}</ul>" if notes else ""}
+</body></html>"""
+    path = out / "review.html"
+    path.write_text(body)
     return path

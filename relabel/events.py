@@ -29,7 +29,7 @@ Rules (STEER, thesis chapter 8, made explicit):
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -63,7 +63,17 @@ class Segment:
     direction: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: v for k, v in asdict(self).items() if v is not None}
+        d: dict[str, Any] = {
+            "label": self.label,
+            "start": self.start,
+            "end": self.end,
+            "instruction": self.instruction,
+        }
+        if self.approach is not None:
+            d["approach"] = self.approach
+        if self.direction is not None:
+            d["direction"] = self.direction
+        return d
 
 
 @dataclass
@@ -111,8 +121,11 @@ class EpisodeLabels:
             "segments": [s.to_dict() for s in self.segments],
             "grasp_frames": self.grasp_frames,
             "release_frames": list(self.release_frames),
-            "grasps": [asdict(g) for g in self.grasps],
-            "reorientations": list(self.reorientations),
+            "grasps": [
+                {"frame": g.frame, "vector": list(g.vector), "anchor": g.anchor, "approach": g.approach}
+                for g in self.grasps
+            ],
+            "reorientations": [dict(r) for r in self.reorientations],
             "skipped": self.skipped,
             "warnings": list(self.warnings),
         }
@@ -389,3 +402,191 @@ __all__ = [
     "segment_episode",
     "transitions",
 ]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Vectorized segmentation of many episodes at once
+
+
+def _window_frames(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frames of the disjoint windows ``[a[i], b[i])`` concatenated: ``(frame index, window id, window start)``."""
+    lens = b - a
+    cum = np.zeros(lens.size, dtype=np.int64)
+    if lens.size:
+        np.cumsum(lens[:-1], out=cum[1:])
+    idx = np.arange(int(lens.sum()), dtype=np.int64) + np.repeat(a - cum, lens)
+    return idx, np.repeat(np.arange(lens.size), lens), cum
+
+
+def _first_true(flag: np.ndarray, wid: np.ndarray, cum: np.ndarray, nwin: int) -> np.ndarray:
+    """Offset of the first true ``flag`` inside each window (``-1`` when none)."""
+    first = np.full(nwin, -1, dtype=np.int64)
+    pos = np.flatnonzero(flag)
+    if pos.size:
+        w, i = np.unique(wid[pos], return_index=True)
+        first[w] = pos[i] - cum[w]
+    return first
+
+
+def _window_max(values: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``values[a[i]:b[i]].max()`` of non-empty windows."""
+    if not a.size:
+        return np.zeros(0)
+    idx, _, cum = _window_frames(a, b)
+    return np.maximum.reduceat(values[idx], cum)
+
+
+def segment_episodes(
+    *,
+    episode_index: np.ndarray,
+    starts: np.ndarray,
+    stops: np.ndarray,
+    tasks: list[str],
+    objs: list[str],
+    state: np.ndarray,
+    approach: np.ndarray,
+    anchor_idx: np.ndarray,
+    height: np.ndarray,
+    fps: float,
+    label_map: LabelMap,
+    cfg: EventConfig,
+) -> list[EpisodeLabels | None]:
+    """:func:`segment_episode` for many episodes at once (global frame arrays, episodes ``[starts, stops)``).
+
+    Grasps, releases, grasp-segment ends, lift peaks and held-to-end checks are computed for every cycle of
+    every episode with numpy; only the objects are built per cycle. Episodes this fast path does not cover
+    (shorter than 2 frames, without a grasp, with a grasp approach that has no phrase, or whose approach
+    name changes while held, i.e. possible reorientations) come back as ``None``: the caller segments those
+    with :func:`segment_episode`. Results are identical to :func:`segment_episode` (a test checks it).
+    """
+    n_ep = starts.size
+    out: list[EpisodeLabels | None] = [None] * n_ep
+    if not n_ep:
+        return out
+    grasps, releases = transitions(state, starts)
+
+    def inside(f: np.ndarray) -> np.ndarray:  # frames of the given episodes only
+        e = np.searchsorted(starts, f, side="right") - 1
+        return f[(e >= 0) & (f < stops[np.maximum(e, 0)])]
+
+    grasps, releases = inside(grasps), inside(releases)
+    ep_of_g = np.searchsorted(starts, grasps, side="right") - 1
+    stop_g = stops[ep_of_g]
+    ri = np.searchsorted(releases, grasps, side="right")
+    r_cand = releases[np.minimum(ri, max(releases.size - 1, 0))] if releases.size else np.zeros_like(grasps)
+    has_r = (ri < releases.size) & (r_cand < stop_g) if releases.size else np.zeros(grasps.size, dtype=bool)
+    last = np.ones(grasps.size, dtype=bool)
+    last[:-1] = ep_of_g[1:] != ep_of_g[:-1]
+    nxt = np.where(last, stop_g, np.append(grasps[1:], 0))
+    hold_end = np.where(has_r, r_cand, stop_g)
+    # episodes the fast path leaves to segment_episode
+    phrase_ok = np.array([str(n) in templates.APPROACH_PHRASES for n in label_map.names])
+    _, code_of_anchor = np.unique(label_map.names.astype(str), return_inverse=True)
+    code = code_of_anchor[anchor_idx]
+    chg = np.zeros(state.size, dtype=np.int64)
+    chg[1:] = code[1:] != code[:-1]
+    csum = np.cumsum(chg)
+    changes = csum[hold_end - 1] - csum[grasps]
+    bad_g = ~phrase_ok[anchor_idx[grasps]] | (changes > 0)
+    fallback = np.zeros(n_ep, dtype=bool)
+    fallback[ep_of_g[bad_g]] = True
+    fallback |= stops - starts < 2
+    n_grasps = np.bincount(ep_of_g, minlength=n_ep)
+    fallback |= n_grasps == 0
+    # grasp segment ends: first rise above the grasp height, else the settle time
+    settle = max(1, round(cfg.grasp_settle_s * fps))
+    idx, wid, cum = _window_frames(grasps, hold_end)
+    rise = _first_true(
+        height[idx] - np.repeat(height[grasps], hold_end - grasps) > cfg.lift_start_m, wid, cum, grasps.size
+    )
+    gs = np.where(rise >= 0, grasps + rise, np.minimum(grasps + settle, hold_end))
+    gs = np.maximum(gs, grasps + 1)
+    # held to the end: did the arm rise after the grasp segment?
+    held = ~has_r & (gs < stop_g)
+    rose_end = np.ones(grasps.size, dtype=bool)
+    if held.any():
+        m = _window_max(height, gs[held], stop_g[held])
+        rose_end[held] = ~(m - height[gs[held]] < cfg.min_lift_m)
+    # released: lift until 95% of the peak height, when it rose by min_lift
+    lw = has_r & (gs < hold_end)
+    peak = np.full(grasps.size, -1, dtype=np.int64)
+    if lw.any():
+        a, b = gs[lw], hold_end[lw]
+        h0 = height[a]
+        hmax = _window_max(height, a, b)
+        up = hmax - h0 >= cfg.min_lift_m
+        thr = h0 + 0.95 * (hmax - h0)
+        idx, wid, cum = _window_frames(a, b)
+        first = _first_true(height[idx] >= np.repeat(thr, b - a), wid, cum, a.size)
+        pk = np.where(up, np.maximum(first + a, a + 1), -1)
+        peak[lw] = pk
+    release_settle = max(1, round(cfg.release_settle_s * fps))
+    place_end = np.where(last, stop_g, np.minimum(hold_end + release_settle, nxt))
+    # build the objects
+    names = label_map.names
+    g_list = grasps.tolist()
+    first_g = np.searchsorted(ep_of_g, np.arange(n_ep)).tolist()
+    n_list = n_grasps.tolist()
+    cols = [x.tolist() for x in (has_r, hold_end, gs, held, rose_end, peak, place_end, anchor_idx[grasps])]
+    vec = approach[grasps].tolist()
+    st_list, sp_list = starts.tolist(), stops.tolist()
+    cache: dict[tuple[str, ...], str] = {}
+
+    def text(kind: str, obj: str, arg: str = "") -> str:
+        key = (kind, obj, arg)
+        s = cache.get(key)
+        if s is None:
+            if kind == "grasp":
+                s = templates.grasp_instruction(obj, arg)
+            elif kind == "lift":
+                s = templates.lift_instruction(obj)
+            else:
+                s = templates.place_instruction(obj)
+            cache[key] = s
+        return s
+
+    for i in range(n_ep):
+        if fallback[i]:
+            continue
+        a0, length = st_list[i], sp_list[i] - st_list[i]
+        obj = objs[i]
+        ep = EpisodeLabels(episode_index=int(episode_index[i]), length=length, task=tasks[i], object=obj)
+        segs: list[Segment] = []
+        cursor = 0
+        for k in range(first_g[i], first_g[i] + n_list[i]):
+            g = g_list[k] - a0
+            ai = cols[7][k]
+            name = str(names[ai])
+            ep.grasps.append(
+                GraspInfo(
+                    frame=g, vector=[round(v, 5) for v in vec[k]], anchor=ANCHOR_KEYS[ai], approach=name
+                )
+            )
+            hr = cols[0][k]
+            if hr:
+                ep.release_frames.append(cols[1][k] - a0)
+            gsk = cols[2][k] - a0
+            segs.append(Segment("grasp", cursor, gsk, text("grasp", obj, name), approach=name))
+            cursor = gsk
+            if not hr:
+                if cols[3][k]:  # held to the end after the grasp segment
+                    if not cols[4][k]:
+                        ep.warnings.append(
+                            f"held from frame {g} to the end without lifting by {cfg.min_lift_m} m"
+                        )
+                    segs.append(Segment("lift", cursor, length, text("lift", obj)))
+                    cursor = length
+                continue
+            pk = cols[5][k]
+            if pk >= 0:
+                segs.append(Segment("lift", cursor, pk - a0, text("lift", obj)))
+                cursor = pk - a0
+            pe = cols[6][k] - a0
+            if pe > cursor:
+                segs.append(Segment("place", cursor, pe, text("place", obj)))
+                cursor = pe
+        if cursor < length and segs:
+            segs[-1].end = length
+        ep.segments = [s for s in segs if s.end > s.start]
+        out[i] = ep
+    return out

@@ -123,47 +123,131 @@ def _sort_key(row: dict[str, Any]) -> tuple:
     return (float(row["timestamp"]), row.get("style") or "", row.get("role") or "")
 
 
+#: Styles our row builder emits; for episodes made only of these (no camera, no tool calls) the validator's
+#: checks depend on nothing but the sequence of ``(role, style)`` (no event rows, so no timestamp alignment;
+#: no memory or interjection rows): one staged episode per distinct sequence is validated for all of them.
+_STRUCTURAL_STYLES = frozenset({"plan", "subtask", "motion"})
+
+
+def validation_key(rows: Sequence[dict[str, Any]]) -> tuple | int:
+    """What the ``StagingValidator`` verdict on one episode's rows depends on (see :data:`_STRUCTURAL_STYLES`).
+
+    Rows outside that simple shape get a unique key (``id``), so such an episode is always validated itself.
+    """
+    key = []
+    for r in rows:
+        if r.get("style") not in _STRUCTURAL_STYLES or r.get("camera") is not None or r.get("tool_calls"):
+            return id(rows)
+        key.append((r.get("role"), r.get("style"), r.get("content") is None))
+    return tuple(key)
+
+
+def validate_rows(
+    staging_dir: Path,
+    rows_by_episode: dict[int, list[dict[str, Any]]],
+    episodes: Sequence[tuple[int, str, np.ndarray]],
+    camera_keys: Sequence[str] = (),
+) -> tuple[list[str], int]:
+    """Stage and validate (lerobot's ``EpisodeStaging`` + ``StagingValidator``) one episode per validation key.
+
+    Returns ``(warnings, episodes_validated)``; a warning of a representative stands for all episodes with its
+    key. Raises :class:`RelabelError` like :func:`validate_staging`.
+    """
+    reps: dict[Any, int] = {}
+    for ep, rows in rows_by_episode.items():
+        reps.setdefault(validation_key(rows), ep)
+    chosen = set(reps.values())
+    stage_episodes(staging_dir, {ep: rows_by_episode[ep] for ep in chosen})
+    warnings = validate_staging(staging_dir, [r for r in episodes if r[0] in chosen], camera_keys)
+    return warnings, len(chosen)
+
+
+def _row_type() -> Any:
+    """The struct type ``LanguageColumnsWriter`` infers for ``language_persistent`` elements from our rows."""
+    import pyarrow as pa
+
+    return pa.struct(
+        [
+            ("role", pa.string()),
+            ("content", pa.string()),
+            ("style", pa.string()),
+            ("timestamp", pa.float64()),
+            ("camera", pa.null()),
+            ("tool_calls", pa.null()),
+        ]
+    )
+
+
+def episode_values(
+    rows_by_episode: dict[int, list[dict[str, Any]]], eps: Sequence[int]
+) -> tuple[Any, np.ndarray]:
+    """One Arrow struct array with every episode's sorted persistent rows, and the per-episode offsets."""
+    import pyarrow as pa
+
+    role: list[str] = []
+    content: list[str | None] = []
+    style: list[str | None] = []
+    stamp: list[float] = []
+    off = np.zeros(len(eps) + 1, dtype=np.int64)
+    for i, e in enumerate(eps):
+        rows = sorted(rows_by_episode.get(int(e), []), key=_sort_key)
+        for r in rows:
+            if r.get("camera") is not None or r.get("tool_calls") is not None:
+                raise RelabelError(
+                    f"episode {e}: persistent row with camera/tool_calls is not supported: {r!r}"
+                )
+            role.append(str(r["role"]))
+            c = r.get("content")
+            content.append(None if c is None else str(c))
+            style.append(r.get("style"))
+            stamp.append(float(r["timestamp"]))
+        off[i + 1] = len(role)
+    n = len(role)
+    values = pa.StructArray.from_arrays(
+        [
+            pa.array(role, pa.string()),
+            pa.array(content, pa.string()),
+            pa.array(style, pa.string()),
+            pa.array(stamp, pa.float64()),
+            pa.nulls(n),
+            pa.nulls(n),
+        ],
+        fields=list(_row_type()),
+    )
+    return values, off
+
+
 def language_columns(
     episode_index: np.ndarray, rows_by_episode: dict[int, list[dict[str, Any]]]
 ) -> tuple[Any, Any]:
     """``(language_persistent, language_events)`` Arrow arrays for a shard's rows, vectorized.
 
     Each frame carries its episode's full (sorted) persistent list, as ``LanguageColumnsWriter`` does; the
-    events column is empty (STEER emits no events). Episodes without rows get empty lists.
+    events column is empty (STEER emits no events). Episodes without rows get empty lists. The per-episode
+    rows are built once (columnar), then repeated per frame with one Arrow ``take``.
     """
     import pyarrow as pa
 
     ep = np.asarray(episode_index)
     n = ep.size
     eps = np.unique(ep)
-    flat: list[dict[str, Any]] = []
-    ep_off = np.zeros(len(eps) + 1, dtype=np.int64)
-    for i, e in enumerate(eps):
-        rows = sorted(rows_by_episode.get(int(e), []), key=_sort_key)
-        flat.extend(
-            {
-                "role": str(r["role"]),
-                "content": None if r.get("content") is None else str(r["content"]),
-                "style": r.get("style"),
-                "timestamp": float(r["timestamp"]),
-                "camera": None,
-                "tool_calls": None,
-            }
-            for r in rows
-        )
-        ep_off[i + 1] = len(flat)
-    values = pa.array(flat) if flat else None
+    values, ep_off = episode_values(rows_by_episode, eps.tolist())
     pos = np.searchsorted(eps, ep)
     counts = (ep_off[1:] - ep_off[:-1])[pos]
     offsets = np.zeros(n + 1, dtype=np.int32)
     np.cumsum(counts, out=offsets[1:])
-    if values is None:
+    if len(values) == 0:
         persistent = pa.ListArray.from_arrays(pa.array(offsets), pa.nulls(0))
     else:
         # take-indices: for each frame, its episode's row range
         starts = ep_off[:-1][pos]
         rep = np.repeat(starts - offsets[:-1], counts)
         take = np.arange(offsets[-1], dtype=np.int64) + rep
-        persistent = pa.ListArray.from_arrays(pa.array(offsets), values.take(pa.array(take)))
+        idx = pa.array(take)
+        # a struct ``take`` is several times slower than taking its children one by one
+        taken = pa.StructArray.from_arrays(
+            [values.field(i).take(idx) for i in range(values.type.num_fields)], fields=list(values.type)
+        )
+        persistent = pa.ListArray.from_arrays(pa.array(offsets), taken)
     events = pa.ListArray.from_arrays(pa.array(np.zeros(n + 1, dtype=np.int32)), pa.nulls(0))
     return persistent, events

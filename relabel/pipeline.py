@@ -31,7 +31,7 @@ import numpy as np
 from relabel import signals
 from relabel.anchors import LabelMap, nearest_anchor
 from relabel.errors import NothingLabeledError, OutputPathError, ProfileError, SourceDatasetError
-from relabel.events import EpisodeLabels, EventConfig, gripper_state, segment_episode
+from relabel.events import EpisodeLabels, EventConfig, gripper_state, segment_episode, segment_episodes
 from relabel.profiles import Profile, check_profile_fits, load_profile
 from relabel.templates import parse_original_task
 from steer_common.errors import DatasetIOError
@@ -103,6 +103,7 @@ class _ShardJob:
     fps: float
     object_name: str | None
     env_objects: tuple[str, ...]
+    vectorized: bool = True  # False: every episode through segment_episode (the reference; tests compare)
 
 
 def _object_for(task: str, job: _ShardJob) -> tuple[str | None, str | None]:
@@ -168,54 +169,85 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
     anchor_idx = nearest_anchor(approach)
     label_map = LabelMap(dict(zip(_keys(), job.names, strict=True)))
     task_idx = data["task_index"]
-    out: list[EpisodeLabels] = []
     height = np.nan_to_num(height)
-    for e, a, b in zip(eps.tolist(), starts.tolist(), stops.tolist(), strict=True):
-        task = job.tasks.get(int(task_idx[a]), "")
-        obj, why = _object_for(task, job)
+    n_ep = eps.size
+    # per-episode checks, vectorized: task -> object, bad orientations, gripper NaN throughout
+    ep_tasks = [job.tasks.get(int(t), "") for t in task_idx[starts].tolist()] if n_ep else []
+    parsed: dict[str, tuple[str | None, str | None]] = {}
+    for t in set(ep_tasks):
+        parsed[t] = _object_for(t, job)
+    nbad = np.add.reduceat(bad.astype(np.int64), starts) if n_ep else np.zeros(0, dtype=np.int64)
+    n_nan = np.add.reduceat(np.isnan(closed).astype(np.int64), starts) if n_ep else nbad
+    all_nan = n_nan == (stops - starts)
+    first_bad = np.zeros(n_ep, dtype=np.int64)
+    if nbad.any():
+        pos = np.flatnonzero(bad)
+        first_bad = pos[np.minimum(np.searchsorted(pos, starts), pos.size - 1)] - starts
+    out: list[EpisodeLabels | None] = [None] * n_ep
+    ok = np.zeros(n_ep, dtype=bool)
+    objs: list[str] = [""] * n_ep
+    for i in range(n_ep):
+        e, a, b = int(eps[i]), int(starts[i]), int(stops[i])
+        task = ep_tasks[i]
+        obj, why = parsed[task]
         if why is not None:
-            out.append(EpisodeLabels(episode_index=e, length=b - a, task=task, skipped=why))
-            continue
-        nbad = int(bad[a:b].sum())
-        if nbad:
-            first = int(np.flatnonzero(bad[a:b])[0])
-            out.append(
-                EpisodeLabels(
-                    episode_index=e,
-                    length=b - a,
-                    task=task,
-                    object=obj,
-                    skipped=f"{nbad} frame(s) with NaN or non-unit/zero-norm orientation (first at frame {first}); "
-                    f"check the profile's orientation format ({prof.orientation.format if prof.orientation else 'fk'})",
-                )
-            )
-            continue
-        if np.isnan(closed[a:b]).all():
-            out.append(
-                EpisodeLabels(
-                    episode_index=e,
-                    length=b - a,
-                    task=task,
-                    object=obj,
-                    skipped="gripper signal is NaN throughout",
-                )
-            )
-            continue
-        out.append(
-            segment_episode(
+            out[i] = EpisodeLabels(episode_index=e, length=b - a, task=task, skipped=why)
+        elif nbad[i]:
+            out[i] = EpisodeLabels(
                 episode_index=e,
+                length=b - a,
                 task=task,
-                obj=str(obj),
-                state=state[a:b],
-                approach=approach[a:b],
-                anchor_idx=anchor_idx[a:b],
-                height=height[a:b],
-                fps=job.fps,
-                label_map=label_map,
-                cfg=job.events,
+                object=obj,
+                skipped=f"{int(nbad[i])} frame(s) with NaN or non-unit/zero-norm orientation (first at frame "
+                f"{int(first_bad[i])}); check the profile's orientation format "
+                f"({prof.orientation.format if prof.orientation else 'fk'})",
             )
+        elif all_nan[i]:
+            out[i] = EpisodeLabels(
+                episode_index=e,
+                length=b - a,
+                task=task,
+                object=obj,
+                skipped="gripper signal is NaN throughout",
+            )
+        else:
+            ok[i] = True
+            objs[i] = str(obj)
+    if job.vectorized and ok.any():
+        sel = np.flatnonzero(ok)
+        fast = segment_episodes(
+            episode_index=eps[sel],
+            starts=starts[sel],
+            stops=stops[sel],
+            tasks=[ep_tasks[i] for i in sel.tolist()],
+            objs=[objs[i] for i in sel.tolist()],
+            state=state,
+            approach=approach,
+            anchor_idx=anchor_idx,
+            height=height,
+            fps=job.fps,
+            label_map=label_map,
+            cfg=job.events,
         )
-    return out
+        for i, res in zip(sel.tolist(), fast, strict=True):
+            out[i] = res
+    for i in np.flatnonzero(ok).tolist():
+        if out[i] is not None:
+            continue
+        a, b = int(starts[i]), int(stops[i])
+        out[i] = segment_episode(
+            episode_index=int(eps[i]),
+            task=ep_tasks[i],
+            obj=objs[i],
+            state=state[a:b],
+            approach=approach[a:b],
+            anchor_idx=anchor_idx[a:b],
+            height=height[a:b],
+            fps=job.fps,
+            label_map=label_map,
+            cfg=job.events,
+        )
+    return [e for e in out if e is not None]
 
 
 def _keys() -> tuple[str, ...]:
@@ -234,23 +266,18 @@ def _env_objects(layout: DatasetLayout) -> tuple[str, ...]:
     return tuple(objs)
 
 
-def _run_jobs(fn: Any, jobs: list[Any], workers: int) -> list[Any]:
+def _run_jobs(fn: Any, jobs: list[Any], workers: int, pool: Any = None) -> list[Any]:
+    if pool is not None and len(jobs) > 1:
+        return list(pool.map(fn, jobs))
     if workers <= 1 or len(jobs) <= 1:
         return [fn(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-        return list(pool.map(fn, jobs))
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as p:
+        return list(p.map(fn, jobs))
 
 
-def label_dataset(
-    src: str | Path, config: RelabelConfig | None = None, layout: DatasetLayout | None = None
-) -> tuple[DatasetLayout, Profile, list[EpisodeLabels]]:
-    """Phase 1 only: label every episode of ``src`` without writing anything.
-
-    Raises:
-        SourceDatasetError: the source is missing or half-written.
-        ProfileError: the profile does not fit the dataset's features.
-    """
-    config = config or RelabelConfig()
+def _label_shards(
+    src: str | Path, config: RelabelConfig, layout: DatasetLayout | None = None, pool: Any = None
+) -> tuple[DatasetLayout, Profile, list[list[EpisodeLabels]]]:
     try:
         layout = layout or open_layout(src)
     except DatasetIOError as exc:
@@ -280,8 +307,20 @@ def label_dataset(
         )
         for p in layout.data_files
     ]
-    results = _run_jobs(label_shard, jobs, config.workers)
-    episodes = [e for shard in results for e in shard]
+    return layout, profile, _run_jobs(label_shard, jobs, config.workers, pool)
+
+
+def label_dataset(
+    src: str | Path, config: RelabelConfig | None = None, layout: DatasetLayout | None = None
+) -> tuple[DatasetLayout, Profile, list[EpisodeLabels]]:
+    """Phase 1 only: label every episode of ``src`` without writing anything.
+
+    Raises:
+        SourceDatasetError: the source is missing or half-written.
+        ProfileError: the profile does not fit the dataset's features.
+    """
+    layout, profile, shards = _label_shards(src, config or RelabelConfig(), layout)
+    episodes = [e for shard in shards for e in shard]
     episodes.sort(key=lambda e: e.episode_index)
     return layout, profile, episodes
 
@@ -290,28 +329,69 @@ def label_dataset(
 # Phase 2: writing
 
 
+#: Target rows per parquet row group of the written data files. Row groups hold whole episodes (a group ends
+#: at the first episode boundary at or after this many rows): one row group per episode, as lerobot's recorder
+#: writes, costs more than twice the write time on datasets of short episodes, for no reader that needs it.
+ROW_GROUP_FRAMES = 65_536
+
+
 @dataclass(frozen=True)
 class _WriteJob:
     src: str
     dst: str
-    frame_task: dict[int, list[tuple[int, int, int]]]  # episode -> [(start, end, task_index)]
-    default_task: dict[int, int]  # episode -> task index for uncovered frames
-    rows: dict[int, list[dict[str, Any]]]
+    episodes: np.ndarray  # episode indices in shard order
+    lengths: np.ndarray  # their frame counts
+    task_index: np.ndarray  # new per-frame task index, shard order
+    rows: dict[int, list[dict[str, Any]]]  # language_persistent rows of this shard's episodes
+    row_group_frames: int = ROW_GROUP_FRAMES
+
+
+def episode_row_groups(episode_index: np.ndarray, target: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` row ranges of at least ``target`` rows (the last may be shorter), cut at episode boundaries."""
+    _, starts, stops = episode_bounds(episode_index)
+    if not starts.size:
+        return []
+    if target <= 1:
+        return list(zip(starts.tolist(), stops.tolist(), strict=True))
+    groups: list[tuple[int, int]] = []
+    a = 0
+    # episode stops at or past each multiple of the target, relative to the current group's start
+    for b in stops.tolist():
+        if b - a >= target:
+            groups.append((a, b))
+            a = b
+    if a < int(stops[-1]):
+        groups.append((a, int(stops[-1])))
+    return groups
+
+
+def _dictionary_columns(schema: Any) -> list[str]:
+    """Columns worth dictionary encoding: index columns with few values and the language leaves."""
+    cols = [c for c in ("episode_index", "task_index") if c in schema.names]
+    for leaf in ("role", "content", "style", "timestamp"):
+        cols.append(f"language_persistent.list.element.{leaf}")
+    return cols
+
+
+def write_table_episode_row_groups(
+    table: Any, path: str | Path, row_group_frames: int = ROW_GROUP_FRAMES
+) -> None:
+    """Write ``table`` with row groups of whole episodes (``row_group_frames`` 1: one per episode, like lerobot)."""
+    import pyarrow.parquet as pq
+
+    ep = table.column("episode_index").to_numpy()
+    use_dict: Any = True if row_group_frames <= 1 else _dictionary_columns(table.schema)
+    writer = pq.ParquetWriter(str(path), table.schema, compression="snappy", use_dictionary=use_dict)
+    try:
+        for a, b in episode_row_groups(ep, row_group_frames):
+            writer.write_table(table.slice(a, b - a), row_group_size=b - a)
+    finally:
+        writer.close()
 
 
 def write_table_one_row_group_per_episode(table: Any, path: str | Path) -> None:
     """Write ``table`` with one row group per episode (as lerobot's recorder and annotation writer do)."""
-    import pyarrow.parquet as pq
-
-    ep = table.column("episode_index").to_numpy()
-    starts = np.concatenate(([0], np.flatnonzero(np.diff(ep)) + 1)) if ep.size else np.zeros(0, dtype=int)
-    stops = np.append(starts[1:], ep.size)
-    writer = pq.ParquetWriter(str(path), table.schema, compression="snappy", use_dictionary=True)
-    try:
-        for a, b in zip(starts, stops, strict=True):
-            writer.write_table(table.slice(int(a), int(b - a)))
-    finally:
-        writer.close()
+    write_table_episode_row_groups(table, path, row_group_frames=1)
 
 
 def write_shard(job: _WriteJob) -> None:
@@ -321,25 +401,21 @@ def write_shard(job: _WriteJob) -> None:
 
     from relabel.language import language_columns
 
-    table = pq.read_table(job.src)
+    table = pq.ParquetFile(job.src).read()  # much faster than pq.read_table on many row groups
     ep = table.column("episode_index").to_numpy()
     eps, starts, stops = episode_bounds(ep)
-    task_index = table.column("task_index").to_numpy().astype(np.int64, copy=True)
-    for e, a, b in zip(eps.tolist(), starts.tolist(), stops.tolist(), strict=True):
-        if e in job.default_task:
-            task_index[a:b] = job.default_task[e]
-        for s, t, ti in job.frame_task.get(e, []):
-            task_index[a + s : a + t] = ti
+    if not (np.array_equal(eps, job.episodes) and np.array_equal(stops - starts, job.lengths)):
+        raise SourceDatasetError(f"{job.src} changed while it was being relabeled; run again")
     persistent, events = language_columns(ep, job.rows)
     cols, names = [], []
     for name in table.column_names:
         if name in ("subtask_index", "language_persistent", "language_events", "tools"):
             continue
-        cols.append(pa.array(task_index) if name == "task_index" else table.column(name))
+        cols.append(pa.array(job.task_index) if name == "task_index" else table.column(name))
         names.append(name)
     cols += [persistent, events]
     names += ["language_persistent", "language_events"]
-    write_table_one_row_group_per_episode(pa.Table.from_arrays(cols, names=names), job.dst)
+    write_table_episode_row_groups(pa.Table.from_arrays(cols, names=names), job.dst, job.row_group_frames)
 
 
 def _link_or_copy(src: Path, dst: Path, link: bool) -> None:
@@ -370,9 +446,13 @@ def _check_output(src: Path, out: Path, overwrite: bool) -> None:
         )
 
 
+_STAT_NAMES = ("min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99")
+_QUANTILES = np.array([0.01, 0.10, 0.50, 0.90, 0.99])
+
+
 def _stats(values: np.ndarray) -> dict[str, list[float]]:
     v = values.astype(np.float64)
-    qs = np.quantile(v, [0.01, 0.10, 0.50, 0.90, 0.99]) if v.size else np.zeros(5)
+    qs = np.quantile(v, _QUANTILES) if v.size else np.zeros(5)
     return {
         "min": [float(v.min())],
         "max": [float(v.max())],
@@ -387,8 +467,47 @@ def _stats(values: np.ndarray) -> dict[str, list[float]]:
     }
 
 
+def segment_stats(values: np.ndarray, offsets: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`_stats` of every segment ``values[offsets[i]:offsets[i+1]]`` at once (segments non-empty).
+
+    Same numbers as ``np.quantile`` (linear method, numpy's lerp), ``mean`` and ``std`` per segment; vectorized
+    with ``reduceat`` and one sort, for the per-episode ``stats/task_index/*`` of ``meta/episodes``.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    starts = offsets[:-1]
+    n = np.diff(offsets)
+    if not n.size:
+        return {k: np.zeros(0) for k in _STAT_NAMES}
+    seg = np.repeat(np.arange(n.size), n)
+    srt = v[np.lexsort((v, seg))]
+    out: dict[str, np.ndarray] = {
+        "min": srt[starts],
+        "max": srt[offsets[1:] - 1],
+        "count": n.astype(np.int64),
+    }
+    mean = np.add.reduceat(v, starts) / n
+    out["mean"] = mean
+    d = v - np.repeat(mean, n)
+    out["std"] = np.sqrt(np.add.reduceat(d * d, starts) / n)
+    for q, name in zip(_QUANTILES, ("q01", "q10", "q50", "q90", "q99"), strict=True):
+        vi = (n - 1) * q
+        lo = np.floor(vi).astype(np.int64)
+        hi = np.minimum(lo + 1, n - 1)
+        t = vi - lo
+        a, b = srt[starts + lo], srt[starts + hi]
+        diff = b - a
+        r = a + diff * t
+        r = np.where(t >= 0.5, b - diff * (1 - t), r)
+        out[name] = r
+    return out
+
+
 def _update_episodes_meta(
-    tmp: Path, layout: DatasetLayout, per_episode: dict[int, tuple[list[str], np.ndarray]]
+    tmp: Path,
+    layout: DatasetLayout,
+    seen_tasks: dict[int, list[str]],
+    stats: dict[str, np.ndarray],
+    position: dict[int, int],
 ) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -397,22 +516,63 @@ def _update_episodes_meta(
         rel = src.relative_to(layout.root)
         t = pq.read_table(src)
         eps = t.column("episode_index").to_pylist()
-        ep_stats = {e: _stats(per_episode[e][1]) for e in eps}
+        pos = np.array([position[e] for e in eps], dtype=np.int64)
         if "tasks" in t.column_names:
             i = t.column_names.index("tasks")
             t = t.set_column(
-                i, t.schema.field(i), pa.array([per_episode[e][0] for e in eps], type=t.schema.field(i).type)
+                i, t.schema.field(i), pa.array([seen_tasks[e] for e in eps], type=t.schema.field(i).type)
             )
-        for stat in ("min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"):
+        for stat in _STAT_NAMES:
             name = f"stats/task_index/{stat}"
             if name not in t.column_names:
                 continue
             i = t.column_names.index(name)
-            vals = [ep_stats[e][stat] for e in eps]
-            t = t.set_column(i, t.schema.field(i), pa.array(vals, type=t.schema.field(i).type))
+            field_ = t.schema.field(i)
+            vals = stats[stat][pos]
+            vals = vals.astype(np.int64) if stat == "count" else vals.astype(np.float64)
+            arr = pa.ListArray.from_arrays(pa.array(np.arange(vals.size + 1, dtype=np.int32)), pa.array(vals))
+            t = t.set_column(i, field_, arr.cast(field_.type) if arr.type != field_.type else arr)
         dst = tmp / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         pq.write_table(t, dst)
+
+
+def _frame_tasks(
+    episodes: list[EpisodeLabels], task_id: dict[str, int]
+) -> tuple[np.ndarray, np.ndarray, dict[int, list[str]]]:
+    """Per-frame new task index of every episode (concatenated in ``episodes`` order), its offsets, seen tasks."""
+    lengths = np.array([e.length for e in episodes], dtype=np.int64)
+    offsets = np.zeros(len(episodes) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    default = np.empty(len(episodes), dtype=np.int64)
+    seg_start: list[int] = []
+    seg_len: list[int] = []
+    seg_tid: list[int] = []
+    seen: dict[int, list[str]] = {}
+    for i, e in enumerate(episodes):
+        if e.skipped is None:
+            default[i] = task_id[e.segments[0].instruction] if e.segments else task_id[e.task]
+            base = int(offsets[i])
+            for sg in e.segments:
+                seg_start.append(base + sg.start)
+                seg_len.append(sg.end - sg.start)
+                seg_tid.append(task_id[sg.instruction])
+            seen[e.episode_index] = list(dict.fromkeys(sg.instruction for sg in e.segments))
+        else:
+            default[i] = task_id[e.task]
+            seen[e.episode_index] = [e.task]
+    ids = np.repeat(default, lengths)
+    if seg_len:
+        sl = np.asarray(seg_len, dtype=np.int64)
+        cum = np.zeros(sl.size, dtype=np.int64)
+        np.cumsum(sl[:-1], out=cum[1:])
+        idx = np.arange(int(sl.sum()), dtype=np.int64) + np.repeat(np.asarray(seg_start) - cum, sl)
+        ids[idx] = np.repeat(np.asarray(seg_tid, dtype=np.int64), sl)
+    return ids, offsets, seen
+
+
+def _segments_line(e: EpisodeLabels) -> str:
+    return json.dumps(e.to_dict())
 
 
 def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = None) -> RelabelResult:
@@ -426,9 +586,24 @@ def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = Non
     config = config or RelabelConfig()
     src, out = Path(src), Path(out)
     _check_output(src, out, config.overwrite)
+    try:
+        layout = open_layout(src)
+    except DatasetIOError as exc:
+        raise SourceDatasetError(str(exc)) from exc
+    n_jobs = min(config.workers, len(layout.data_files))
+    pool = ProcessPoolExecutor(max_workers=n_jobs) if n_jobs > 1 else None
+    try:
+        return _relabel(src, out, config, layout, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+
+def _relabel(src: Path, out: Path, config: RelabelConfig, layout: DatasetLayout, pool: Any) -> RelabelResult:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    layout, profile, episodes = label_dataset(src, config)
+    layout, profile, shards = _label_shards(src, config, layout, pool)
+    episodes = sorted((e for shard in shards for e in shard), key=lambda e: e.episode_index)
     timings["label"] = time.perf_counter() - t0
     labeled = [e for e in episodes if e.skipped is None]
     if not labeled:
@@ -448,43 +623,32 @@ def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = Non
             all_tasks.add(e.task)
     task_list = sorted(all_tasks)
     task_id = {t: i for i, t in enumerate(task_list)}
-    frame_task: dict[int, list[tuple[int, int, int]]] = {}
-    default_task: dict[int, int] = {}
-    per_episode_meta: dict[int, tuple[list[str], np.ndarray]] = {}
-    for e in episodes:
-        if e.skipped is None:
-            default_task[e.episode_index] = (
-                task_id[e.segments[0].instruction] if e.segments else task_id[e.task]
-            )
-            frame_task[e.episode_index] = [(s.start, s.end, task_id[s.instruction]) for s in e.segments]
-            seen = list(dict.fromkeys(s.instruction for s in e.segments))
-            ids = np.full(e.length, default_task[e.episode_index], dtype=np.int64)
-            for s in e.segments:
-                ids[s.start : s.end] = task_id[s.instruction]
-        else:
-            default_task[e.episode_index] = task_id[e.task]
-            seen = [e.task]
-            ids = np.full(e.length, task_id[e.task], dtype=np.int64)
-        per_episode_meta[e.episode_index] = (seen, ids)
+    ids, ep_off, seen_tasks = _frame_tasks(episodes, task_id)
+    position = {e.episode_index: i for i, e in enumerate(episodes)}
+    timings["tasks"] = time.perf_counter() - t1
 
     # language rows through lerobot's staging + validator
-    from relabel.language import persistent_rows, stage_episodes, validate_staging
+    from relabel.language import persistent_rows, validate_rows
 
+    t1 = time.perf_counter()
     fps = layout.fps
     rows_by_ep: dict[int, list[dict[str, Any]]] = {}
-    ts_by_ep: dict[int, np.ndarray] = {}
+    ts_cache: dict[int, np.ndarray] = {}
     for e in labeled:
-        ts = (np.arange(e.length, dtype=np.float32) / np.float32(fps)).astype(np.float32)
-        ts_by_ep[e.episode_index] = ts
+        ts = ts_cache.get(e.length)
+        if ts is None:
+            ts = ts_cache[e.length] = (np.arange(e.length, dtype=np.float32) / np.float32(fps)).astype(
+                np.float32
+            )
         rows_by_ep[e.episode_index] = persistent_rows(e, ts)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
         staging = tmp / STEER_DIR / "staging"
-        stage_episodes(staging, rows_by_ep)
-        warnings = validate_staging(
+        warnings, _ = validate_rows(
             staging,
-            [(e.episode_index, e.task, ts_by_ep[e.episode_index]) for e in labeled],
+            rows_by_ep,
+            [(e.episode_index, e.task, ts_cache[e.length]) for e in labeled],
             layout.video_keys,
         )
         timings["language_rows"] = time.perf_counter() - t1
@@ -500,27 +664,39 @@ def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = Non
             _link_or_copy(path, tmp / rel, config.link_files)
         timings["copy_files"] = time.perf_counter() - t2
         t3 = time.perf_counter()
-        by_shard: dict[str, list[int]] = {}
-        for p in layout.data_files:
-            by_shard[str(p)] = []
         jobs = []
-        for p in layout.data_files:
+        for p, shard in zip(layout.data_files, shards, strict=True):
             rel = p.relative_to(layout.root)
             (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-            jobs.append(_WriteJob(str(p), str(tmp / rel), frame_task, default_task, rows_by_ep))
-        _run_jobs(write_shard, jobs, config.workers)
+            pos = np.array([position[e.episode_index] for e in shard], dtype=np.int64)
+            lengths = np.array([e.length for e in shard], dtype=np.int64)
+            if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
+                frame_ids = ids[ep_off[pos[0]] : ep_off[pos[-1] + 1]]
+            else:
+                frame_ids = np.concatenate([ids[ep_off[i] : ep_off[i + 1]] for i in pos] or [ids[:0]])
+            jobs.append(
+                _WriteJob(
+                    str(p),
+                    str(tmp / rel),
+                    np.array([e.episode_index for e in shard], dtype=np.int64),
+                    lengths,
+                    frame_ids,
+                    {e.episode_index: rows_by_ep[e.episode_index] for e in shard if e.skipped is None},
+                )
+            )
+        _run_jobs(write_shard, jobs, config.workers, pool)
         timings["write_data"] = time.perf_counter() - t3
         t4 = time.perf_counter()
-        _write_meta(tmp, layout, task_list, per_episode_meta)
+        _write_meta(tmp, layout, task_list, ids, ep_off, seen_tasks, position)
         timings["write_meta"] = time.perf_counter() - t4
         # segments file + report
+        t5 = time.perf_counter()
         steer_dir = tmp / STEER_DIR
         steer_dir.mkdir(parents=True, exist_ok=True)
         shutil.rmtree(staging, ignore_errors=True)
         seg_path = steer_dir / SEGMENTS_FILE
         with open(seg_path, "w") as f:
-            for e in episodes:
-                f.write(json.dumps(e.to_dict()) + "\n")
+            f.writelines(_segments_line(e) + "\n" for e in episodes)
         summary = {
             "source": str(src.resolve()),
             "profile": profile.to_dict(),
@@ -531,6 +707,7 @@ def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = Non
             "validator_warnings": warnings[:20],
         }
         (steer_dir / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
+        timings["segments"] = time.perf_counter() - t5
         report_path = None
         if config.report:
             t5 = time.perf_counter()
@@ -561,7 +738,10 @@ def _write_meta(
     tmp: Path,
     layout: DatasetLayout,
     task_list: list[str],
-    per_episode: dict[int, tuple[list[str], np.ndarray]],
+    ids: np.ndarray,
+    ep_off: np.ndarray,
+    seen_tasks: dict[int, list[str]],
+    position: dict[int, int],
 ) -> None:
     import pandas as pd
 
@@ -570,13 +750,12 @@ def _write_meta(
     )
     (tmp / "meta").mkdir(parents=True, exist_ok=True)
     tasks_df.to_parquet(tmp / "meta" / "tasks.parquet")
-    _update_episodes_meta(tmp, layout, per_episode)
+    _update_episodes_meta(tmp, layout, seen_tasks, segment_stats(ids, ep_off), position)
     stats_path = layout.root / "meta" / "stats.json"
     if stats_path.is_file():
         stats = json.loads(stats_path.read_text())
-        all_ids = np.concatenate([per_episode[k][1] for k in sorted(per_episode)])
         if "task_index" in stats:
-            stats["task_index"] = _stats(all_ids)
+            stats["task_index"] = _stats(ids)
         (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=4))
     info = json.loads(json.dumps(layout.info))
     info["total_tasks"] = len(task_list)

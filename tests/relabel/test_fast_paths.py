@@ -1,0 +1,114 @@
+"""The fast paths equal the reference code: vectorized segmentation, per-episode stats, validation, row groups."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from relabel import RelabelConfig
+from relabel.errors import RelabelError
+from relabel.language import persistent_rows, validate_rows
+from relabel.pipeline import _label_shards, _stats, episode_row_groups, label_shard, segment_stats
+
+
+@pytest.mark.parametrize("fixture", ["sim_dataset", "nan_dataset"])
+def test_vectorized_segmentation_equals_per_episode_reference(fixture, request):
+    ds = request.getfixturevalue(fixture)
+    src = ds[0] if isinstance(ds, tuple) else ds
+    _, _, shards = _label_shards(src, RelabelConfig())
+    from relabel.pipeline import _ShardJob  # noqa: F401  (the job type label_shard takes)
+
+    jobs = []
+    import relabel.pipeline as pipeline
+
+    orig = pipeline.label_shard
+    pipeline.label_shard = lambda job: jobs.append(job) or orig(job)
+    try:
+        _label_shards(src, RelabelConfig())
+    finally:
+        pipeline.label_shard = orig
+    for job, fast in zip(jobs, shards, strict=True):
+        ref = label_shard(dataclasses.replace(job, vectorized=False))
+        assert [e.to_dict() for e in fast] == [e.to_dict() for e in ref]
+
+
+def test_vectorized_segmentation_on_flicker_and_multi_grasp(tmp_path):
+    from relabel.synthetic import write_dataset
+
+    root = tmp_path / "flicker"
+    write_dataset(root, n_episodes=8, seed=5, flicker=True)
+    jobs = []
+    import relabel.pipeline as pipeline
+
+    orig = pipeline.label_shard
+    pipeline.label_shard = lambda job: jobs.append(job) or orig(job)
+    try:
+        _, _, shards = _label_shards(root, RelabelConfig())
+    finally:
+        pipeline.label_shard = orig
+    for job, fast in zip(jobs, shards, strict=True):
+        assert [e.to_dict() for e in fast] == [
+            e.to_dict() for e in label_shard(dataclasses.replace(job, vectorized=False))
+        ]
+
+
+def test_segment_stats_equal_numpy():
+    rng = np.random.default_rng(0)
+    lengths = rng.integers(1, 40, size=50)
+    off = np.concatenate(([0], np.cumsum(lengths)))
+    vals = rng.integers(0, 9, size=int(off[-1])).astype(np.int64)
+    got = segment_stats(vals, off)
+    for i in range(lengths.size):
+        want = _stats(vals[off[i] : off[i + 1]])
+        for k, v in want.items():
+            assert got[k][i] == pytest.approx(v[0], rel=1e-12, abs=1e-12), (k, i)
+
+
+def test_validation_dedupes_but_still_rejects_bad_rows(sim_dataset, tmp_path):
+    src, _ = sim_dataset
+    _, _, eps = _label_shards(src, RelabelConfig())
+    eps = [e for s in eps for e in s]
+    ts = {e.episode_index: np.arange(e.length, dtype=np.float32) / np.float32(20) for e in eps}
+    rows = {e.episode_index: persistent_rows(e, ts[e.episode_index]) for e in eps}
+    recs = [(e.episode_index, e.task, ts[e.episode_index]) for e in eps]
+    warnings, checked = validate_rows(tmp_path / "s1", rows, recs)
+    assert warnings == [] and 1 <= checked <= len(eps)
+    bad = dict(rows)
+    bad[eps[-1].episode_index] = [
+        *rows[eps[-1].episode_index],
+        {**rows[eps[-1].episode_index][0], "style": "vqa"},
+    ]
+    with pytest.raises(RelabelError, match="StagingValidator"):
+        validate_rows(tmp_path / "s2", bad, recs)
+
+
+def test_row_groups_hold_whole_episodes(relabeled):
+    _, out, _, _, _ = relabeled
+    assert episode_row_groups(np.array([0, 0, 1, 1, 1, 2]), 3) == [(0, 5), (5, 6)]
+    assert episode_row_groups(np.array([0, 0, 1]), 1) == [(0, 2), (2, 3)]
+    for shard in sorted((out / "data").rglob("*.parquet")):
+        pf = pq.ParquetFile(shard)
+        ep = pf.read(columns=["episode_index"]).column("episode_index").to_numpy()
+        bounds = np.cumsum([pf.metadata.row_group(i).num_rows for i in range(pf.num_row_groups)])[:-1]
+        assert all(ep[b - 1] != ep[b] for b in bounds)
+
+
+def test_review_writes_non_blank_grasp_thumbnails(sim_dataset, tmp_path):
+    from PIL import Image
+
+    from relabel.cluster import review
+
+    src, _ = sim_dataset
+    _, _, eps = _label_shards(src, RelabelConfig())
+    eps = [e for s in eps for e in s]
+    review(eps, tmp_path / "rev", k=3, dataset=src)
+    thumbs = sorted((tmp_path / "rev" / "thumbs").glob("cluster_*.png"))
+    assert thumbs
+    for t in thumbs:
+        img = np.asarray(Image.open(t).convert("RGB")).astype(float)
+        assert img.std() > 5 and (img < 250).mean() > 0.3  # not blank, not just the white background
+    html = (tmp_path / "rev" / "review.html").read_text()
+    assert "clusters.png" in html and thumbs[0].name in html
