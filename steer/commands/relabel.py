@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
             from relabel.cluster import review
 
             _, _, episodes = label_dataset(args.src, cfg)
-            path = review(episodes, args.review, k=args.clusters)
+            path = review(episodes, args.review, k=args.clusters, dataset=args.src)
             print(f"wrote {path} (edit cluster names, then pass --label-map {path})")
             if not args.out:
                 return 0
