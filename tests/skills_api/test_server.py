@@ -96,11 +96,14 @@ def test_primitive_call_lock_and_recording(server: httpx.Client) -> None:
         )
     )
     t.start()
-    deadline = time.monotonic() + 20
-    while not server.get("/status").json()["busy"]:
+    # Wait until the server reports the grasp itself as the running command (not just any busy state).
+    deadline = time.monotonic() + 60
+    while server.get("/status").json()["command"] != "grasp red can":
+        assert t.is_alive(), f"the grasp ended before it was seen running: {results['grasp'].text}"
         assert time.monotonic() < deadline, "the grasp never started"
-        time.sleep(0.01)
+        time.sleep(0.005)
     busy = server.post("/lift", json={"object": "red can"})
+    assert t.is_alive() or busy.status_code == 409, "the grasp ended before the second command arrived"
     assert busy.status_code == 409 and "busy with 'grasp red can'" in busy.json()["detail"]
     assert server.get("/scene").status_code == 409
     t.join()
