@@ -123,6 +123,7 @@ def main() -> None:
     os.environ.setdefault("HF_HOME", str(work / "hf"))
     os.environ.setdefault("HF_DATASETS_CACHE", str(work / "hf" / "datasets"))
     import lerobot.annotations.steerable_pipeline.validator  # noqa: F401  (warm the one-time import)
+    import pyarrow.parquet as pq
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from relabel import RelabelConfig, relabel
@@ -172,6 +173,19 @@ def main() -> None:
     print(
         f"relabel, end to end incl. writing the new dataset: {e2e_rate:,.0f} frames/s ({e2e_s:.2f} s) = "
         f"{e2e_rate / read_rate:.1%} of (a), {e2e_rate / naive_rate:.0f}x (b)"
+    )
+    # the format's own floor: re-reading and re-writing the output data files alone (no labeling at all)
+    from relabel.pipeline import write_table_episode_row_groups
+
+    floor_dir = work / "floor"
+    floor_dir.mkdir(exist_ok=True)
+    t = time.perf_counter()
+    for i, p in enumerate(sorted((out / "data").rglob("*.parquet"))):
+        write_table_episode_row_groups(pq.ParquetFile(p).read(), floor_dir / f"{i}.parquet")
+    floor_s = time.perf_counter() - t
+    print(
+        f"(c) floor: read + write the output data files alone, one process: {total / floor_s:,.0f} frames/s "
+        f"({floor_s:.2f} s) = {total / floor_s / read_rate:.1%} of (a)"
     )
     print("phase timings (s): " + ", ".join(f"{k}={v:.2f}" for k, v in res.timings.items()))
     print(f"labeled {len(res.labeled)}/{len(eps)} episodes")
