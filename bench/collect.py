@@ -33,21 +33,37 @@ def raw_step_rate(steps: int = 200) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--episodes", type=int, default=8)
     args = parser.parse_args()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     from sim_scenes.collect import CollectConfig, collect
 
     tasks = ["pick pink cup", "knock red can over", "place pink cup upright", "move red can near blue bowl"]
-    print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus, {platform.python_version()}")
+    cpu = next(
+        (
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        ),
+        "?",
+    )
+    print(
+        f"machine: {cpu}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.1f}, Python {platform.python_version()}"
+    )
     rate = raw_step_rate()
     print(f"raw env: {rate:.1f} steps/s")
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             t0 = time.perf_counter()
-            s = collect(CollectConfig(out=Path(tmp) / f"w{workers}", tasks=tasks, episodes=args.episodes, workers=workers))
+            s = collect(
+                CollectConfig(
+                    out=Path(tmp) / f"w{workers}", tasks=tasks, episodes=args.episodes, workers=workers
+                )
+            )
             dt = time.perf_counter() - t0
             results[workers] = (s.episodes / dt * 60, s.frames / dt)
             print(
