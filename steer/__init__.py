@@ -1,1 +1,32 @@
-"""steer."""
+"""steer: language-steerable robot skills (the ``steer`` CLI, the STEER policy, the viewer).
+
+Importing ``steer`` is light: torch loads only when a policy is loaded or trained.
+
+``steer.load_policy(path)`` loads a checkpoint directory written by ``steer train`` and returns a
+:class:`steer.policies.steer_policy.modeling_steer_policy.SteerPolicy` with ``reset()``,
+``act(obs, instruction) -> (7,) action`` and ``done(obs, instruction) -> bool`` (the skill API's policy backend
+contract).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+
+def load_policy(path: str | os.PathLike[str], **kwargs: Any) -> Any:
+    """Load a trained STEER policy (lazy wrapper: imports torch on first call).
+
+    Args:
+        path: checkpoint directory from ``steer train``.
+        **kwargs: passed to ``SteerPolicy`` (``sample=True`` draws actions from the bin distributions).
+
+    Raises:
+        steer.policies.steer_policy.errors.CheckpointError: the directory is not a usable checkpoint.
+    """
+    from steer.policies.steer_policy.modeling_steer_policy import load_policy as _load
+
+    return _load(path, **kwargs)
+
+
+__all__ = ["load_policy"]

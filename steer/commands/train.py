@@ -1,0 +1,110 @@
+"""``steer train``: train the STEER state policy on a collected (and relabeled) LeRobot dataset.
+
+``--labels dense`` (default) trains on the per-frame instructions written by ``steer relabel`` ("grasp the pink
+cup from the side", "lift the pink cup", ...): the steerable STEER policy. ``--labels original`` trains the
+same network on each episode's coarse task ("pick pink cup"): the RT-1-style baseline. Episodes are split into
+training and validation sets; the checkpoint directory receives, every ``--save-every`` steps and at the end:
+
+- ``model.safetensors`` (weights, config in the metadata), ``config.json``, ``embeddings.safetensors``
+  (MiniLM embeddings of the instruction vocabulary and object names): what ``steer.load_policy(CKPT)`` reads;
+- ``train_state.pt``: optimizer, RNG states and history, for ``--resume``;
+- ``training_curve.png`` and ``train_log.json`` (losses, validation metrics incl. termination precision and
+  recall, throughput).
+
+Every file is written to a temporary name and moved into place, so an interrupted run leaves the last complete
+checkpoint. Ctrl-C saves after the current step. ``--resume`` continues a run to the same result as an
+uninterrupted one with the same options.
+
+Examples::
+
+    steer collect --episodes 16 --workers 2 --out data/sim --seed 1
+    steer relabel data/sim data/sim_steer
+    steer train --dataset data/sim_steer --out ckpt/steer --steps 3000 --seed 0
+    steer train --dataset data/sim_steer --out ckpt/rt1 --labels original --steps 3000 --seed 0
+    steer train --dataset data/sim_steer --out ckpt/steer --steps 3000 --seed 0 --resume
+
+Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 1 when the dataset or the resume
+state is unusable (the message names the problem and the fix).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "train",
+        help="train the language-conditioned STEER policy (or the coarse-label baseline)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--dataset", required=True, metavar="DIR", help="LeRobot v3 dataset root")
+    p.add_argument("--out", required=True, metavar="CKPT", help="checkpoint directory to write")
+    p.add_argument(
+        "--labels",
+        choices=("dense", "original"),
+        default="dense",
+        help="dense relabeled instructions (STEER, default) or the original coarse task (baseline)",
+    )
+    p.add_argument("--steps", type=int, default=3000, help="optimizer steps in total (default 3000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of split, init, sampling, dropout (default 0)")
+    p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
+    p.add_argument("--batch-size", type=int, default=128, help="samples per step (default 128)")
+    p.add_argument("--lr", type=float, default=1e-3, help="peak learning rate (default 1e-3)")
+    p.add_argument("--val-fraction", type=float, default=0.15, help="episodes held out (default 0.15)")
+    p.add_argument("--eval-every", type=int, default=250, help="validation interval in steps (default 250)")
+    p.add_argument("--save-every", type=int, default=500, help="checkpoint interval in steps (default 500)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from steer.policies.steer_policy.errors import PolicyError
+    from steer.policies.steer_policy.training import TrainConfig, train
+
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    cfg = TrainConfig(
+        dataset=Path(args.dataset),
+        out=Path(args.out),
+        labels=args.labels,
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+        val_fraction=args.val_fraction,
+        eval_every=args.eval_every,
+        save_every=args.save_every,
+        resume=args.resume,
+    )
+    try:
+        result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
+    except PolicyError as exc:
+        print(f"steer train: error: {exc}", file=sys.stderr)
+        return 1
+    h = result.history
+    first = h["train"][0] if h["train"] else float("nan")
+    last = sum(h["train"][-50:]) / max(1, len(h["train"][-50:]))
+    print(f"checkpoint: {result.out}")
+    print(
+        f"steps: {result.steps}   {result.steps_per_second:.1f} steps/s   time: {result.seconds:.1f} s"
+        + ("   (interrupted; --resume continues)" if result.interrupted else "")
+    )
+    print(f"train loss: first step {first:.3f}, last 50 steps {last:.3f}")
+    val = [v for v in h["val"] if "loss" in v]
+    if val:
+        v = val[-1]
+        print(
+            f"validation @ {v['step']}: loss {v['loss']:.3f}  arm acc(+-1 bin) {v['arm_acc_1bin']:.3f}  "
+            f"gripper acc {v['gripper_acc']:.3f}  done precision {v['done_precision']:.2f} "
+            f"recall {v['done_recall']:.2f}"
+        )
+    print(f"curve: {Path(result.out) / 'training_curve.png'}")
+    return 0

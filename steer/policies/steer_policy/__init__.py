@@ -1,0 +1,30 @@
+"""The STEER state policy: object-centric tokens, MiniLM instruction conditioning, discretized action bins.
+
+Modules:
+
+- :mod:`.configuration_steer_policy`: :class:`SteerPolicyConfig`, the dataclass saved beside the weights (no
+  torch);
+- :mod:`.features`: observations (dataset columns or live ``TabletopEnv`` dicts) -> token features (numpy);
+- :mod:`.embeddings`: the offline MiniLM instruction/name embedder with a vocabulary cache;
+- :mod:`.modeling_steer_policy`: the torch model (:class:`SteerPolicyModel`) and the inference wrapper
+  (:class:`SteerPolicy`, what ``steer.load_policy`` returns);
+- :mod:`.training`: ``steer train`` (dataset reading, split, loop, checkpoints, resume, curve).
+
+Nothing here imports torch at package import time.
+"""
+
+from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+from steer.policies.steer_policy.errors import (
+    CheckpointError,
+    PolicyError,
+    TrainingDataError,
+    TrainingResumeError,
+)
+
+__all__ = [
+    "CheckpointError",
+    "PolicyError",
+    "SteerPolicyConfig",
+    "TrainingDataError",
+    "TrainingResumeError",
+]

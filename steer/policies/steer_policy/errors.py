@@ -1,0 +1,23 @@
+"""Typed exceptions of the STEER policy (training, checkpoints, inference)."""
+
+from __future__ import annotations
+
+
+class PolicyError(Exception):
+    """Base class of every error the STEER policy raises."""
+
+
+class CheckpointError(PolicyError):
+    """A checkpoint directory is missing, incomplete, corrupt or from an incompatible version."""
+
+
+class TrainingDataError(PolicyError):
+    """The training dataset cannot be used (missing columns, no episodes, no original task for baseline)."""
+
+
+class TrainingResumeError(PolicyError):
+    """``--resume`` was asked for, but the saved run does not match the requested one."""
+
+
+class ObservationError(PolicyError):
+    """An observation passed to the policy lacks a part the policy needs (e.g. ``eef_pos``)."""

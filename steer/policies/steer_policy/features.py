@@ -1,0 +1,109 @@
+"""Object-centric token features, computed the same way from dataset columns and from live observations.
+
+All functions are vectorized numpy over a leading frame dimension ``N`` (no torch here).
+
+Robot token (:data:`ROBOT_FEATURE_DIM` = 12): end-effector position (world), end-effector orientation as the
+first two columns of its rotation matrix (6), both finger positions (2) and the gripper opening (1).
+
+Object token (:data:`OBJECT_FEATURE_DIM` = 19 per object): the object's position relative to the end
+effector expressed in the end-effector frame (3) and in the world frame (3), its world position (3), its
+orientation relative to the end effector as a 6D rotation (6), its world up axis (3; upright vs lying), and
+its distance to the end effector (1). The object's *name* is not a feature here: the model adds the MiniLM
+embedding of the name to each object token, so objects are identified by what they are called.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from steer.policies.steer_policy.errors import ObservationError
+from steer_common.rotations import quat_to_matrix
+
+ROBOT_FEATURE_DIM = 12
+OBJECT_FEATURE_DIM = 19
+
+
+def _rot6d(m: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)`` rotation matrices -> ``(..., 6)``: the first two columns, concatenated."""
+    return np.concatenate([m[..., :, 0], m[..., :, 1]], axis=-1)
+
+
+def robot_features(state: np.ndarray) -> np.ndarray:
+    """``(N, 9)`` robot state (eef pos, eef quat xyzw, 2 finger positions) -> ``(N, 12)`` token features."""
+    state = np.asarray(state, dtype=np.float64)
+    if state.ndim != 2 or state.shape[1] != 9:
+        raise ObservationError(
+            f"robot state must be (N, 9) (eef pos, quat xyzw, 2 fingers), got {state.shape}"
+        )
+    rot = quat_to_matrix(state[:, 3:7])
+    width = np.abs(state[:, 7:8]) + np.abs(state[:, 8:9])
+    return np.concatenate([state[:, :3], _rot6d(rot), state[:, 7:9], width], axis=1).astype(np.float32)
+
+
+def object_features(state: np.ndarray, objects: np.ndarray) -> np.ndarray:
+    """Per-object features relative to the end effector.
+
+    Args:
+        state: ``(N, 9)`` robot state (see :func:`robot_features`).
+        objects: ``(N, K, 7)`` each object's world position and xyzw quaternion.
+
+    Returns:
+        ``(N, K, 19)`` float32 features (see the module docstring).
+    """
+    state = np.asarray(state, dtype=np.float64)
+    objects = np.asarray(objects, dtype=np.float64)
+    if objects.ndim != 3 or objects.shape[2] != 7 or objects.shape[0] != state.shape[0]:
+        raise ObservationError(f"objects must be (N, K, 7) with N={state.shape[0]}, got {objects.shape}")
+    eef_pos = state[:, None, :3]
+    r_eef = quat_to_matrix(state[:, 3:7])  # (N, 3, 3)
+    r_obj = quat_to_matrix(objects[..., 3:7])  # (N, K, 3, 3)
+    rel_world = objects[..., :3] - eef_pos
+    rel_eef = np.einsum("nji,nkj->nki", r_eef, rel_world)  # R_eef^T (p_obj - p_eef)
+    r_rel = np.einsum("nji,nkjl->nkil", r_eef, r_obj)  # R_eef^T R_obj
+    up = r_obj[..., :, 2]
+    dist = np.linalg.norm(rel_world, axis=-1, keepdims=True)
+    feats = np.concatenate([rel_eef, rel_world, objects[..., :3], _rot6d(r_rel), up, dist], axis=-1)
+    return feats.astype(np.float32)
+
+
+def split_environment_state(env_state: np.ndarray, n_objects: int) -> np.ndarray:
+    """``(N, 7K)`` ``observation.environment_state`` -> ``(N, K, 7)``."""
+    env_state = np.asarray(env_state)
+    if env_state.shape[1] != 7 * n_objects:
+        raise ObservationError(
+            f"environment state has {env_state.shape[1]} values, expected 7 per object x {n_objects} objects"
+        )
+    return env_state.reshape(env_state.shape[0], n_objects, 7)
+
+
+def object_names_from_features(names: list[str]) -> list[str]:
+    """Object names from ``observation.environment_state`` dimension names (``pink_cup.pos.x`` -> ``pink cup``)."""
+    out: list[str] = []
+    for n in names:
+        base = n.split(".")[0].replace("_", " ")
+        if base not in out:
+            out.append(base)
+    return out
+
+
+def observation_arrays(obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """A live :class:`sim_scenes.tabletop.TabletopEnv` observation -> ``(state (1, 9), objects (1, K, 7), names)``.
+
+    Raises:
+        ObservationError: a key the policy needs is missing (the message lists the keys present).
+    """
+    try:
+        state = np.concatenate([obs["eef_pos"], obs["eef_quat"], obs["gripper_qpos"]])[None]
+        objs = obs["objects"]
+    except KeyError as exc:
+        raise ObservationError(
+            f"observation lacks {exc.args[0]!r}; it needs eef_pos, eef_quat, gripper_qpos and objects "
+            f"(has {sorted(obs)})"
+        ) from exc
+    names = list(objs)
+    if not names:
+        raise ObservationError("observation has no objects; the policy needs at least one object pose")
+    objects = np.stack([np.asarray(objs[n], dtype=np.float64) for n in names])[None]
+    return state, objects, names

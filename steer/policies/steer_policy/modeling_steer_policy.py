@@ -1,0 +1,360 @@
+"""The STEER state policy network and its inference wrapper (torch is imported here, and only here).
+
+Architecture (:class:`SteerPolicyModel`), sized for CPU inference at batch 1:
+
+- **tokens**: one *instruction* token (MiniLM embedding of the instruction, projected), one *robot* token
+  (end-effector pose and gripper, :func:`.features.robot_features`) and one *object* token per object (its
+  pose relative to the end effector, :func:`.features.object_features`, plus the projected MiniLM embedding of
+  its name). A learned type embedding marks each kind. Objects carry no positional index: the set of objects
+  may change between scenes, and an object is found by its name.
+- **conditioning**: a small pre-norm transformer encoder over all tokens (the instruction token attends to
+  and is attended by the others), and FiLM after every layer: each token is scaled and shifted by
+  ``(1 + gamma(instruction), beta(instruction))``, with the FiLM layers initialized to identity.
+- **heads** (read from the robot and instruction tokens): RT-1-style discretized actions, ``n_bins`` classes
+  for each of the 6 arm dimensions trained with cross-entropy (so multimodal demonstrations are not averaged),
+  a separate 2-class gripper head (open/close), and a termination head: the probability that the primitive
+  named by the instruction is finished in the current state.
+
+:class:`SteerPolicy` wraps a trained model for the skill API: ``act(obs, instruction)`` -> ``(7,)`` action and
+``done(obs, instruction)`` -> bool, from live :class:`sim_scenes.tabletop.TabletopEnv` observations.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+from steer.policies.steer_policy.embeddings import TextEmbedder
+from steer.policies.steer_policy.errors import CheckpointError
+from steer.policies.steer_policy.features import object_features, observation_arrays, robot_features
+
+WEIGHTS_FILE = "model.safetensors"
+CONFIG_FILE = "config.json"
+EMBEDDINGS_FILE = "embeddings.safetensors"
+
+
+def _mlp(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(d_in, d_hidden), nn.GELU(), nn.Linear(d_hidden, d_out))
+
+
+class SteerPolicyModel(nn.Module):
+    """Object-centric transformer with instruction FiLM and discretized action heads (module docstring).
+
+    Args:
+        config: sizes and discretization (:class:`SteerPolicyConfig`).
+
+    Buffers ``robot_mean/robot_std`` and ``object_mean/object_std`` normalize the token features; training
+    sets them from the training split and they are saved with the weights.
+    """
+
+    def __init__(self, config: SteerPolicyConfig):
+        super().__init__()
+        self.config = config
+        d = config.d_model
+        self.robot_in = _mlp(config.robot_feature_dim, d, d)
+        self.object_in = _mlp(config.object_feature_dim, d, d)
+        self.name_proj = nn.Linear(config.text_dim, d)
+        self.instr_in = _mlp(config.text_dim, d, d)
+        self.type_emb = nn.Parameter(torch.zeros(3, d))  # instruction, robot, object
+        nn.init.normal_(self.type_emb, std=0.02)
+        self.layers = nn.ModuleList(
+            nn.TransformerEncoderLayer(
+                d,
+                config.n_heads,
+                dim_feedforward=config.ff_mult * d,
+                dropout=config.dropout,
+                activation="gelu",
+                batch_first=True,
+                norm_first=True,
+            )
+            for _ in range(config.n_layers)
+        )
+        self.films = nn.ModuleList(nn.Linear(config.text_dim, 2 * d) for _ in range(config.n_layers))
+        for film in self.films:
+            nn.init.zeros_(film.weight)
+            nn.init.zeros_(film.bias)
+        self.norm = nn.LayerNorm(d)
+        self.trunk = _mlp(2 * d, 2 * d, d)
+        self.arm_head = nn.Linear(d, 6 * config.n_bins)
+        self.gripper_head = nn.Linear(d, 2)
+        self.done_head = nn.Linear(d, 1)
+        self.register_buffer("robot_mean", torch.zeros(config.robot_feature_dim))
+        self.register_buffer("robot_std", torch.ones(config.robot_feature_dim))
+        self.register_buffer("object_mean", torch.zeros(config.object_feature_dim))
+        self.register_buffer("object_std", torch.ones(config.object_feature_dim))
+
+    def set_normalization(self, robot: np.ndarray, objects: np.ndarray) -> None:
+        """Set the feature normalization from training features ``(N, R)`` and ``(N, K, O)``."""
+        r = torch.as_tensor(robot, dtype=torch.float32)
+        o = torch.as_tensor(objects, dtype=torch.float32).reshape(-1, objects.shape[-1])
+        self.robot_mean.copy_(r.mean(0))
+        self.robot_std.copy_(r.std(0).clamp_min(1e-3))
+        self.object_mean.copy_(o.mean(0))
+        self.object_std.copy_(o.std(0).clamp_min(1e-3))
+
+    def forward(
+        self,
+        robot: torch.Tensor,
+        objects: torch.Tensor,
+        names: torch.Tensor,
+        instruction: torch.Tensor,
+        object_mask: torch.Tensor | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """Logits of every head.
+
+        Args:
+            robot: ``(B, robot_feature_dim)`` robot features.
+            objects: ``(B, K, object_feature_dim)`` object features.
+            names: ``(K, text_dim)`` or ``(B, K, text_dim)`` name embeddings of the objects.
+            instruction: ``(B, text_dim)`` instruction embeddings.
+            object_mask: optional ``(B, K)`` bool, True where an object slot is padding.
+
+        Returns:
+            ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits.
+        """
+        b, k = objects.shape[0], objects.shape[1]
+        if names.dim() == 2:
+            names = names.unsqueeze(0).expand(b, k, names.shape[-1])
+        r = self.robot_in((robot - self.robot_mean) / self.robot_std) + self.type_emb[1]
+        o = self.object_in((objects - self.object_mean) / self.object_std) + self.name_proj(names)
+        o = o + self.type_emb[2]
+        i = self.instr_in(instruction) + self.type_emb[0]
+        x = torch.cat([i.unsqueeze(1), r.unsqueeze(1), o], dim=1)
+        pad = None
+        if object_mask is not None:
+            pad = torch.cat([torch.zeros(b, 2, dtype=torch.bool, device=x.device), object_mask], dim=1)
+        for layer, film in zip(self.layers, self.films, strict=True):
+            x = layer(x, src_key_padding_mask=pad)
+            gamma, beta = film(instruction).chunk(2, dim=-1)
+            x = x * (1 + gamma.unsqueeze(1)) + beta.unsqueeze(1)
+        x = self.norm(x)
+        h = self.trunk(torch.cat([x[:, 1], x[:, 0]], dim=-1))
+        return {
+            "arm": self.arm_head(h).view(b, 6, self.config.n_bins),
+            "gripper": self.gripper_head(h),
+            "done": self.done_head(h).squeeze(-1),
+        }
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Action discretization
+
+
+def bin_edges(config: SteerPolicyConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(low (6,), width (6,))`` of the uniform action bins."""
+    low = np.asarray(config.action_low, dtype=np.float64)
+    high = np.asarray(config.action_high, dtype=np.float64)
+    return low, (high - low) / config.n_bins
+
+
+def actions_to_bins(actions: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
+    """``(N, 6)`` continuous arm actions -> ``(N, 6)`` int64 bin indices (clipped to the range)."""
+    low, width = bin_edges(config)
+    idx = np.floor((np.asarray(actions)[:, :6] - low) / width)
+    return np.clip(idx, 0, config.n_bins - 1).astype(np.int64)
+
+
+def bins_to_actions(bins: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
+    """``(..., 6)`` bin indices -> bin-centre arm actions."""
+    low, width = bin_edges(config)
+    return low + (np.asarray(bins) + 0.5) * width
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Checkpoint files (weights and embeddings in safetensors, config as JSON), each written atomically.
+
+
+def _atomic_write(path: Path, write: Any) -> None:
+    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then ``os.replace`` it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def save_pretrained(
+    directory: str | Path, model: SteerPolicyModel, vocabulary: dict[str, np.ndarray]
+) -> Path:
+    """Write ``model.safetensors`` (config in its metadata), ``config.json`` and ``embeddings.safetensors``.
+
+    Returns:
+        The checkpoint directory.
+    """
+    from safetensors.torch import save_file
+
+    directory = Path(directory)
+    cfg_json = model.config.to_json()
+    state = {k: v.detach().contiguous().clone() for k, v in model.state_dict().items()}
+    _atomic_write(directory / WEIGHTS_FILE, lambda p: save_file(state, p, metadata={"config": cfg_json}))
+    texts = sorted(vocabulary)
+    emb = torch.as_tensor(
+        np.stack([vocabulary[t] for t in texts]) if texts else np.zeros((0, model.config.text_dim)),
+        dtype=torch.float32,
+    )
+    _atomic_write(
+        directory / EMBEDDINGS_FILE,
+        lambda p: save_file({"embeddings": emb}, p, metadata={"texts": json.dumps(texts)}),
+    )
+    _atomic_write(directory / CONFIG_FILE, lambda p: Path(p).write_text(cfg_json))
+    return directory
+
+
+def load_pretrained(directory: str | Path) -> tuple[SteerPolicyModel, dict[str, np.ndarray]]:
+    """Read a checkpoint directory written by :func:`save_pretrained`; returns ``(model (eval), vocabulary)``.
+
+    The config comes from the weights file's own metadata, so weights and config always agree.
+
+    Raises:
+        CheckpointError: files missing, unreadable, or weights that do not fit the config.
+    """
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+
+    directory = Path(directory)
+    weights = directory / WEIGHTS_FILE
+    if not weights.is_file():
+        raise CheckpointError(
+            f"{directory} has no {WEIGHTS_FILE}; pass a checkpoint directory written by `steer train`"
+        )
+    try:
+        with safe_open(str(weights), framework="pt") as f:
+            meta = f.metadata() or {}
+        if "config" not in meta:
+            raise CheckpointError(f"{weights} has no config in its metadata; not a steer_policy checkpoint")
+        config = SteerPolicyConfig.from_dict(json.loads(meta["config"]))
+        state = load_file(str(weights))
+    except CheckpointError:
+        raise
+    except Exception as exc:  # safetensors raises several types for corrupt files
+        raise CheckpointError(f"cannot read {weights}: {exc}") from exc
+    model = SteerPolicyModel(config)
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as exc:
+        raise CheckpointError(f"{weights} does not fit its config: {exc}") from exc
+    model.eval()
+    vocabulary: dict[str, np.ndarray] = {}
+    emb_path = directory / EMBEDDINGS_FILE
+    if emb_path.is_file():
+        with safe_open(str(emb_path), framework="pt") as f:
+            texts = json.loads((f.metadata() or {}).get("texts", "[]"))
+            emb = f.get_tensor("embeddings").numpy()
+        vocabulary = dict(zip(texts, emb, strict=True))
+    return model, vocabulary
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Inference wrapper
+
+
+@dataclass
+class PolicyOutput:
+    """Decoded outputs of one step.
+
+    Attributes:
+        action: ``(7,)`` action (arm bin centres and gripper -1 open / +1 close).
+        arm_probs: ``(6, n_bins)`` probabilities of each arm-dimension bin.
+        gripper_close: probability of closing the gripper.
+        done: probability that the instructed primitive is finished.
+    """
+
+    action: np.ndarray
+    arm_probs: np.ndarray
+    gripper_close: float
+    done: float
+
+
+class SteerPolicy:
+    """A trained STEER policy for live observations: what ``steer.load_policy(path)`` returns.
+
+    Meets :class:`skills_api.backends.PolicyBackend`'s contract: ``reset()``, ``act(obs, instruction)`` ->
+    ``(7,)`` action and ``done(obs, instruction)`` -> bool. ``done`` and ``act`` on the same observation object
+    share one forward pass.
+
+    Args:
+        model: a trained :class:`SteerPolicyModel` (put in eval mode here).
+        embedder: text embedder holding at least the training vocabulary; unseen instructions or object names
+            are embedded by MiniLM on first use (loaded lazily).
+        sample: draw actions from the bin distributions instead of taking the most likely bin.
+        seed: seed of the sampler (with ``sample``).
+    """
+
+    def __init__(self, model: SteerPolicyModel, embedder: TextEmbedder, sample: bool = False, seed: int = 0):
+        self.model = model.eval()
+        self.config = model.config
+        self.embedder = embedder
+        self.sample = sample
+        self._rng = np.random.default_rng(seed)
+        self._last: tuple[Any, str, PolicyOutput] | None = None
+        self._names_key: tuple[str, ...] | None = None
+        self._names_emb: torch.Tensor | None = None
+
+    @classmethod
+    def from_pretrained(cls, path: str | os.PathLike[str], **kwargs: Any) -> SteerPolicy:
+        """Load a checkpoint directory (see :func:`load_pretrained`)."""
+        model, vocab = load_pretrained(path)
+        return cls(model, TextEmbedder(vocab), **kwargs)
+
+    def reset(self) -> None:
+        """Forget the cached step (call at the start of each primitive)."""
+        self._last = None
+
+    def _names(self, names: list[str]) -> torch.Tensor:
+        key = tuple(names)
+        if key != self._names_key:
+            self._names_emb = torch.from_numpy(self.embedder.embed(names))
+            self._names_key = key
+        assert self._names_emb is not None
+        return self._names_emb
+
+    @torch.inference_mode()
+    def predict(self, obs: dict[str, Any], instruction: str) -> PolicyOutput:
+        """Run the network on one observation (cached per observation object and instruction)."""
+        if self._last is not None and self._last[0] is obs and self._last[1] == instruction:
+            return self._last[2]
+        state, objects, names = observation_arrays(obs)
+        robot = torch.from_numpy(robot_features(state))
+        objs = torch.from_numpy(object_features(state, objects))
+        instr = torch.from_numpy(self.embedder.embed([instruction]))
+        out = self.model(robot, objs, self._names(names), instr)
+        arm = torch.softmax(out["arm"][0], dim=-1).numpy()
+        grip = float(torch.softmax(out["gripper"][0], dim=-1)[1])
+        done = float(torch.sigmoid(out["done"][0]))
+        if self.sample:
+            bins = np.array([self._rng.choice(arm.shape[1], p=p / p.sum()) for p in arm])
+        else:
+            bins = arm.argmax(axis=1)
+        action = np.empty(7)
+        action[:6] = bins_to_actions(bins, self.config)
+        action[6] = 1.0 if grip > 0.5 else -1.0
+        result = PolicyOutput(action=action, arm_probs=arm, gripper_close=grip, done=done)
+        self._last = (obs, instruction, result)
+        return result
+
+    def act(self, obs: dict[str, Any], instruction: str) -> np.ndarray:
+        """``(7,)`` action for ``obs`` under ``instruction``."""
+        return self.predict(obs, instruction).action.copy()
+
+    def done(self, obs: dict[str, Any], instruction: str) -> bool:
+        """Whether the termination head says the instructed primitive is finished."""
+        return self.predict(obs, instruction).done > self.config.done_threshold
+
+
+def load_policy(path: str | os.PathLike[str], **kwargs: Any) -> SteerPolicy:
+    """Load a trained STEER policy from a ``steer train`` checkpoint directory (see :class:`SteerPolicy`)."""
+    return SteerPolicy.from_pretrained(path, **kwargs)

@@ -1,0 +1,595 @@
+"""Training of the STEER state policy (what ``steer train`` runs).
+
+Data: the parquet shards are read column-wise with :mod:`steer_common.lerobot_io` (never per-frame
+``__getitem__``); token features for every frame are computed once, vectorized (:mod:`.features`).
+
+Labels:
+
+- ``dense``: each frame's task in the relabeled dataset (``steer relabel`` writes the dense instruction,
+  "grasp the pink cup from the side", as the frame's task);
+- ``original``: the episode's coarse task ("pick pink cup"): from ``steer/segments.jsonl`` of a relabeled
+  dataset (which records each episode's original task), or the frames' own task in a dataset that was never
+  relabeled. This is the RT-1-style baseline.
+
+Termination targets come from the label runs: within an episode, the last ``done_window`` frames of each run
+of one instruction are "done"; the first ``done_window`` frames of the *next* run, paired with the finished
+instruction, are extra "done" samples (their actions are not trained).
+
+Runs are seeded and deterministic: the episode split, the batch sampler (its own ``torch.Generator``),
+initialization and dropout all derive from ``seed``. Every ``save_every`` steps (and at the end, or on Ctrl-C
+after the current step) the checkpoint directory gets the inference files (:func:`save_pretrained`) and one
+``train_state.pt`` with model, optimizer, RNG states and history, each written to a temporary file and moved
+into place with ``os.replace``. ``resume`` continues from ``train_state.pt``; the result is bit-identical to a
+run that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from steer.policies.steer_policy.configuration_steer_policy import LABEL_KINDS, SteerPolicyConfig
+from steer.policies.steer_policy.errors import TrainingDataError, TrainingResumeError
+from steer.policies.steer_policy.features import (
+    object_features,
+    object_names_from_features,
+    robot_features,
+    split_environment_state,
+)
+from steer_common.errors import DatasetIOError
+from steer_common.lerobot_io import episode_bounds, open_layout, read_columns
+
+TRAIN_STATE_FILE = "train_state.pt"
+CURVE_FILE = "training_curve.png"
+LOG_FILE = "train_log.json"
+SEGMENTS_REL = "steer/segments.jsonl"
+
+
+@dataclass
+class TrainConfig:
+    """Options of one training run (``steer train``).
+
+    Attributes:
+        dataset: LeRobot v3 dataset root (relabeled by ``steer relabel`` for ``dense`` labels).
+        out: checkpoint directory to write.
+        labels: ``dense`` or ``original``.
+        steps: optimizer steps in total.
+        batch_size: samples per step.
+        lr: peak learning rate (linear warmup, cosine decay to 10%).
+        warmup: warmup steps.
+        weight_decay: AdamW weight decay.
+        seed: seed of everything random.
+        val_fraction: fraction of episodes held out for validation (at least one when there are two or more).
+        eval_every: validation interval in steps.
+        save_every: checkpoint interval in steps.
+        resume: continue from ``out/train_state.pt``.
+        policy: network sizes (the action range and feature sizes are filled in from the data).
+    """
+
+    dataset: Path
+    out: Path
+    labels: str = "dense"
+    steps: int = 3000
+    batch_size: int = 128
+    lr: float = 1e-3
+    warmup: int = 100
+    weight_decay: float = 1e-4
+    seed: int = 0
+    val_fraction: float = 0.15
+    eval_every: int = 250
+    save_every: int = 500
+    resume: bool = False
+    policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
+
+    def identity(self) -> dict[str, Any]:
+        """The fields a resumed run must share with the saved one (everything but ``steps`` and ``resume``)."""
+        d = asdict(self)
+        for k in ("steps", "resume", "out", "eval_every", "save_every"):
+            d.pop(k)
+        d["dataset"] = str(Path(self.dataset).resolve())
+        return json.loads(json.dumps(d))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Data
+
+
+@dataclass
+class TrainingData:
+    """Everything training needs, as arrays over samples (a sample is a frame paired with an instruction).
+
+    Attributes:
+        robot: ``(F, R)`` robot features per frame.
+        objects: ``(F, K, O)`` object features per frame.
+        actions: ``(F, 7)`` recorded actions.
+        episode: ``(F,)`` episode index of each frame.
+        object_names: the ``K`` object names.
+        vocabulary: instruction texts, indexed by ``sample_instr``.
+        sample_frame, sample_instr, sample_done, sample_act: per-sample frame index, instruction index,
+            termination target and whether the action is trained.
+    """
+
+    robot: np.ndarray
+    objects: np.ndarray
+    actions: np.ndarray
+    episode: np.ndarray
+    object_names: list[str]
+    vocabulary: list[str]
+    sample_frame: np.ndarray
+    sample_instr: np.ndarray
+    sample_done: np.ndarray
+    sample_act: np.ndarray
+
+
+def _original_tasks(root: Path) -> dict[int, str] | None:
+    path = root / SEGMENTS_REL
+    if not path.is_file():
+        return None
+    out: dict[int, str] = {}
+    for line in path.read_text().splitlines():
+        if line.strip():
+            row = json.loads(line)
+            out[int(row["episode_index"])] = str(row["task"])
+    return out
+
+
+def load_training_data(dataset: str | Path, labels: str, done_window: int = 2) -> TrainingData:
+    """Read a dataset's columns and build the samples for ``labels`` (module docstring).
+
+    Raises:
+        TrainingDataError: the dataset is missing or incomplete, lacks a needed column, is not relabeled
+            (for ``dense``), or has no record of its original tasks (for ``original``).
+    """
+    if labels not in LABEL_KINDS:
+        raise TrainingDataError(f"--labels must be one of {', '.join(LABEL_KINDS)}, got {labels!r}")
+    try:
+        layout = open_layout(dataset)
+    except DatasetIOError as exc:
+        raise TrainingDataError(str(exc)) from exc
+    root = Path(dataset)
+    relabeled = "language_persistent" in layout.features or (root / SEGMENTS_REL).is_file()
+    env_names = layout.feature_names("observation.environment_state")
+    if not env_names:
+        raise TrainingDataError(
+            f"{root} has no named observation.environment_state feature; the state policy needs object poses "
+            "(record with `steer collect`)"
+        )
+    names = object_names_from_features(env_names)
+    cols = ["episode_index", "task_index", "observation.state", "observation.environment_state", "action"]
+    parts: dict[str, list[np.ndarray]] = {c: [] for c in cols}
+    for path in layout.data_files:
+        try:
+            data = read_columns(path, cols)
+        except DatasetIOError as exc:
+            raise TrainingDataError(str(exc)) from exc
+        for c in cols:
+            parts[c].append(data[c])
+    arr = {c: np.concatenate(v) for c, v in parts.items()}
+    episode = arr["episode_index"].astype(np.int64)
+    order = np.argsort(episode, kind="stable")  # shards are episode-ordered; be safe
+    arr = {c: v[order] for c, v in arr.items()}
+    episode = episode[order]
+    task_idx = arr["task_index"].astype(np.int64)
+    if labels == "dense":
+        if not relabeled:
+            raise TrainingDataError(
+                f"{root} is not relabeled (no language columns, no {SEGMENTS_REL}); dense labels need "
+                f"`steer relabel {root} {root}_steer` first, or pass --labels original"
+            )
+        frame_text = [layout.tasks[int(t)] for t in task_idx]
+    else:
+        originals = _original_tasks(root) if relabeled else None
+        if relabeled and originals is None:
+            raise TrainingDataError(
+                f"{root} is relabeled but has no {SEGMENTS_REL} recording the original tasks; train the "
+                "baseline on the source dataset instead"
+            )
+        if originals is not None:
+            missing = sorted(set(np.unique(episode).tolist()) - set(originals))
+            if missing:
+                raise TrainingDataError(f"{SEGMENTS_REL} has no original task for episodes {missing[:5]}")
+            frame_text = [originals[int(e)] for e in episode]
+        else:
+            frame_text = [layout.tasks[int(t)] for t in task_idx]
+    vocabulary = sorted(set(frame_text))
+    vid = {t: i for i, t in enumerate(vocabulary)}
+    instr = np.array([vid[t] for t in frame_text], dtype=np.int64)
+
+    state = arr["observation.state"].astype(np.float64)
+    objects = split_environment_state(arr["observation.environment_state"], len(names))
+    robot = robot_features(state)
+    objs = object_features(state, objects)
+
+    s_frame, s_instr, s_done, s_act = [], [], [], []
+    _, starts, stops = episode_bounds(episode)
+    for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
+        ids = instr[a:b]
+        cut = np.concatenate(([0], np.flatnonzero(np.diff(ids)) + 1, [b - a]))
+        done = np.zeros(b - a, dtype=np.float32)
+        for r0, r1 in zip(cut[:-1], cut[1:], strict=True):
+            done[max(r0, r1 - done_window) : r1] = 1.0
+            if r1 < b - a:  # the frames just after the run, with the finished instruction
+                extra = np.arange(r1, min(r1 + done_window, b - a))
+                s_frame.append(a + extra)
+                s_instr.append(np.full(extra.size, ids[r0]))
+                s_done.append(np.ones(extra.size, dtype=np.float32))
+                s_act.append(np.zeros(extra.size, dtype=bool))
+        s_frame.append(np.arange(a, b))
+        s_instr.append(ids)
+        s_done.append(done)
+        s_act.append(np.ones(b - a, dtype=bool))
+    if not s_frame:
+        raise TrainingDataError(f"{root} has no frames")
+    return TrainingData(
+        robot=robot,
+        objects=objs,
+        actions=arr["action"].astype(np.float32),
+        episode=episode,
+        object_names=names,
+        vocabulary=vocabulary,
+        sample_frame=np.concatenate(s_frame),
+        sample_instr=np.concatenate(s_instr),
+        sample_done=np.concatenate(s_done),
+        sample_act=np.concatenate(s_act),
+    )
+
+
+def split_episodes(episodes: np.ndarray, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded split of the unique episodes into ``(train, val)``; val is non-empty when there are >= 2 episodes
+    and ``val_fraction > 0``, and never takes every episode."""
+    uniq = np.unique(episodes)
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(uniq)
+    n_val = (
+        0
+        if uniq.size < 2 or val_fraction <= 0
+        else min(uniq.size - 1, max(1, round(val_fraction * uniq.size)))
+    )
+    return np.sort(perm[n_val:]), np.sort(perm[:n_val])
+
+
+def action_range(actions: np.ndarray) -> tuple[list[float], list[float]]:
+    """Symmetric per-dimension bin range from the 0.5/99.5 percentiles (a zero action is a bin centre)."""
+    q = np.quantile(np.abs(actions[:, :6].astype(np.float64)), 0.995, axis=0)
+    m = np.maximum(q * 1.05, 1e-3)
+    return (-m).tolist(), m.tolist()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Training loop
+
+
+def lr_at(step: int, cfg: TrainConfig) -> float:
+    """Linear warmup to ``lr``, then cosine decay to ``0.1 * lr`` at ``steps``."""
+    if step < cfg.warmup:
+        return cfg.lr * (step + 1) / cfg.warmup
+    t = min(1.0, (step - cfg.warmup) / max(1, cfg.steps - cfg.warmup))
+    return cfg.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * t)))
+
+
+@dataclass
+class TrainResult:
+    """What a run produced.
+
+    Attributes:
+        out: checkpoint directory.
+        steps: optimizer steps done in total (including before a resume).
+        history: ``train`` (per-step loss) and ``val`` (list of ``{step, loss, ...}``) records.
+        seconds: wall-clock of this invocation.
+        steps_per_second: training throughput of this invocation.
+        interrupted: stopped early (Ctrl-C or ``stop_at``), after saving.
+    """
+
+    out: Path
+    steps: int
+    history: dict[str, Any]
+    seconds: float
+    steps_per_second: float
+    interrupted: bool = False
+
+
+class _Tensors:
+    """The training data as torch tensors, plus the per-sample targets."""
+
+    def __init__(self, data: TrainingData, policy: SteerPolicyConfig, embeddings: np.ndarray):
+        import torch
+
+        from steer.policies.steer_policy.modeling_steer_policy import actions_to_bins
+
+        self.robot = torch.from_numpy(data.robot)
+        self.objects = torch.from_numpy(data.objects)
+        self.bins = torch.from_numpy(actions_to_bins(data.actions, policy))
+        self.gripper = torch.from_numpy((data.actions[:, 6] > policy.gripper_threshold).astype(np.int64))
+        self.frame = torch.from_numpy(data.sample_frame)
+        self.instr = torch.from_numpy(data.sample_instr)
+        self.done = torch.from_numpy(data.sample_done)
+        self.act = torch.from_numpy(data.sample_act)
+        self.instr_emb = torch.from_numpy(embeddings)
+
+
+def compute_loss(model: Any, t: _Tensors, names: Any, idx: Any) -> tuple[Any, dict[str, float]]:
+    """Loss of samples ``idx``: arm-bin cross-entropy + gripper cross-entropy (action samples) + termination BCE.
+
+    Returns:
+        ``(loss tensor, metrics)`` with ``loss``, ``arm``, ``gripper``, ``done`` and accuracies.
+    """
+    import torch
+    import torch.nn.functional as F
+
+    fr = t.frame[idx]
+    out = model(t.robot[fr], t.objects[fr], names, t.instr_emb[t.instr[idx]])
+    act = t.act[idx]
+    n_act = act.sum().clamp_min(1)
+    arm_ce = F.cross_entropy(out["arm"].transpose(1, 2), t.bins[fr], reduction="none").mean(1)
+    grip_ce = F.cross_entropy(out["gripper"], t.gripper[fr], reduction="none")
+    arm = (arm_ce * act).sum() / n_act
+    grip = (grip_ce * act).sum() / n_act
+    done = F.binary_cross_entropy_with_logits(out["done"], t.done[idx])
+    loss = arm + grip + done
+    with torch.no_grad():
+        near = ((out["arm"].argmax(-1) - t.bins[fr]).abs() <= 1).float().mean(1)
+        pred_done = out["done"] > 0
+        tgt_done = t.done[idx] > 0.5
+        tp = (pred_done & tgt_done).sum().item()
+        metrics = {
+            "loss": float(loss),
+            "arm": float(arm),
+            "gripper": float(grip),
+            "done": float(done),
+            "arm_acc_1bin": float((near * act).sum() / n_act),
+            "gripper_acc": float(((out["gripper"].argmax(-1) == t.gripper[fr]).float() * act).sum() / n_act),
+            "done_precision": tp / max(1, pred_done.sum().item()),
+            "done_recall": tp / max(1, tgt_done.sum().item()),
+        }
+    return loss, metrics
+
+
+def _evaluate(model: Any, t: _Tensors, names: Any, idx: Any, batch: int = 2048) -> dict[str, float]:
+    import torch
+
+    if idx.numel() == 0:
+        return {}
+    was = model.training
+    model.eval()
+    sums: dict[str, float] = {}
+    with torch.no_grad():
+        for i in range(0, idx.numel(), batch):
+            part = idx[i : i + batch]
+            _, m = compute_loss(model, t, names, part)
+            for k, v in m.items():
+                sums[k] = sums.get(k, 0.0) + v * part.numel()
+    model.train(was)
+    return {k: v / idx.numel() for k, v in sums.items()}
+
+
+def _save_state(out: Path, state: dict[str, Any]) -> None:
+    import torch
+
+    from steer.policies.steer_policy.modeling_steer_policy import _atomic_write
+
+    _atomic_write(out / TRAIN_STATE_FILE, lambda p: torch.save(state, p))
+
+
+def plot_curve(history: dict[str, Any], path: Path) -> None:
+    """Training-curve PNG: per-step train loss (and its moving average) and validation loss."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from steer.policies.steer_policy.modeling_steer_policy import _atomic_write
+
+    train = np.asarray(history.get("train", []), dtype=np.float64)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    if train.size:
+        steps = np.arange(1, train.size + 1)
+        ax.plot(steps, train, color="tab:blue", alpha=0.25, lw=0.8, label="train (step)")
+        w = max(1, train.size // 50)
+        smooth = np.convolve(train, np.ones(w) / w, mode="valid")
+        ax.plot(steps[w - 1 :], smooth, color="tab:blue", label=f"train ({w}-step mean)")
+    val = [v for v in history.get("val", []) if "loss" in v]
+    if val:
+        ax.plot(
+            [v["step"] for v in val], [v["loss"] for v in val], "o-", color="tab:orange", label="validation"
+        )
+    ax.set_xlabel("step")
+    ax.set_ylabel("loss (arm CE + gripper CE + done BCE)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    _atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=110))
+    plt.close(fig)
+
+
+def train(
+    cfg: TrainConfig,
+    progress: bool = True,
+    stop_at: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> TrainResult:
+    """Train a STEER policy (module docstring); returns the result after the final checkpoint.
+
+    Args:
+        cfg: the run's options.
+        progress: show a tqdm bar.
+        stop_at: stop *without saving* after this many total steps (simulates a crash, for tests).
+        log: called with one-line messages (validation results, checkpoints).
+
+    Raises:
+        TrainingDataError: unusable dataset or labels.
+        TrainingResumeError: ``resume`` with no saved state, or a saved state from a different run.
+    """
+    import torch
+
+    from steer.policies.steer_policy.embeddings import TextEmbedder
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel, save_pretrained
+
+    log = log or (lambda s: None)
+    out = Path(cfg.out)
+    t_start = time.perf_counter()
+    data = load_training_data(cfg.dataset, cfg.labels, cfg.policy.done_window)
+    train_eps, val_eps = split_episodes(data.episode, cfg.val_fraction, cfg.seed)
+    frame_is_train = np.isin(data.episode, train_eps)
+    sample_train = frame_is_train[data.sample_frame]
+    train_idx = torch.from_numpy(np.flatnonzero(sample_train))
+    val_idx = torch.from_numpy(np.flatnonzero(~sample_train))
+    low, high = action_range(data.actions[frame_is_train])
+    policy_cfg = SteerPolicyConfig.from_dict(
+        cfg.policy.to_dict()
+        | {
+            "action_low": low,
+            "action_high": high,
+            "labels": cfg.labels,
+            "dataset": str(Path(cfg.dataset).resolve()),
+            "seed": cfg.seed,
+            "object_names": data.object_names,
+        }
+    )
+    embedder = TextEmbedder()
+    instr_emb = embedder.embed(data.vocabulary)
+    names_emb = torch.from_numpy(embedder.embed(data.object_names))
+    tensors = _Tensors(data, policy_cfg, instr_emb)
+
+    torch.manual_seed(cfg.seed)
+    model = SteerPolicyModel(policy_cfg)
+    model.set_normalization(data.robot[frame_is_train], data.objects[frame_is_train])
+    decay = [p for n, p in model.named_parameters() if p.dim() >= 2 and "type_emb" not in n]
+    no_decay = [p for n, p in model.named_parameters() if p.dim() < 2 or "type_emb" in n]
+    opt = torch.optim.AdamW(
+        [{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}],
+        lr=cfg.lr,
+        foreach=True,
+    )
+    gen = torch.Generator().manual_seed(cfg.seed)
+    history: dict[str, Any] = {"train": [], "val": []}
+    start = 0
+    identity = cfg.identity()
+    state_path = out / TRAIN_STATE_FILE
+    if cfg.resume:
+        if not state_path.is_file():
+            raise TrainingResumeError(f"--resume: {state_path} does not exist; start without --resume")
+        saved = torch.load(state_path, weights_only=True)
+        if saved["identity"] != identity:
+            diff = sorted(k for k in identity if saved["identity"].get(k) != identity[k])
+            raise TrainingResumeError(
+                f"--resume: {out} was trained with different settings ({', '.join(diff)}); "
+                "use the same options or a new --out"
+            )
+        model.load_state_dict(saved["model"])
+        opt.load_state_dict(saved["optimizer"])
+        gen.set_state(saved["generator"])
+        torch.set_rng_state(saved["torch_rng"])
+        history = saved["history"]
+        start = int(saved["step"])
+        log(f"resumed from step {start}")
+    elif state_path.exists():
+        raise TrainingResumeError(f"{out} already holds a training run; pass --resume or choose a new --out")
+
+    def checkpoint(step: int) -> None:
+        model.config.steps = step
+        save_pretrained(out, model, embedder.vocabulary)
+        _save_state(
+            out,
+            {
+                "identity": identity,
+                "step": step,
+                "model": model.state_dict(),
+                "optimizer": opt.state_dict(),
+                "generator": gen.get_state(),
+                "torch_rng": torch.get_rng_state(),
+                "history": history,
+            },
+        )
+        plot_curve(history, out / CURVE_FILE)
+        log(f"checkpoint at step {step} -> {out}")
+
+    if start == 0 and not history["val"] and val_idx.numel():
+        history["val"].append({"step": 0, **_evaluate(model, tensors, names_emb, val_idx)})
+    stop = threading.Event()
+    old_handler = None
+    if threading.current_thread() is threading.main_thread():
+        old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.steps, initial=start, desc="train", unit="step")
+    model.train()
+    step = start
+    interrupted = False
+    t_loop = time.perf_counter()
+    try:
+        while step < cfg.steps:
+            if stop_at is not None and step >= stop_at:
+                return TrainResult(out, step, history, time.perf_counter() - t_start, 0.0, True)
+            for g in opt.param_groups:
+                g["lr"] = lr_at(step, cfg)
+            pick = torch.randint(0, train_idx.numel(), (cfg.batch_size,), generator=gen)
+            loss, m = compute_loss(model, tensors, names_emb, train_idx[pick])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            step += 1
+            history["train"].append(m["loss"])
+            if bar is not None:
+                bar.update(1)
+                if step % 20 == 0:
+                    bar.set_postfix(loss=f"{m['loss']:.3f}")
+            if step % cfg.eval_every == 0 or step == cfg.steps:
+                v = _evaluate(model, tensors, names_emb, val_idx)
+                if v:
+                    history["val"].append({"step": step, **v})
+                    log(
+                        f"step {step}: val loss {v['loss']:.3f}  arm acc(+-1 bin) {v['arm_acc_1bin']:.3f}  "
+                        f"gripper acc {v['gripper_acc']:.3f}  done P/R {v['done_precision']:.2f}/"
+                        f"{v['done_recall']:.2f}"
+                    )
+            if step % cfg.save_every == 0 or step == cfg.steps:
+                checkpoint(step)
+            if stop.is_set():
+                checkpoint(step)
+                interrupted = True
+                log(f"interrupted: saved step {step}; continue with --resume")
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+        if old_handler is not None:
+            signal.signal(signal.SIGINT, old_handler)
+    loop_s = time.perf_counter() - t_loop
+    done_steps = step - start
+    result = TrainResult(
+        out=out,
+        steps=step,
+        history=history,
+        seconds=time.perf_counter() - t_start,
+        steps_per_second=done_steps / loop_s if loop_s > 0 else 0.0,
+        interrupted=interrupted,
+    )
+    from steer.policies.steer_policy.modeling_steer_policy import _atomic_write
+
+    summary = {
+        "steps": step,
+        "labels": cfg.labels,
+        "dataset": str(Path(cfg.dataset).resolve()),
+        "train_episodes": train_eps.tolist(),
+        "val_episodes": val_eps.tolist(),
+        "vocabulary": data.vocabulary,
+        "steps_per_second": result.steps_per_second,
+        "first_train_loss": history["train"][0] if history["train"] else None,
+        "last_train_loss": float(np.mean(history["train"][-50:])) if history["train"] else None,
+        "val": history["val"],
+    }
+    _atomic_write(out / LOG_FILE, lambda p: Path(p).write_text(json.dumps(summary, indent=2)))
+    return result
