@@ -233,7 +233,7 @@ def run_demo(
     approach: str | None = None,
     style: Style | None = None,
     record: bool = True,
-    max_steps: int = 600,
+    max_steps: int = 900,
 ) -> Demo:
     """Reset ``env`` with ``seed`` and execute ``task``; returns the demo (check ``demo.truth.success``).
 
