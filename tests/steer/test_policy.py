@@ -1,0 +1,330 @@
+"""The STEER state policy on a real tiny dataset: ``steer collect`` (2 episodes) then ``steer relabel``.
+
+The dataset is collected and relabeled once per module through the real Python APIs; one short training run
+is shared by the loss, round-trip, skill-API and steerability tests, and the resume test runs its own pair.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+TASKS = ["pick red can", "knock pink cup over"]
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    """A private MiniLM embedding cache (``STEER_CACHE_DIR``) for this module."""
+    path = tmp_path_factory.mktemp("steer_cache")
+    old = os.environ.get("STEER_CACHE_DIR")
+    os.environ["STEER_CACHE_DIR"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("STEER_CACHE_DIR", None)
+    else:
+        os.environ["STEER_CACHE_DIR"] = old
+
+
+def _shared_dir(tmp_path_factory: pytest.TempPathFactory, name: str) -> Path:
+    """A directory shared by the pytest-xdist workers of one run (built once, under a file lock)."""
+    return tmp_path_factory.getbasetemp().parent / name
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory) -> tuple[Path, Path]:
+    """``(source, relabeled)``: 2 scripted episodes collected with ``sim_scenes.collect``, then relabeled.
+
+    Built once per test run even when xdist spreads this module over several workers.
+    """
+    from filelock import FileLock
+
+    from relabel import RelabelConfig, relabel
+    from sim_scenes.collect import CollectConfig, collect
+
+    root = _shared_dir(tmp_path_factory, "steer_policy_data")
+    src, out = root / "sim", root / "sim_steer"
+    root.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(root) + ".lock"):
+        if not (out / "meta" / "info.json").is_file():
+            summary = collect(CollectConfig(out=src, tasks=TASKS, episodes=2, seed=3, overwrite=True))
+            assert summary.episodes == 2
+            relabel(src, out, RelabelConfig(profile="steer-sim", report=False, overwrite=True))
+    return src, out
+
+
+def _cfg(dataset: Path, out: Path, **kw):
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.training import TrainConfig
+
+    small = SteerPolicyConfig(d_model=64, n_layers=2, n_heads=4, n_bins=31)
+    base = dict(
+        dataset=dataset,
+        out=out,
+        steps=150,
+        batch_size=64,
+        lr=2e-3,
+        warmup=10,
+        val_fraction=0.0,
+        eval_every=50,
+        save_every=50,
+        seed=0,
+        policy=small,
+    )
+    return TrainConfig(**(base | kw))
+
+
+@pytest.fixture(scope="module")
+def trained(datasets, cache_dir, tmp_path_factory):
+    """One short dense-label training run on the relabeled dataset: ``(checkpoint, result)``."""
+    from filelock import FileLock
+
+    from steer.policies.steer_policy.training import LOG_FILE, TRAIN_STATE_FILE, train
+
+    out = _shared_dir(tmp_path_factory, "steer_policy_ckpt")
+    with FileLock(str(out) + ".lock"):
+        if not (out / LOG_FILE).is_file():
+            if out.exists():
+                import shutil
+
+                shutil.rmtree(out)
+            train(_cfg(datasets[1], out), progress=False)
+    import torch
+
+    history = torch.load(out / TRAIN_STATE_FILE, weights_only=True)["history"]
+    return out, history
+
+
+def _frame_obs(dataset: Path, row: int) -> tuple[dict, str]:
+    """A live-style observation dict (as ``TabletopEnv`` returns) built from one dataset frame, and its task."""
+    from steer.policies.steer_policy.features import object_names_from_features
+    from steer_common.lerobot_io import open_layout, read_columns
+
+    layout = open_layout(dataset)
+    names = object_names_from_features(layout.feature_names("observation.environment_state"))
+    cols = read_columns(
+        layout.data_files[0], ["observation.state", "observation.environment_state", "task_index"]
+    )
+    s = cols["observation.state"][row].astype(np.float64)
+    e = cols["observation.environment_state"][row].astype(np.float64).reshape(-1, 7)
+    obs = {
+        "eef_pos": s[:3],
+        "eef_quat": s[3:7],
+        "gripper_qpos": s[7:9],
+        "objects": {n: e[i] for i, n in enumerate(names)},
+    }
+    return obs, layout.tasks[int(cols["task_index"][row])]
+
+
+# ---------------------------------------------------------------------------------------------------------
+
+
+def test_import_steer_and_help_do_not_import_torch():
+    code = (
+        "import sys, steer, steer.cli; steer.cli.build_parser(); "
+        "import steer.policies.steer_policy, steer.commands.train; "
+        "assert 'torch' not in sys.modules, 'torch imported'; print('ok')"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "ok" in r.stdout
+
+
+def test_model_shapes_and_binning():
+    import torch
+
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.features import (
+        OBJECT_FEATURE_DIM,
+        ROBOT_FEATURE_DIM,
+        object_features,
+        robot_features,
+    )
+    from steer.policies.steer_policy.modeling_steer_policy import (
+        SteerPolicyModel,
+        actions_to_bins,
+        bins_to_actions,
+    )
+
+    cfg = SteerPolicyConfig(d_model=32, n_heads=2, n_bins=21, action_low=[-0.5] * 6, action_high=[0.5] * 6)
+    rng = np.random.default_rng(0)
+    state = np.concatenate([rng.normal(size=(5, 3)), [[0, 0, 0, 1]] * 5, rng.normal(size=(5, 2))], axis=1)
+    objs = np.concatenate([rng.normal(size=(5, 3, 3)), np.tile([0, 0, 0, 1.0], (5, 3, 1))], axis=2)
+    rf, of = robot_features(state), object_features(state, objs)
+    assert rf.shape == (5, ROBOT_FEATURE_DIM) and of.shape == (5, 3, OBJECT_FEATURE_DIM)
+    # identity orientations: the relative position in the eef frame equals the world offset
+    np.testing.assert_allclose(of[..., :3], objs[..., :3] - state[:, None, :3], atol=1e-5)
+    model = SteerPolicyModel(cfg)
+    out = model(
+        torch.from_numpy(rf), torch.from_numpy(of), torch.randn(3, cfg.text_dim), torch.randn(5, cfg.text_dim)
+    )
+    assert out["arm"].shape == (5, 6, 21)
+    assert out["gripper"].shape == (5, 2)
+    assert out["done"].shape == (5,)
+    # a different number of objects works with the same weights (objects are a set, found by name)
+    out2 = model(torch.from_numpy(rf), torch.from_numpy(of[:, :2]), torch.randn(2, 384), torch.randn(5, 384))
+    assert out2["arm"].shape == (5, 6, 21)
+    acts = np.array([[0.0] * 6, [0.49] * 6, [-2.0] * 6])
+    bins = actions_to_bins(acts, cfg)
+    assert bins[0].tolist() == [10] * 6 and bins[2].tolist() == [0] * 6
+    np.testing.assert_allclose(bins_to_actions(bins[0], cfg), 0.0, atol=1e-12)  # zero is a bin centre
+
+
+def test_training_data_labels(datasets, cache_dir):
+    from steer.policies.steer_policy.errors import TrainingDataError
+    from steer.policies.steer_policy.training import load_training_data
+
+    src, steer_ds = datasets
+    dense = load_training_data(steer_ds, "dense")
+    original = load_training_data(steer_ds, "original")
+    assert set(original.vocabulary) == set(TASKS)
+    assert any(t.startswith("grasp the red can") for t in dense.vocabulary)
+    assert "lift the red can" in dense.vocabulary
+    assert not set(dense.vocabulary) & set(TASKS)
+    assert dense.object_names == ["pink cup", "blue bowl", "red can", "green block"]
+    # the baseline from the never-relabeled source gives the same coarse labels
+    assert load_training_data(src, "original").vocabulary == original.vocabulary
+    with pytest.raises(TrainingDataError, match="not relabeled"):
+        load_training_data(src, "dense")
+    # termination targets: positives at the end of every instruction run, extra positives after it
+    assert dense.sample_done.sum() > original.sample_done.sum() > 0
+    assert (~dense.sample_act).sum() > 0 and dense.sample_done[~dense.sample_act].all()
+
+
+def test_loss_decreases_and_files_written(trained):
+    out, history = trained
+    train_loss = np.asarray(history["train"])
+    assert train_loss.size == 150
+    first, last = train_loss[:10].mean(), train_loss[-10:].mean()
+    assert last < 0.6 * first, (first, last)
+    for name in (
+        "model.safetensors",
+        "config.json",
+        "embeddings.safetensors",
+        "train_state.pt",
+        "training_curve.png",
+        "train_log.json",
+    ):
+        assert (out / name).is_file(), name
+    assert (out / "training_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+def test_checkpoint_round_trip(trained, datasets):
+    import torch
+    from safetensors.torch import load_file
+
+    import steer
+    from steer.policies.steer_policy import SteerPolicyConfig
+
+    out, _ = trained
+    policy = steer.load_policy(out)
+    saved = load_file(str(out / "model.safetensors"))
+    for k, v in policy.model.state_dict().items():
+        assert torch.equal(v, saved[k]), k
+    assert SteerPolicyConfig.load(out) == policy.config
+    assert policy.config.steps == 150 and policy.config.labels == "dense"
+    obs, task = _frame_obs(datasets[1], 5)
+    a1 = policy.act(obs, task)
+    again = steer.load_policy(out)
+    np.testing.assert_array_equal(a1, again.act(obs, task))
+    assert a1.shape == (7,) and a1[6] in (-1.0, 1.0)
+    assert isinstance(policy.done(obs, task), bool)
+
+
+def test_policy_backend_runs_on_the_real_scene(trained):
+    """skills_api's PolicyBackend drives the real TabletopEnv with the trained checkpoint."""
+    from sim_scenes.tabletop import TabletopEnv
+    from skills_api.backends import PolicyBackend
+
+    out, _ = trained
+    env = TabletopEnv()
+    try:
+        env.reset(seed=0)
+        steps = []
+
+        def step(action):
+            assert action.shape == (7,) and np.all(np.abs(action) <= 1.0 + 1e-9)
+            steps.append(action)
+            obs, *_ = env.step(action)
+            return obs
+
+        res = PolicyBackend(out).execute(
+            env, "grasp the red can from the side", "grasp", "red can", "side", 5, step
+        )
+        assert len(steps) == res.steps <= 5
+        assert res.terminated or res.steps == 5
+    finally:
+        env.close()
+
+
+def test_instructions_change_the_action_distribution(trained, datasets):
+    import steer
+
+    out, _ = trained
+    policy = steer.load_policy(out)
+    vocab = [t for t in policy.embedder.vocabulary if t.startswith(("grasp", "lift", "place", "reorient"))]
+    grasp = next(t for t in vocab if t.startswith("grasp the red can"))
+    obs, _ = _frame_obs(datasets[1], 20)  # early in the pick-red-can episode: reaching for the can
+    p_grasp = policy.predict(obs, grasp)
+    p_same = policy.predict(dict(obs), grasp)
+    np.testing.assert_allclose(p_grasp.arm_probs, p_same.arm_probs, atol=1e-6)
+    tv = []
+    for other in vocab:
+        if other == grasp:
+            continue
+        q = policy.predict(obs, other)
+        tv.append(0.5 * np.abs(p_grasp.arm_probs - q.arm_probs).sum(axis=1).mean())
+    # the same network before training (same normalization, fresh weights) as the reference
+    import torch
+
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicy, SteerPolicyModel
+
+    torch.manual_seed(0)
+    fresh = SteerPolicyModel(policy.config)
+    for name in ("robot_mean", "robot_std", "object_mean", "object_std"):
+        getattr(fresh, name).copy_(getattr(policy.model, name))
+    untrained = SteerPolicy(fresh, policy.embedder)
+    u = untrained.predict(obs, grasp)
+    tv0 = [
+        0.5 * np.abs(u.arm_probs - untrained.predict(obs, o).arm_probs).sum(axis=1).mean()
+        for o in vocab
+        if o != grasp
+    ]
+    # total-variation distance between the per-dimension bin distributions, averaged over dimensions
+    assert max(tv) > 0.1 and max(tv) > 3 * max(tv0), (tv, tv0)
+
+
+def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):
+    import torch
+    from safetensors.torch import load_file
+
+    from steer.policies.steer_policy.errors import TrainingResumeError
+    from steer.policies.steer_policy.training import train
+
+    kw = dict(steps=30, save_every=10, eval_every=10, batch_size=32, val_fraction=0.5)
+    full = train(_cfg(datasets[1], tmp_path / "full", **kw), progress=False)
+    # a "crash" at step 25 loses the steps after the checkpoint at 20; resume redoes them
+    crashed = train(_cfg(datasets[1], tmp_path / "resumed", **kw), progress=False, stop_at=25)
+    assert crashed.interrupted and crashed.steps == 25
+    with pytest.raises(TrainingResumeError, match="--resume"):
+        train(_cfg(datasets[1], tmp_path / "resumed", **kw), progress=False)
+    with pytest.raises(TrainingResumeError, match="different settings"):
+        train(_cfg(datasets[1], tmp_path / "resumed", resume=True, **(kw | {"lr": 1e-4})), progress=False)
+    resumed = train(_cfg(datasets[1], tmp_path / "resumed", resume=True, **kw), progress=False)
+    assert resumed.history["train"] == full.history["train"]
+    a = load_file(str(tmp_path / "full" / "model.safetensors"))
+    b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_cli_train_errors_and_help(datasets, tmp_path):
+    from steer.cli import main
+
+    src, _ = datasets
+    assert main(["train", "--dataset", str(src), "--out", str(tmp_path / "x"), "--no-progress"]) == 1
+    assert main(["train", "--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "y")]) == 1
