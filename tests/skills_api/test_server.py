@@ -12,6 +12,7 @@ from skills_api import Session, SessionConfig, SkillsApiError
 from skills_api.server import BackgroundServer, check_bind, create_app
 
 TOKEN = "test-token"
+SERVICE: dict = {}  # the server's RobotService, so a test can hold the robot lock deterministically
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +22,7 @@ def server(tmp_path_factory):
     env = TabletopEnv(scene_config("tabletop"))
     session = Session(SessionConfig(backend="reference", max_steps_per_call=300), env=env)
     app = create_app(session, token=TOKEN, record_dir=tmp_path_factory.mktemp("rec"))
+    SERVICE["service"] = app.state.service
     with (
         BackgroundServer(app) as url,
         httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=120) as client,
@@ -89,24 +91,21 @@ def test_primitive_call_lock_and_recording(server: httpx.Client) -> None:
     assert server.post("/recording/start", json={"name": "http-grasp", "task": "pick up the red can"}).json()[
         "recording"
     ]
-    results: dict[str, httpx.Response] = {}
-    t = threading.Thread(
-        target=lambda: results.setdefault(
-            "grasp", server.post("/grasp", json={"object": "red can", "approach": "side"})
-        )
-    )
-    t.start()
-    # Wait until the server reports the grasp itself as the running command (not just any busy state).
-    deadline = time.monotonic() + 60
-    while server.get("/status").json()["command"] != "grasp red can":
-        assert t.is_alive(), f"the grasp ended before it was seen running: {results['grasp'].text}"
-        assert time.monotonic() < deadline, "the grasp never started"
+    # Hold the robot with a command that runs until released, then try a second one over HTTP.
+    release = threading.Event()
+    service = SERVICE["service"]
+    holder = threading.Thread(target=lambda: service.run("grasp red can", lambda s: release.wait(30)))
+    holder.start()
+    deadline = time.monotonic() + 20
+    while not server.get("/status").json()["busy"]:
+        assert time.monotonic() < deadline, "the holding command never started"
         time.sleep(0.005)
     busy = server.post("/lift", json={"object": "red can"})
-    assert t.is_alive() or busy.status_code == 409, "the grasp ended before the second command arrived"
     assert busy.status_code == 409 and "busy with 'grasp red can'" in busy.json()["detail"]
     assert server.get("/scene").status_code == 409
-    t.join()
+    release.set()
+    holder.join()
+    results = {"grasp": server.post("/grasp", json={"object": "red can", "approach": "side"})}
     call = results["grasp"].json()
     assert results["grasp"].status_code == 200
     assert call["instruction"] == "grasp the red can from the side" and call["steps"] > 0
