@@ -11,12 +11,12 @@ Target: overhead at most 3 ms per call.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
 from pathlib import Path
+
+from steer_common.machine import describe_machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -26,18 +26,6 @@ reorient("pink cup", "horizontal")
 reorient("pink cup", "vertical")
 place("pink cup")
 """
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{platform.node()}: {cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}, {platform.system()} {platform.release()}"
 
 
 def timed(fn, n: int) -> list[float]:
@@ -58,7 +46,7 @@ def main() -> int:
     from skills_api import Session, SessionConfig, validate
     from skills_api.server import BackgroundServer, create_app
 
-    print(f"machine: {machine()}")
+    print(f"machine: {describe_machine()}")
     session = Session(SessionConfig(backend="reference"))
     session.reset(0)
     for _ in range(20):

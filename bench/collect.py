@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from steer_common.machine import describe_machine
 
 
 def raw_step_rate(steps: int = 200) -> float:
@@ -42,17 +43,7 @@ def main() -> None:
     from sim_scenes.collect import CollectConfig, collect
 
     tasks = ["pick pink cup", "knock red can over", "place pink cup upright", "move red can near blue bowl"]
-    cpu = next(
-        (
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if line.startswith("model name")
-        ),
-        "?",
-    )
-    print(
-        f"machine: {cpu}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.1f}, Python {platform.python_version()}"
-    )
+    print(f"machine: {describe_machine()}")
     rate = raw_step_rate()
     print(f"raw env: {rate:.1f} steps/s")
     results = {}

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -29,21 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+from steer_common.machine import describe_machine
+
 # this file is named like the package it measures: keep its folder off the import path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
-
-
-def machine() -> str:
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return f"{platform.node()} | {cpu} | {os.cpu_count()} CPUs | load avg {load:.2f} | Python {platform.python_version()}"
 
 
 def build(root: Path, frames: int, shards: int, seed_episodes: int) -> int:
@@ -134,7 +122,7 @@ def main() -> None:
     src = work / "src"
     t = time.perf_counter()
     total = build(src, args.frames, args.shards, args.seed_episodes)
-    print(f"machine: {machine()}")
+    print(f"machine: {describe_machine()}")
     print(f"dataset: {total:,} frames in {args.shards} shards, built in {time.perf_counter() - t:.1f} s")
 
     layout = open_layout(src)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shutil
 import statistics
 import subprocess
@@ -29,6 +28,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from steer_common.machine import describe_machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -44,22 +45,6 @@ grasp("green block", "top-down")
 lift("green block")
 place("green block")
 """
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (
-        f"{platform.node()}: {cpu}, {os.cpu_count()} CPUs (load {load:.1f}), Python {platform.python_version()}, "
-        f"{platform.system()} {platform.release()}"
-    )
 
 
 def record(out: Path, steps: int) -> Path:
@@ -115,7 +100,7 @@ def main() -> int:
 
     from steer.viewer.serve import open_viewer
 
-    print(machine())
+    print(describe_machine())
     # Fresh processes, as a user runs it: `steer view DIR --export F` (load, export, exit), without and with the
     # geometry cache. "loaded in" is the viewer's own timing; the wall time adds interpreter and import start-up.
     runs = (
