@@ -1,0 +1,499 @@
+"""Go1-class quadruped locomotion scene in pure MuJoCo, after ROAM's simulated Go1 (Gymnasium-style API).
+
+- **Control**: actions ``a`` in ``[-1, 1]^12`` are PD position targets around standing,
+  ``q* = q_stand + a * action_fraction * (q_hi - q_lo) / 2`` (``action_fraction`` 0.3: the targets span 30% of
+  each joint's range), clipped to the limits. 20 Hz control over 0.002 s physics: each control step runs 25
+  physics steps of MuJoCo PD actuators (``Kp`` 40, ``Kd`` 5, torque-limited to Go1's motors) whose target is
+  linearly interpolated from the joint positions at the start of the step to ``q*``.
+- **Observation** (44,): joint positions (12), joint velocities (12), joint torques normalized by the motor
+  limits (12), IMU roll, pitch, roll rate, pitch rate (4), foot contact normal forces normalized by the robot's
+  weight and clipped to [0, 2] (4).
+- **Reward** (ROAM appendix A.4/table 4): ``r_v * r_ori`` with ``r_v = 1 - |(v_x - v_t) / v_t|^1.6``
+  (``v_x``: local forward velocity projected on the ground, target 1 m/s) and
+  ``r_ori = (0.5 cos + 0.5)^2`` (``cos``: body-up versus world-up), minus penalties integrated over the control
+  step (``dt`` = 0.05 s times the rate): energy ``sum |tau * qdot|`` (0.008), nominal pose
+  ``1 - prod_j max(0, 1 - (dq_j / m_j)^2)`` with ``m_j`` half of joint j's physical range (the robot's
+  action limits before the 30% clip; 10.0), torque change
+  ``sum (tau - tau_prev)^2`` (0.005), pitch rate² (0.6), roll rate² (0.6), diagonal legs' thigh and calf
+  difference² (0.1), abduction ("shoulder") deviation² (0.15). Each term is in ``info["reward_terms"]``.
+- **Termination**: ``|roll|`` or ``|pitch|`` above 30° (optionally trunk height below ``min_height``);
+  truncation after ``max_episode_steps``.
+- **Perturbations** (:class:`Perturbation`): per-joint stiffness (a MuJoCo joint spring pulling toward the
+  standing pose) and per-foot sliding friction (foot geoms have priority over the floor, so their friction is
+  the contact's); a :class:`PerturbationSchedule` cycles conditions every K control steps of the *life*
+  (the counter survives :meth:`QuadrupedEnv.recover` after a fall). :data:`SUITES` holds ROAM's stiffness
+  and friction suites: prior conditions, the single-life schedule, the goal and the relevant priors.
+
+Example::
+
+    env = QuadrupedEnv(QuadrupedConfig(perturbation=Perturbation(stiffness={"FR_calf": 10.0})))
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(np.zeros(12))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim_scenes.errors import SceneError
+from sim_scenes.quadruped_model import (
+    JOINT_NAMES,
+    LEGS,
+    build_spec,
+    finalize_spec,
+    joint_limits,
+    stand_pose,
+    standing_height,
+    torque_limits,
+)
+
+OBS_DIM = 44
+ACT_DIM = 12
+_JOINT_ALIASES = {"knee": "calf", "body": "hip", "abduction": "hip"}
+
+
+def canonical_joint(name: str) -> str:
+    """``"FR_knee"`` -> ``"FR_calf"``; raises :class:`SceneError` naming the valid joints when unknown."""
+    leg, _, part = name.partition("_")
+    full = f"{leg}_{_JOINT_ALIASES.get(part, part)}"
+    if full not in JOINT_NAMES:
+        raise SceneError(f"unknown joint {name!r}; use one of {', '.join(JOINT_NAMES)} (knee = calf)")
+    return full
+
+
+def canonical_foot(name: str) -> str:
+    """``"FR"`` or ``"FR_foot"`` -> ``"FR"``; raises :class:`SceneError` for anything else."""
+    leg = name.removesuffix("_foot")
+    if leg not in LEGS:
+        raise SceneError(f"unknown foot {name!r}; use one of {', '.join(LEGS)}")
+    return leg
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A dynamics condition: joint spring stiffness (N·m/rad) per joint, sliding friction per foot.
+
+    Joints and feet not named keep the nominal values (stiffness 0, friction ``QuadrupedConfig.foot_friction``).
+    """
+
+    stiffness: dict[str, float] = field(default_factory=dict)
+    friction: dict[str, float] = field(default_factory=dict)
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        stiff = {canonical_joint(k): float(v) for k, v in self.stiffness.items()}
+        fric = {canonical_foot(k): float(v) for k, v in self.friction.items()}
+        for k, v in stiff.items():
+            if not np.isfinite(v) or v < 0:
+                raise SceneError(f"stiffness of {k} must be a finite number >= 0, got {v}")
+        for k, v in fric.items():
+            if not np.isfinite(v) or v < 0:
+                raise SceneError(f"friction of foot {k} must be a finite number >= 0, got {v}")
+        object.__setattr__(self, "stiffness", stiff)
+        object.__setattr__(self, "friction", fric)
+        if not self.name:
+            parts = [f"{k} stiffness {v:g}" for k, v in stiff.items()]
+            parts += [f"{k} friction {v:g}" for k, v in fric.items()]
+            object.__setattr__(self, "name", ", ".join(parts) or "nominal")
+
+
+@dataclass(frozen=True)
+class PerturbationSchedule:
+    """Conditions cycled every ``every`` control steps of a life: condition ``(t // every) % len``."""
+
+    conditions: tuple[Perturbation, ...]
+    every: int
+
+    def __post_init__(self) -> None:
+        if not self.conditions:
+            raise SceneError("a perturbation schedule needs at least one condition")
+        if self.every < 1:
+            raise SceneError(f"schedule period must be >= 1 control step, got {self.every}")
+
+    def index_at(self, life_step: int) -> int:
+        """Index of the condition active at ``life_step``."""
+        return (life_step // self.every) % len(self.conditions)
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A ROAM evaluation suite: prior conditions (one behavior each), the single-life schedule, the goal.
+
+    ``relevant[c]`` lists the prior indices counted as relevant while test condition ``c`` is active (for
+    behavior-selection accuracy).
+    """
+
+    name: str
+    priors: tuple[Perturbation, ...]
+    test: PerturbationSchedule
+    goal_m: float
+    relevant: tuple[tuple[int, ...], ...]
+
+
+def _stiffness_suite() -> Suite:
+    joints = ("FR_hip", "FR_calf", "FL_hip", "FL_calf", "RR_hip", "RR_calf", "RL_hip", "RL_thigh", "RL_calf")
+    priors = tuple(Perturbation(stiffness={j: 10.0}, name=f"stiff {j}") for j in joints)
+    test_joints = ("RR_thigh", "FL_thigh", "FR_thigh")
+    adjacent = {"FR": ("FL", "RR"), "FL": ("FR", "RL"), "RR": ("RL", "FR"), "RL": ("RR", "FL")}
+    relevant = []
+    for tj in test_joints:
+        leg, part = tj.split("_")
+        rel = [
+            i
+            for i, j in enumerate(joints)
+            if (j.split("_")[0] == leg) or (j.split("_")[1] == part and j.split("_")[0] in adjacent[leg])
+        ]
+        relevant.append(tuple(rel))
+    test = PerturbationSchedule(
+        tuple(Perturbation(stiffness={j: 15.0}, name=f"stiff {j}") for j in test_joints), every=100
+    )
+    return Suite("stiffness", priors, test, goal_m=10.0, relevant=tuple(relevant))
+
+
+def _friction_suite() -> Suite:
+    priors = tuple(Perturbation(friction={leg: 0.4}, name=f"slippery {leg}") for leg in LEGS)
+    a = Perturbation(friction={"RR": 0.1}, name="RR friction 0.1")
+    b = Perturbation(friction={"FL": 0.01, "RR": 0.1}, name="FL friction 0.01, RR 0.1")
+    relevant = ((LEGS.index("RR"),), (LEGS.index("FL"), LEGS.index("RR")))
+    return Suite("friction", priors, PerturbationSchedule((a, b), every=50), goal_m=10.0, relevant=relevant)
+
+
+#: ROAM's simulated suites. Goal 10 m for both (the paper; the authors' code uses 5 m for friction).
+SUITES: dict[str, Suite] = {"stiffness": _stiffness_suite(), "friction": _friction_suite()}
+
+
+def get_suite(name: str) -> Suite:
+    """The suite called ``name``; raises :class:`SceneError` listing the suites otherwise."""
+    if name not in SUITES:
+        raise SceneError(f"unknown suite {name!r}; choose from {', '.join(SUITES)}")
+    return SUITES[name]
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """ROAM's simulated reward parameters (table 4); penalties are rates times the control period."""
+
+    target_velocity: float = 1.0
+    energy: float = 0.008
+    qpos: float = 10.0
+    smooth_torque: float = 0.005
+    pitch_rate: float = 0.6
+    roll_rate: float = 0.6
+    joint_diagonal: float = 0.1
+    joint_shoulder: float = 0.15
+
+
+@dataclass
+class QuadrupedConfig:
+    """Scene options. ``xml_path``: a user-supplied Go1 MJCF (menagerie names) instead of our own model."""
+
+    xml_path: str | Path | None = None
+    kp: float = 40.0
+    kd: float = 5.0
+    control_dt: float = 0.05
+    physics_dt: float = 0.002
+    action_fraction: float = 0.3
+    foot_friction: float = 1.0
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    max_roll: float = float(np.deg2rad(30.0))
+    max_pitch: float = float(np.deg2rad(30.0))
+    min_height: float | None = None
+    max_episode_steps: int = 1000
+    reset_noise: float = 0.05
+    perturbation: Perturbation | None = None
+    schedule: PerturbationSchedule | None = None
+
+    def __post_init__(self) -> None:
+        if self.physics_dt <= 0 or self.control_dt < self.physics_dt:
+            raise SceneError(
+                f"need 0 < physics_dt <= control_dt, got {self.physics_dt} and {self.control_dt}"
+            )
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise SceneError(
+                f"control_dt {self.control_dt} must be a multiple of physics_dt {self.physics_dt}"
+            )
+        if not 0 < self.action_fraction <= 1:
+            raise SceneError(f"action_fraction must be in (0, 1], got {self.action_fraction}")
+        if self.perturbation is not None and self.schedule is not None:
+            raise SceneError("give either a fixed perturbation or a schedule, not both")
+
+
+@dataclass(frozen=True)
+class Box:
+    """A Gymnasium-style box space (``low``, ``high``, ``shape``, ``sample``) without the dependency."""
+
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.low.shape
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        return rng.uniform(self.low, self.high).astype(np.float32)
+
+
+class QuadrupedEnv:
+    """The Go1-class locomotion environment (see the module docstring for control, observation, reward)."""
+
+    def __init__(self, config: QuadrupedConfig | None = None) -> None:
+        import mujoco
+
+        self._mj = mujoco
+        self.config = cfg = config or QuadrupedConfig()
+        spec = build_spec(cfg.xml_path)
+        spec.option.timestep = cfg.physics_dt
+        self.model, names = finalize_spec(spec, cfg.kp, cfg.kd)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.n_sub = int(round(cfg.control_dt / cfg.physics_dt))
+        jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names["joints"]]
+        self._qadr = np.array([m.jnt_qposadr[j] for j in jids])
+        self._dadr = np.array([m.jnt_dofadr[j] for j in jids])
+        self._jids = np.array(jids)
+        self._foot_geoms = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names["feet"]]
+        )
+        self._foot_sites = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot_site") for leg in LEGS]
+        )
+        self._touch_adr = np.array(
+            [m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"{leg}_touch")] for leg in LEGS]
+        )
+        root = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        if not root:
+            raise SceneError("the quadruped model has no free joint on its trunk")
+        self._root_q = int(m.jnt_qposadr[root[0]])
+        self._root_d = int(m.jnt_dofadr[root[0]])
+        self._trunk = int(m.jnt_bodyid[root[0]])
+        self.q_stand = stand_pose()
+        self.q_lo, self.q_hi = joint_limits()
+        self.tau_max = torque_limits()
+        self.action_scale = cfg.action_fraction * (self.q_hi - self.q_lo) / 2.0
+        self._qpos_margin = (self.q_hi - self.q_lo) / 2.0
+        self.weight = float(np.sum(m.body_mass) * 9.81)
+        self._base_friction = m.geom_friction[self._foot_geoms].copy()
+        self._base_friction[:, 0] = cfg.foot_friction
+        self.stand_height = standing_height() + 0.005
+        self.action_space = Box(-np.ones(ACT_DIM, np.float32), np.ones(ACT_DIM, np.float32))
+        self.observation_space = Box(
+            -np.full(OBS_DIM, np.inf, np.float32), np.full(OBS_DIM, np.inf, np.float32)
+        )
+        self._rng = np.random.default_rng()
+        self._active: Perturbation | None = None
+        self._condition = -1
+        self.life_step = 0
+        self.episode_step = 0
+        self._tau_prev = np.zeros(ACT_DIM)
+        self._x0 = 0.0
+
+    # ----------------------------------------------------------------- perturbations
+    def apply_perturbation(self, p: Perturbation | None) -> None:
+        """Set joint stiffness and foot friction to ``p`` (``None``: nominal); springs pull toward standing."""
+        m = self.model
+        m.jnt_stiffness[self._jids] = 0.0
+        m.qpos_spring[self._qadr] = self.q_stand
+        m.geom_friction[self._foot_geoms] = self._base_friction
+        if p is not None:
+            for name, k in p.stiffness.items():
+                m.jnt_stiffness[self._jids[JOINT_NAMES.index(name)]] = k
+            for leg, mu in p.friction.items():
+                m.geom_friction[self._foot_geoms[LEGS.index(leg)], 0] = mu
+        self._active = p
+
+    @property
+    def active_perturbation(self) -> Perturbation | None:
+        """The condition in force now."""
+        return self._active
+
+    @property
+    def condition_index(self) -> int:
+        """Index of the schedule's active condition (-1 without a schedule)."""
+        return self._condition
+
+    def _update_schedule(self) -> None:
+        sched = self.config.schedule
+        if sched is None:
+            return
+        c = sched.index_at(self.life_step)
+        if c != self._condition:
+            self._condition = c
+            self.apply_perturbation(sched.conditions[c])
+
+    # ----------------------------------------------------------------- state
+    def _place_standing(self, x: float, y: float, noise: float) -> None:
+        d = self.data
+        d.qpos[:] = self.model.qpos0
+        d.qvel[:] = 0.0
+        d.qpos[self._root_q : self._root_q + 3] = (x, y, self.stand_height)
+        d.qpos[self._root_q + 3 : self._root_q + 7] = (1.0, 0.0, 0.0, 0.0)
+        q = self.q_stand + (self._rng.uniform(-noise, noise, ACT_DIM) if noise > 0 else 0.0)
+        d.qpos[self._qadr] = np.clip(q, self.q_lo, self.q_hi)
+        d.ctrl[:] = self.q_stand
+        self._mj.mj_forward(self.model, d)
+        self._tau_prev = np.zeros(ACT_DIM)
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Start a new life: standing at the origin (joint noise ``reset_noise``), life counter 0."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.life_step = 0
+        self.episode_step = 0
+        self._condition = -1
+        if self.config.schedule is not None:
+            self._update_schedule()
+        else:
+            self.apply_perturbation(self.config.perturbation)
+        self._place_standing(0.0, 0.0, self.config.reset_noise)
+        self._x0 = 0.0
+        return self._obs(), self._info()
+
+    def recover(self) -> np.ndarray:
+        """After a fall in a single life: stand up again where the trunk is, facing +x (a get-up controller).
+
+        The life counter, the schedule and the distance covered are kept; the episode counter restarts.
+        """
+        x, y = self.data.qpos[self._root_q], self.data.qpos[self._root_q + 1]
+        self.episode_step = 0
+        self._place_standing(float(x), float(y), 0.0)
+        return self._obs()
+
+    @property
+    def x_position(self) -> float:
+        """Trunk x (m) in the world."""
+        return float(self.data.qpos[self._root_q])
+
+    @property
+    def distance(self) -> float:
+        """Forward distance (m) covered since :meth:`reset`."""
+        return self.x_position - self._x0
+
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self._qadr].copy()
+
+    def foot_positions(self) -> np.ndarray:
+        """World positions of the four foot sites, (4, 3), FR FL RR RL."""
+        return self.data.site_xpos[self._foot_sites].copy()
+
+    def roll_pitch(self) -> tuple[float, float]:
+        w, x, y, z = self.data.qpos[self._root_q + 3 : self._root_q + 7]
+        roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+        return float(roll), float(pitch)
+
+    def _obs(self) -> np.ndarray:
+        d = self.data
+        roll, pitch = self.roll_pitch()
+        w = d.qvel[self._root_d + 3 : self._root_d + 6]  # body-frame angular velocity
+        feet = np.clip(d.sensordata[self._touch_adr] / self.weight, 0.0, 2.0)
+        return np.concatenate(
+            [
+                d.qpos[self._qadr],
+                d.qvel[self._dadr],
+                d.actuator_force / self.tau_max,
+                (roll, pitch, w[0], w[1]),
+                feet,
+            ]
+        ).astype(np.float32)
+
+    def _info(self) -> dict:
+        return {
+            "x": self.x_position,
+            "distance": self.distance,
+            "life_step": self.life_step,
+            "condition": self._condition,
+            "perturbation": self._active.name if self._active else "nominal",
+        }
+
+    # ----------------------------------------------------------------- step
+    def targets(self, action: np.ndarray) -> np.ndarray:
+        """Joint position targets for ``action`` (clipped to [-1, 1], then to the joint limits)."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACT_DIM), -1.0, 1.0)
+        return np.clip(self.q_stand + a * self.action_scale, self.q_lo, self.q_hi)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """One 20 Hz control step; returns ``(obs, reward, terminated, truncated, info)``.
+
+        Raises:
+            SceneError: the action is not 12 finite numbers.
+        """
+        a = np.asarray(action, dtype=np.float64)
+        if a.size != ACT_DIM or not np.all(np.isfinite(a)):
+            raise SceneError(f"action must be {ACT_DIM} finite numbers in [-1, 1], got shape {a.shape}")
+        self._update_schedule()
+        m, d, mj = self.model, self.data, self._mj
+        target = self.targets(a)
+        q0 = d.qpos[self._qadr].copy()
+        n = self.n_sub
+        for k in range(1, n + 1):
+            d.ctrl[:] = q0 + (target - q0) * (k / n)
+            mj.mj_step(m, d)
+        self.life_step += 1
+        self.episode_step += 1
+        reward, terms = self._reward()
+        roll, pitch = self.roll_pitch()
+        cfg = self.config
+        terminated = abs(roll) > cfg.max_roll or abs(pitch) > cfg.max_pitch
+        if cfg.min_height is not None and d.qpos[self._root_q + 2] < cfg.min_height:
+            terminated = True
+        truncated = bool(cfg.max_episode_steps and self.episode_step >= cfg.max_episode_steps)
+        info = self._info()
+        info["reward_terms"] = terms
+        return self._obs(), float(reward), bool(terminated), truncated and not terminated, info
+
+    def reward_terms(self) -> dict[str, float]:
+        """The reward's terms at the current state (what :meth:`step` adds into ``info``)."""
+        return self._reward(update=False)[1]
+
+    def _reward(self, update: bool = True) -> tuple[float, dict[str, float]]:
+        d, w, dt = self.data, self.config.reward, self.config.control_dt
+        R = d.xmat[self._trunk].reshape(3, 3)
+        v_local = R.T @ d.qvel[self._root_d : self._root_d + 3]
+        _, pitch = self.roll_pitch()
+        vx = float(v_local[0] * np.cos(pitch))
+        vt = w.target_velocity
+        r_v = 1.0 - abs((vx - vt) / vt) ** 1.6
+        cos_up = float(R[2, 2])
+        r_ori = (0.5 * cos_up + 0.5) ** 2
+        q = d.qpos[self._qadr]
+        qd = d.qvel[self._dadr]
+        tau = d.actuator_force.copy()
+        close = np.clip(1.0 - ((q - self.q_stand) / self._qpos_margin) ** 2, 0.0, 1.0)
+        qpos_pen = 1.0 - float(np.prod(close))
+        ang = d.qvel[self._root_d + 3 : self._root_d + 6]
+        qq = q.reshape(4, 3)  # FR FL RR RL x hip thigh calf
+        diag = float(np.sum((qq[0, 1:] - qq[3, 1:]) ** 2) + np.sum((qq[1, 1:] - qq[2, 1:]) ** 2))
+        shoulder = float(np.sum((qq[:, 0] - self.q_stand[0]) ** 2))
+        terms = {
+            "forward_velocity": vx,
+            "velocity": r_v,
+            "upright": r_ori,
+            "energy": -dt * w.energy * float(np.sum(np.abs(tau * qd))),
+            "qpos": -dt * w.qpos * qpos_pen,
+            "smooth_torque": -dt * w.smooth_torque * float(np.sum((tau - self._tau_prev) ** 2)),
+            "pitch_rate": -dt * w.pitch_rate * float(ang[1] ** 2),
+            "roll_rate": -dt * w.roll_rate * float(ang[0] ** 2),
+            "joint_diagonal": -dt * w.joint_diagonal * diag,
+            "joint_shoulder": -dt * w.joint_shoulder * shoulder,
+        }
+        if update:
+            self._tau_prev = tau
+        reward = r_v * r_ori + sum(
+            v for k, v in terms.items() if k not in ("forward_velocity", "velocity", "upright")
+        )
+        return reward, terms
+
+
+def raw_step_rate(env: QuadrupedEnv, n: int = 2000) -> float:
+    """``mj_step`` calls per second on ``env``'s model with constant controls (the floor for :meth:`step`)."""
+    import time
+
+    mj = env._mj
+    t = time.perf_counter()
+    for _ in range(n):
+        mj.mj_step(env.model, env.data)
+    return n / (time.perf_counter() - t)

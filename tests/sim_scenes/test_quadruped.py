@@ -1,0 +1,173 @@
+"""The Go1-class quadruped scene: control, observation, reward terms, perturbations, schedules, model loading."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from sim_scenes.errors import SceneError
+from sim_scenes.quadruped import (
+    OBS_DIM,
+    SUITES,
+    Perturbation,
+    PerturbationSchedule,
+    QuadrupedConfig,
+    QuadrupedEnv,
+    get_suite,
+)
+from sim_scenes.quadruped_model import JOINT_NAMES, model_xml
+
+
+def _settle_then(p: Perturbation | None, action: np.ndarray, steps: int = 20) -> QuadrupedEnv:
+    env = QuadrupedEnv(QuadrupedConfig(reset_noise=0.0, perturbation=p))
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.zeros(12))
+    env._q_before = env.joint_positions()
+    env._feet_before = env.foot_positions()
+    for _ in range(steps):
+        env.step(action)
+    return env
+
+
+def test_reset_step_shapes_and_standing():
+    env = QuadrupedEnv()
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (OBS_DIM,) and obs.dtype == np.float32
+    assert env.action_space.shape == (12,)
+    for _ in range(20):
+        obs, r, term, trunc, info = env.step(np.zeros(12))
+    assert not term and not trunc
+    assert 0.15 < env.data.qpos[2] < 0.32  # standing, sagging a little under Kp 40
+    assert np.all(obs[-4:] > 0.05)  # every foot carries load
+    assert np.isfinite(r)
+
+
+def test_actions_map_to_thirty_percent_of_range():
+    env = QuadrupedEnv()
+    lo, hi = env.q_lo, env.q_hi
+    width = env.targets(np.ones(12)) - env.targets(-np.ones(12))
+    clipped = (env.q_stand + env.action_scale > hi) | (env.q_stand - env.action_scale < lo)
+    np.testing.assert_allclose(width[~clipped], 0.3 * (hi - lo)[~clipped])
+    np.testing.assert_allclose(env.targets(np.zeros(12)), env.q_stand)
+    np.testing.assert_allclose(env.targets(5 * np.ones(12)), env.targets(np.ones(12)))  # clipped to [-1, 1]
+
+
+def test_stiff_joint_moves_less_under_same_target():
+    a = np.zeros(12)
+    a[JOINT_NAMES.index("FR_thigh")] = 1.0
+    free = _settle_then(None, a)
+    stiff = _settle_then(Perturbation(stiffness={"FR_thigh": 10.0}), a)
+    j = JOINT_NAMES.index("FR_thigh")
+    d_free = free.joint_positions()[j] - free._q_before[j]
+    d_stiff = stiff.joint_positions()[j] - stiff._q_before[j]
+    assert d_free > 0.3
+    assert d_stiff < 0.85 * d_free
+
+
+def test_low_friction_foot_slips_more():
+    a = np.zeros(12)
+    a[[1, 4, 7, 10]] = 0.6  # swing every thigh: feet push along the ground
+    normal = _settle_then(None, a)
+    slippery = _settle_then(Perturbation(friction={"FR": 0.01}), a)
+    slip_n = np.linalg.norm((normal.foot_positions() - normal._feet_before)[0, :2])
+    slip_s = np.linalg.norm((slippery.foot_positions() - slippery._feet_before)[0, :2])
+    assert slip_s > 2.0 * slip_n
+    assert slippery.model.geom_friction[slippery._foot_geoms[0], 0] == pytest.approx(0.01)
+
+
+def test_reward_terms():
+    env = QuadrupedEnv(QuadrupedConfig(reset_noise=0.0))
+    env.reset(seed=0)
+    _, r, _, _, info = env.step(np.zeros(12))
+    t = info["reward_terms"]
+    penalties = [k for k in t if k not in ("forward_velocity", "velocity", "upright")]
+    assert r == pytest.approx(t["velocity"] * t["upright"] + sum(t[k] for k in penalties))
+    assert all(t[k] <= 0 for k in penalties)
+    assert t["upright"] == pytest.approx(1.0, abs=0.05)
+    # velocity term: 1 at the target speed, 0 standing still, r_ori from the body's tilt
+    d = env.data
+    d.qvel[:] = 0
+    d.qvel[0] = 1.0
+    assert env.reward_terms()["velocity"] == pytest.approx(1.0, abs=0.05)
+    d.qvel[0] = 0.0
+    assert env.reward_terms()["velocity"] == pytest.approx(0.0, abs=1e-6)
+    d.qpos[3:7] = (np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0)  # rolled 90 degrees
+    import mujoco
+
+    mujoco.mj_forward(env.model, d)
+    assert env.reward_terms()["upright"] == pytest.approx(0.25, abs=1e-6)
+    # a pose away from standing costs more than standing; rolling terminates
+    d.qpos[7:19] = env.q_stand + 0.4
+    mujoco.mj_forward(env.model, d)
+    assert env.reward_terms()["qpos"] < t["qpos"]
+    _, _, term, _, _ = env.step(np.zeros(12))
+    assert term
+
+
+def test_schedule_cycles_conditions_and_survives_recover():
+    suite = get_suite("friction")
+    env = QuadrupedEnv(QuadrupedConfig(schedule=PerturbationSchedule(suite.test.conditions, every=3)))
+    env.reset(seed=0)
+    seen = []
+    for i in range(9):
+        env.step(np.zeros(12))
+        seen.append(env.condition_index)
+        if i == 4:
+            env.recover()
+    assert seen == [0, 0, 0, 1, 1, 1, 0, 0, 0]
+    assert env.life_step == 9
+    fl = env._foot_geoms[1]
+    env.step(np.zeros(12))  # life step 9 -> condition 1 (FL 0.01, RR 0.1)
+    assert env.model.geom_friction[fl, 0] == pytest.approx(0.01)
+
+
+def test_suites_match_the_protocol():
+    st, fr = SUITES["stiffness"], SUITES["friction"]
+    assert len(st.priors) == 9 and all(list(p.stiffness.values()) == [10.0] for p in st.priors)
+    assert st.test.every == 100 and [list(c.stiffness) for c in st.test.conditions] == [
+        ["RR_thigh"],
+        ["FL_thigh"],
+        ["FR_thigh"],
+    ]
+    assert len(fr.priors) == 4 and fr.test.every == 50
+    assert all(len(r) >= 1 for r in st.relevant + fr.relevant)
+
+
+def test_bad_input_is_named():
+    with pytest.raises(SceneError, match="unknown joint"):
+        Perturbation(stiffness={"FR_elbow": 1.0})
+    with pytest.raises(SceneError, match="unknown foot"):
+        Perturbation(friction={"XX": 0.1})
+    with pytest.raises(SceneError, match=">= 0"):
+        Perturbation(friction={"FR": -1})
+    with pytest.raises(SceneError, match="unknown suite"):
+        get_suite("ice")
+    env = QuadrupedEnv()
+    env.reset(seed=0)
+    with pytest.raises(SceneError, match="12 finite"):
+        env.step(np.zeros(3))
+    with pytest.raises(SceneError, match="does not exist"):
+        QuadrupedEnv(QuadrupedConfig(xml_path="/nonexistent/go1.xml"))
+    assert Perturbation(stiffness={"RL_knee": 10}).stiffness == {"RL_calf": 10.0}
+
+
+def test_user_supplied_model_with_menagerie_names(tmp_path):
+    xml = re.sub(r'<joint name="(\w\w_\w+)"', r'<joint name="\1_joint"', model_xml())
+    xml = re.sub(r'geom name="(\w\w)_foot"', r'geom name="\1"', xml)
+    xml = re.sub(r'<site name="\w\w_foot_site"[^>]*/>', "", xml)
+    xml = xml.replace("</worldbody>", '</worldbody><actuator><motor joint="FR_hip_joint"/></actuator>')
+    path = tmp_path / "go1.xml"
+    path.write_text(xml)
+    env = QuadrupedEnv(QuadrupedConfig(xml_path=path, reset_noise=0.0))
+    obs, _ = env.reset(seed=0)
+    assert env.model.nu == 12 and obs.shape == (OBS_DIM,)
+    for _ in range(10):
+        obs, *_ = env.step(np.zeros(12))
+    assert np.all(obs[-4:] > 0.05)
+    bad = tmp_path / "bad.xml"
+    bad.write_text(xml.replace("FR_calf_joint", "FR_knee_joint_x"))
+    with pytest.raises(SceneError, match="FR_calf"):
+        QuadrupedEnv(QuadrupedConfig(xml_path=bad))
