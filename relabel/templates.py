@@ -108,3 +108,65 @@ def parse_original_task(task: str) -> ParsedTask | None:
         if m:
             return ParsedTask(kind, m.group("obj"), m.groupdict().get("obj2"))
     return None
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Object naming: paraphrases for entity-level augmentation (training) and the naming evaluation.
+
+#: Other nouns for each object kind.
+KIND_SYNONYMS: dict[str, str] = {
+    "cup": "mug",
+    "can": "tin",
+    "bowl": "dish",
+    "block": "cube",
+    "kettle": "teapot",
+    "fruit": "fruit",
+    "potted_plant": "plant",
+}
+#: Adjectives training augmentation adds; the evaluation's over-specified form uses one never seen here.
+TRAIN_ADJECTIVES: tuple[str, ...] = ("small", "plastic", "round", "big")
+EVAL_ADJECTIVE = "shiny"
+
+
+def _split_name(name: str) -> tuple[str, str]:
+    """``"pink cup"`` -> ``("pink", "cup")``; a one-word name has no qualifier."""
+    words = name.split()
+    return " ".join(words[:-1]), words[-1]
+
+
+def name_variants(name: str, kind: str) -> dict[str, str]:
+    """The naming evaluation's forms of an object's scene name.
+
+    ``short`` (noun only: "cup"), ``synonym`` (qualifier + another noun: "pink mug"), ``overspecified`` (an
+    extra adjective never used in training: "shiny pink cup") and ``generic`` ("pink object", the paper's
+    "black and white object").
+    """
+    qual, noun = _split_name(name)
+    synonym = KIND_SYNONYMS.get(kind, noun)
+    prefix = f"{qual} " if qual else ""
+    return {
+        "short": noun,
+        "synonym": f"{prefix}{synonym}",
+        "overspecified": f"{EVAL_ADJECTIVE} {name}",
+        "generic": f"{prefix}object",
+    }
+
+
+def training_name_forms(name: str, kind: str | None = None) -> list[str]:
+    """Every paraphrase of ``name`` that entity-level augmentation trains on (never the evaluation's adjective).
+
+    The noun alone ("cup"), qualifier + synonym ("pink mug"), each of :data:`TRAIN_ADJECTIVES` + the name
+    ("small pink cup"), qualifier + "object" ("pink object"); duplicates and the name itself removed.
+    ``kind`` picks the synonym (defaults to the noun, which is the kind for most scene objects).
+    """
+    qual, noun = _split_name(name)
+    prefix = f"{qual} " if qual else ""
+    synonym = KIND_SYNONYMS.get(kind or noun, noun)
+    forms = [noun, f"{prefix}{synonym}", *(f"{adj} {name}" for adj in TRAIN_ADJECTIVES), f"{prefix}object"]
+    return [f for f in dict.fromkeys(forms) if f != name]
+
+
+def augment_name(name: str, kind: str | None, rng) -> str:
+    """A random element of :func:`training_name_forms` (``rng``: a numpy Generator)."""
+    forms = training_name_forms(name, kind)
+    return forms[int(rng.integers(len(forms)))]

@@ -226,6 +226,46 @@ def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.rand
     raise SceneError(f"no demonstrator for task kind {task.kind!r}")
 
 
+def primitive_actions(
+    env: TabletopEnv,
+    primitive: str,
+    obj: str,
+    arg: str | None = None,
+    style: Style | None = None,
+    rng: np.random.Generator | None = None,
+    lift_height: float = 0.12,
+) -> Iterator[np.ndarray]:
+    """Scripted actions for one call: a primitive (``grasp``/``lift``/``reorient``/``place``) or a coarse task.
+
+    The skill API's reference backend and the evaluation's oracle both execute calls through this, so they
+    are the same script. ``arg``: the approach (grasp), target (reorient), object to place near (place) or
+    the second object (``move_near``). Coarse kinds (``pick``, ``knock_over``, ``place_upright``,
+    ``move_near``) run the demonstrator's whole plan with its default strategy.
+    """
+    style = style or Style()
+    rng = rng if rng is not None else np.random.default_rng(0)
+    if primitive == "grasp":
+        yield from scripted.grasp(env, obj, arg or "", style)
+    elif primitive == "lift":
+        yield from scripted.lift(env, obj, style, height=lift_height)
+    elif primitive == "reorient":
+        yield from scripted.reorient(env, obj, arg or "", style)
+    elif primitive == "place":
+        at_xy = near_spot(env, obj, arg, rng) if arg is not None else None
+        yield from scripted.place(env, obj, style, at_xy=at_xy)
+    elif primitive in TASK_FORMATS:
+        task = Task(primitive, obj, arg)
+        approach = choose_approach(task, env, rng)
+        for label, _extra, factory in plan(task, env, approach, style, rng):
+            yield from factory()
+            if label == "grasp" and not env.is_grasped(obj):
+                return
+    else:
+        raise SceneError(
+            f"unknown primitive {primitive!r}; valid: grasp, lift, reorient, place, {', '.join(TASK_FORMATS)}"
+        )
+
+
 def run_demo(
     env: TabletopEnv,
     task: Task,

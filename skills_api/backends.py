@@ -105,24 +105,10 @@ class ReferenceBackend:
         self.config = config or ReferenceConfig()
 
     def _actions(self, env: Any, primitive: str, obj: str, arg: str | None):
-        from sim_scenes import scripted
-        from sim_scenes.scripted import Style
+        from sim_scenes.demonstrators import primitive_actions
 
-        style = Style()
-        if primitive == "grasp":
-            return scripted.grasp(env, obj, arg or "", style)
-        if primitive == "lift":
-            return scripted.lift(env, obj, style, height=self.config.lift_height)
-        if primitive == "reorient":
-            return scripted.reorient(env, obj, arg or "", style)
-        if primitive == "place":
-            at_xy = None
-            if arg is not None:
-                from sim_scenes.demonstrators import near_spot
-
-                at_xy = near_spot(env, obj, arg, np.random.default_rng(self.config.place_near_seed))
-            return scripted.place(env, obj, style, at_xy=at_xy)
-        raise ValueError(f"unknown primitive {primitive!r}")
+        rng = np.random.default_rng(self.config.place_near_seed)
+        return primitive_actions(env, primitive, obj, arg, rng=rng, lift_height=self.config.lift_height)
 
     def execute(
         self,

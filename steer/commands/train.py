@@ -55,6 +55,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--val-fraction", type=float, default=0.15, help="episodes held out (default 0.15)")
     p.add_argument("--eval-every", type=int, default=250, help="validation interval in steps (default 250)")
     p.add_argument("--save-every", type=int, default=500, help="checkpoint interval in steps (default 500)")
+    p.add_argument(
+        "--name-augment",
+        type=float,
+        default=0.3,
+        metavar="P",
+        help="probability of naming the object by a paraphrase ('mug', 'pink object') in a training "
+        "instruction: entity-level augmentation (default 0.3; 0 turns it off)",
+    )
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -83,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         eval_every=args.eval_every,
         save_every=args.save_every,
         resume=args.resume,
+        name_augment=args.name_augment,
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))

@@ -328,3 +328,23 @@ def test_cli_train_errors_and_help(datasets, tmp_path):
     src, _ = datasets
     assert main(["train", "--dataset", str(src), "--out", str(tmp_path / "x"), "--no-progress"]) == 1
     assert main(["train", "--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "y")]) == 1
+
+
+def test_name_augmentation_table_paraphrases_only_the_object():
+    from relabel.templates import EVAL_ADJECTIVE
+    from steer.policies.steer_policy.training import name_augmentation_table
+
+    vocab = ["grasp the pink cup from the side", "lift the red can", "knock pink cup over", "wait"]
+    texts, table = name_augmentation_table(vocab, ["pink cup", "red can", "cup holder"])
+    assert texts[: len(vocab)] == vocab and table.shape[0] == len(vocab)
+    side = {texts[i] for i in table[0]}
+    assert {
+        "grasp the cup from the side",
+        "grasp the pink mug from the side",
+        "grasp the pink object from the side",
+    } <= side
+    assert "grasp the small pink cup from the side" in side
+    assert not any(EVAL_ADJECTIVE in t for t in texts)  # the evaluation's adjective stays unseen
+    assert {texts[i] for i in table[1]} >= {"lift the can", "lift the red tin"}
+    assert set(table[3].tolist()) == {3}  # names no object: only itself
+    assert all(table[i, 0] == i for i in range(len(vocab)))

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import threading
 import time
@@ -72,6 +73,9 @@ class TrainConfig:
         eval_every: validation interval in steps.
         save_every: checkpoint interval in steps.
         resume: continue from ``out/train_state.pt``.
+        name_augment: probability that a training sample's instruction names its object by a paraphrase
+            (entity-level augmentation, :func:`relabel.templates.training_name_forms`: "mug", "pink
+            object", "small pink cup"); object tokens keep the scene names. 0 turns it off.
         policy: network sizes (the action range and feature sizes are filled in from the data).
     """
 
@@ -88,6 +92,7 @@ class TrainConfig:
     eval_every: int = 250
     save_every: int = 500
     resume: bool = False
+    name_augment: float = 0.3
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
 
     def identity(self) -> dict[str, Any]:
@@ -268,6 +273,39 @@ def action_range(actions: np.ndarray) -> tuple[list[float], list[float]]:
 # Training loop
 
 
+def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> tuple[list[str], np.ndarray]:
+    """Paraphrased instructions for entity-level augmentation.
+
+    Each instruction that mentions an object (the longest scene name it contains) gets one variant per
+    :func:`relabel.templates.training_name_forms` of that name; instructions that mention none keep only
+    themselves.
+
+    Returns:
+        ``(texts, table)``: ``texts`` extends ``vocabulary`` with the new instructions; ``table[i]`` holds the
+        text indices that may replace instruction ``i`` (padded by repeating ``i``), shape ``(V, M)``.
+    """
+    from relabel.templates import training_name_forms
+
+    texts = list(vocabulary)
+    index = {t: i for i, t in enumerate(texts)}
+    rows: list[list[int]] = []
+    for i, text in enumerate(vocabulary):
+        named = [n for n in object_names if re.search(rf"\b{re.escape(n)}\b", text)]
+        row = [i]
+        if named:
+            name = max(named, key=len)
+            for form in training_name_forms(name):
+                variant = re.sub(rf"\b{re.escape(name)}\b", form, text, count=1)
+                if variant not in index:
+                    index[variant] = len(texts)
+                    texts.append(variant)
+                row.append(index[variant])
+        rows.append(row)
+    width = max(len(r) for r in rows)
+    table = np.array([r + [r[0]] * (width - len(r)) for r in rows], dtype=np.int64)
+    return texts, table
+
+
 def lr_at(step: int, cfg: TrainConfig) -> float:
     """Linear warmup to ``lr``, then cosine decay to ``0.1 * lr`` at ``steps``."""
     if step < cfg.warmup:
@@ -316,8 +354,12 @@ class _Tensors:
         self.instr_emb = torch.from_numpy(embeddings)
 
 
-def compute_loss(model: Any, t: _Tensors, names: Any, idx: Any) -> tuple[Any, dict[str, float]]:
+def compute_loss(
+    model: Any, t: _Tensors, names: Any, idx: Any, instr: Any = None
+) -> tuple[Any, dict[str, float]]:
     """Loss of samples ``idx``: arm-bin cross-entropy + gripper cross-entropy (action samples) + termination BCE.
+
+    ``instr`` overrides the samples' instruction indices (name augmentation); default: their own.
 
     Returns:
         ``(loss tensor, metrics)`` with ``loss``, ``arm``, ``gripper``, ``done`` and accuracies.
@@ -326,7 +368,8 @@ def compute_loss(model: Any, t: _Tensors, names: Any, idx: Any) -> tuple[Any, di
     import torch.nn.functional as F
 
     fr = t.frame[idx]
-    out = model(t.robot[fr], t.objects[fr], names, t.instr_emb[t.instr[idx]])
+    instr = t.instr[idx] if instr is None else instr
+    out = model(t.robot[fr], t.objects[fr], names, t.instr_emb[instr])
     act = t.act[idx]
     n_act = act.sum().clamp_min(1)
     arm_ce = F.cross_entropy(out["arm"].transpose(1, 2), t.bins[fr], reduction="none").mean(1)
@@ -456,7 +499,11 @@ def train(
         }
     )
     embedder = TextEmbedder()
-    instr_emb = embedder.embed(data.vocabulary)
+    texts, aug_table = name_augmentation_table(data.vocabulary, data.object_names)
+    if cfg.name_augment <= 0:
+        texts, aug_table = data.vocabulary, np.arange(len(data.vocabulary))[:, None]
+    instr_emb = embedder.embed(texts)
+    aug_table_t = torch.from_numpy(aug_table)
     names_emb = torch.from_numpy(embedder.embed(data.object_names))
     tensors = _Tensors(data, policy_cfg, instr_emb)
 
@@ -535,7 +582,13 @@ def train(
             for g in opt.param_groups:
                 g["lr"] = lr_at(step, cfg)
             pick = torch.randint(0, train_idx.numel(), (cfg.batch_size,), generator=gen)
-            loss, m = compute_loss(model, tensors, names_emb, train_idx[pick])
+            batch_idx = train_idx[pick]
+            instr = tensors.instr[batch_idx]
+            if cfg.name_augment > 0:
+                swap = torch.rand(instr.shape, generator=gen) < cfg.name_augment
+                alt = aug_table_t[instr, torch.randint(0, aug_table_t.shape[1], instr.shape, generator=gen)]
+                instr = torch.where(swap, alt, instr)
+            loss, m = compute_loss(model, tensors, names_emb, batch_idx, instr)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)

@@ -1,0 +1,127 @@
+"""``steer eval``: measure a policy on the STEER suites, beside the coarse-label baseline and the oracle.
+
+Suites (``--suite``, or ``all``):
+
+- ``steerability``: "grasp X from the top / from the side / diagonally" for every object and approach; the
+  executed approach is read from the wrist orientation at the grasp. Prints match rate and the confusion
+  matrix (target: STEER >= 90% match).
+- ``new_objects``: kettle from the top, potted plant from the side (plant untouched), apple in clutter (the
+  blocks undisturbed), in the ``tabletop_novel`` scene; success and partial success.
+- ``pouring`` (never demonstrated): grasp from the side, lift, reorient horizontal, reorient vertical, place;
+  success = no ball left in the cup and the cup upright on the table (target: STEER >= 90% over 20 seeds). The
+  baseline runs the best program its coarse tasks allow: knock the cup over, then place it upright.
+- ``naming``: grasp + lift with short, synonym, over-specified and generic object names; drop from the scene
+  name (target: <= 10 points).
+
+A checkpoint trained on dense labels is sent STEER's primitive instructions; one trained with ``--labels
+original`` is sent coarse tasks (and, for steerability, the same dense grasp command: it has no other way to
+be asked for an approach). ``--oracle`` adds the scripted demonstrator as an upper reference.
+
+Examples::
+
+    steer eval --suite pouring --episodes 20 --seed 0
+    steer eval --suite all --episodes 5 --json eval.json --workers 2
+    steer eval --policy ckpt/steer --baseline ckpt/rt1 --suite steerability --episodes 10
+    steer eval --policy oracle --baseline none --suite all --episodes 2     # the harness on the oracle
+
+Exit status 0 when the evaluation ran (whatever the numbers), 2 on a usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "eval",
+        help="evaluate a policy: steerability, new objects, pouring, object naming",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--policy",
+        default=None,
+        help="checkpoint directory, or 'oracle' for the scripted demonstrator (default: the shipped policy)",
+    )
+    p.add_argument(
+        "--baseline",
+        default=None,
+        help="coarse-label baseline checkpoint, or 'none' (default: the shipped baseline)",
+    )
+    p.add_argument("--oracle", action="store_true", help="also run the scripted oracle as a reference")
+    p.add_argument(
+        "--suite",
+        default="all",
+        help="steerability, new_objects, pouring, naming or all (default all)",
+    )
+    p.add_argument("--episodes", type=int, default=5, help="seeds per case (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="first scene seed (default 0)")
+    p.add_argument("--workers", type=int, default=1, help="simulation processes (default 1)")
+    p.add_argument("--json", metavar="PATH", help="write summaries and per-episode rows as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from steer.evaluation.harness import EvalError, build_trials
+    from steer.evaluation.report import format_table, summarize
+    from steer.evaluation.runner import DEFAULT_BASELINE, DEFAULT_POLICY, MethodSpec, evaluate
+
+    methods = []
+    policy = args.policy or str(DEFAULT_POLICY)
+    methods.append(MethodSpec("oracle" if policy == "oracle" else "steer", policy))
+    if args.baseline != "none":
+        baseline = args.baseline or str(DEFAULT_BASELINE)
+        if args.baseline is None and not os.path.isdir(baseline):
+            print(f"note: no shipped baseline at {baseline}; skipping it (--baseline PATH)", file=sys.stderr)
+        else:
+            methods.append(MethodSpec("baseline", baseline))
+    if args.oracle and policy != "oracle":
+        methods.append(MethodSpec("oracle", "oracle"))
+    try:
+        n = len(build_trials(args.suite, args.episodes, args.seed))
+    except EvalError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    for m in methods:
+        if m.source != "oracle" and not os.path.isfile(os.path.join(m.source, "model.safetensors")):
+            print(
+                f"error: {m.label} checkpoint {m.source!r} has no model.safetensors; train one with "
+                "`steer train` (docs/policy.md) or pass --policy/--baseline PATH",
+                file=sys.stderr,
+            )
+            return 2
+    from tqdm import tqdm
+
+    bar = tqdm(total=n * len(methods), unit="episode", disable=args.no_progress, desc="eval")
+    t0 = time.perf_counter()
+    rows = evaluate(methods, args.suite, args.episodes, args.seed, args.workers, progress=bar.update)
+    bar.close()
+    summaries = {label: summarize(r) for label, r in rows.items()}
+    from steer_common.machine import describe_machine
+
+    print(f"suite {args.suite}, {args.episodes} seeds per case from {args.seed}; " + describe_machine())
+    for m in methods:
+        print(f"  {m.label}: {m.source}")
+    print(format_table(summaries))
+    print(f"{sum(len(r) for r in rows.values())} episodes in {time.perf_counter() - t0:.0f} s")
+    if args.json:
+        payload = {
+            "suite": args.suite,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "methods": {m.label: m.source for m in methods},
+            "summary": summaries,
+            "rows": rows,
+        }
+        tmp = args.json + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(payload, f, indent=1, default=str)
+        os.replace(tmp, args.json)
+        print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,371 @@
+"""The evaluation harness: episodes of commands, scored from simulator state, grouped into suites.
+
+A suite is a list of :class:`Trial` (scene, seed, reset options, one program per language) plus a scorer that
+turns the finished episode into named outcomes. :func:`run_suite` runs every trial with one executor and
+returns plain-data rows; :mod:`steer.evaluation.report` summarises them.
+
+Programs come in two languages, because the baseline only knows its training labels:
+
+- ``dense``: STEER's primitive instructions, e.g. pouring is five commands ("grasp the pink cup from the
+  side", "lift the pink cup", "reorient the pink cup to be horizontal", "reorient the pink cup to be
+  vertical", "place the pink cup");
+- ``original``: RT-1-style coarse tasks, the best program they allow (pouring: "knock pink cup over", then
+  "place pink cup upright").
+
+Suites (issue 4, section 4):
+
+- ``steerability``: "grasp X <approach>" for every object and approach it allows; the executed approach is
+  measured from the wrist orientation at the grasp (the frame the gripper is commanded closed, as the relabeler
+  defines it) and named by the relabeler's anchors. Both languages receive the same dense command (the
+  baseline has no other way to be asked for an approach).
+- ``new_objects`` (scene ``tabletop_novel``): kettle from the top (lifted), potted plant from the side
+  (lifted, plant untouched), apple in clutter (lifted, the blocks undisturbed); partial success = the object
+  was grasped at some point.
+- ``pouring``: success = no ball left in the pink cup and the cup upright on the table.
+- ``naming``: grasp + lift with paraphrased, over-specified and generic names (``relabel.templates``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from relabel.templates import (
+    APPROACH_PHRASES,
+    grasp_instruction,
+    lift_instruction,
+    name_variants,
+    original_task,
+    place_instruction,
+    reorient_instruction,
+)
+from steer.evaluation.executors import Command, Executor
+
+SUITES: tuple[str, ...] = ("steerability", "new_objects", "pouring", "naming")
+LANGUAGES: tuple[str, ...] = ("dense", "original")
+
+#: Step caps per command (scripted grasps take 150-400 steps, the other primitives 30-150).
+GRASP_STEPS, LIFT_STEPS, REORIENT_STEPS, PLACE_STEPS, TASK_STEPS = 450, 120, 240, 200, 800
+#: An object counts as undisturbed when it moved less than this (metres).
+UNDISTURBED_M = 0.02
+
+
+class EvalError(ValueError):
+    """An evaluation was asked for that cannot run; the message names the valid choices."""
+
+
+@dataclass
+class EpisodeLog:
+    """What happened in one episode, beyond the final simulator state.
+
+    Attributes:
+        steps: control steps in all.
+        commands: per command ``{"instruction", "steps", "finished"}``.
+        close_approach: approach vector (gripper +z in the world) at the first frame the gripper was
+            commanded closed, or None if it never closed.
+        grasped: objects that were held (both finger pads in contact) at some step.
+        seconds: wall time.
+    """
+
+    steps: int = 0
+    commands: list[dict[str, Any]] = field(default_factory=list)
+    close_approach: np.ndarray | None = None
+    grasped: set[str] = field(default_factory=set)
+    seconds: float = 0.0
+
+
+Scorer = Callable[[Any, EpisodeLog], dict[str, Any]]
+
+
+@dataclass
+class Trial:
+    """One evaluation episode.
+
+    Attributes:
+        suite: suite name.
+        case: the condition within the suite (e.g. ``"pink cup/side"``).
+        scene: scene preset.
+        seed: reset seed (object placement).
+        programs: per language, the commands to send.
+        scorer: outcomes from the final state and the log.
+        options: reset options (``{"lying": [...]}``).
+        watch: objects whose grasps are tracked in :attr:`EpisodeLog.grasped`.
+    """
+
+    suite: str
+    case: str
+    scene: str
+    seed: int
+    programs: dict[str, list[Command]]
+    scorer: Scorer
+    options: dict[str, Any] = field(default_factory=dict)
+    watch: tuple[str, ...] = ()
+
+
+def run_episode(env: Any, executor: Executor, trial: Trial, language: str) -> tuple[EpisodeLog, dict]:
+    """Reset ``env`` for ``trial``, send its program in ``language``, and score the result."""
+    t0 = time.perf_counter()
+    env.reset(seed=trial.seed, options=trial.options or None)
+    log = EpisodeLog()
+    last_grip = [-1.0]
+
+    def step(action: np.ndarray) -> dict[str, Any]:
+        if action[6] > 0 and last_grip[0] <= 0 and log.close_approach is None:
+            from steer_common.rotations import quat_to_matrix
+
+            log.close_approach = quat_to_matrix(env.last_obs["eef_quat"])[:, 2].copy()
+        last_grip[0] = float(action[6])
+        obs, *_ = env.step(action)
+        log.steps += 1
+        for name in trial.watch:
+            if name not in log.grasped and env.is_grasped(name):
+                log.grasped.add(name)
+        return obs
+
+    for command in trial.programs[language]:
+        steps, finished = executor.execute(env, command, step)
+        log.commands.append({"instruction": command.instruction, "steps": steps, "finished": finished})
+    log.seconds = time.perf_counter() - t0
+    return log, trial.scorer(env, log)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Suites
+
+
+def _executed_approach(log: EpisodeLog) -> str:
+    if log.close_approach is None:
+        return "none"
+    from relabel.anchors import LabelMap
+
+    return str(LabelMap().label(log.close_approach[None])[0])
+
+
+def _lift_scorer(obj: str, avoid_parts: bool = False, undisturbed: tuple[str, ...] = ()) -> Scorer:
+    def score(env: Any, log: EpisodeLog) -> dict[str, Any]:
+        from sim_scenes import checkers
+
+        lifted = checkers.lifted(env, obj)
+        parts_ok = not (set(env.geometry[obj].avoid_geoms) & env.touched[obj]) if avoid_parts else True
+        others_ok = all(checkers.moved(env, o) < UNDISTURBED_M for o in undisturbed)
+        grasped = obj in log.grasped
+        return {
+            "success": bool(lifted and parts_ok and others_ok),
+            "partial": bool(grasped),
+            "lifted": bool(lifted),
+            "avoided": bool(parts_ok and others_ok),
+            "approach": _executed_approach(log),
+        }
+
+    return score
+
+
+def _grasp_then_lift(obj: str, approach: str, name: str | None = None) -> list[Command]:
+    said = name or obj
+    return [
+        Command(grasp_instruction(said, approach), "grasp", obj, approach, GRASP_STEPS),
+        Command(lift_instruction(said), "lift", obj, None, LIFT_STEPS),
+    ]
+
+
+def steerability_trials(episodes: int, seed: int) -> list[Trial]:
+    """Every tabletop object x every approach it allows, ``episodes`` seeds each."""
+    from sim_scenes.objects import KIND_APPROACHES
+    from sim_scenes.tabletop import scene_config
+
+    trials = []
+    for spec in scene_config("tabletop").objects:
+        for approach in KIND_APPROACHES[spec.kind]:
+            program = [
+                Command(grasp_instruction(spec.name, approach), "grasp", spec.name, approach, GRASP_STEPS)
+            ]
+
+            def score(env: Any, log: EpisodeLog, obj: str = spec.name, want: str = approach) -> dict:
+                executed = _executed_approach(log)
+                return {
+                    "commanded": want,
+                    "executed": executed,
+                    "match": executed == want,
+                    "grasped": bool(env.is_grasped(obj)),
+                }
+
+            for i in range(episodes):
+                trials.append(
+                    Trial(
+                        "steerability",
+                        f"{spec.name}/{approach}",
+                        "tabletop",
+                        seed + i,
+                        {"dense": program, "original": program},
+                        score,
+                        watch=(spec.name,),
+                    )
+                )
+    return trials
+
+
+def new_object_trials(episodes: int, seed: int) -> list[Trial]:
+    """Kettle from the top, potted plant from the side, apple in clutter (scene ``tabletop_novel``)."""
+    cases = [
+        ("white kettle", "top-down", {}),
+        ("potted plant", "side", {"avoid_parts": True}),
+        ("red apple", "top-down", {"undisturbed": ("green block", "yellow block")}),
+    ]
+    trials = []
+    for obj, approach, extra in cases:
+        programs = {
+            "dense": _grasp_then_lift(obj, approach),
+            "original": [Command(original_task("pick", obj), "pick", obj, None, TASK_STEPS)],
+        }
+        for i in range(episodes):
+            trials.append(
+                Trial(
+                    "new_objects",
+                    obj,
+                    "tabletop_novel",
+                    seed + i,
+                    programs,
+                    _lift_scorer(obj, **extra),
+                    watch=(obj,),
+                )
+            )
+    return trials
+
+
+def pouring_program(cup: str = "pink cup") -> dict[str, list[Command]]:
+    """The pouring programs: five STEER commands, or the best the coarse tasks allow (knock over, upright)."""
+    return {
+        "dense": [
+            Command(grasp_instruction(cup, "side"), "grasp", cup, "side", GRASP_STEPS),
+            Command(lift_instruction(cup), "lift", cup, None, LIFT_STEPS),
+            Command(reorient_instruction(cup, "horizontal"), "reorient", cup, "horizontal", REORIENT_STEPS),
+            Command(reorient_instruction(cup, "vertical"), "reorient", cup, "vertical", REORIENT_STEPS),
+            Command(place_instruction(cup), "place", cup, None, PLACE_STEPS),
+        ],
+        "original": [
+            Command(original_task("knock_over", cup), "knock_over", cup, None, TASK_STEPS),
+            Command(original_task("place_upright", cup), "place_upright", cup, None, TASK_STEPS),
+        ],
+    }
+
+
+def pouring_trials(episodes: int, seed: int) -> list[Trial]:
+    """Pour the balls out of the pink cup; ``episodes`` seeds."""
+
+    def score(env: Any, log: EpisodeLog) -> dict[str, Any]:
+        from sim_scenes import checkers
+
+        left = checkers.balls_in_cup(env, "pink cup")
+        upright = checkers.is_upright(env, "pink cup") and checkers.on_table(env, "pink cup")
+        return {
+            "success": bool(left == 0 and upright),
+            "partial": bool(left < len(env.ball_positions())),
+            "balls_left": int(left),
+            "cup_upright": bool(upright),
+        }
+
+    programs = pouring_program()
+    return [
+        Trial("pouring", "pink cup", "tabletop", seed + i, programs, score, watch=("pink cup",))
+        for i in range(episodes)
+    ]
+
+
+#: Objects and grasp strategies of the naming suite, per scene.
+NAMING_TARGETS: tuple[tuple[str, str, str], ...] = (
+    ("tabletop", "pink cup", "side"),
+    ("tabletop", "red can", "top-down"),
+    ("tabletop_novel", "white kettle", "top-down"),
+)
+
+
+def naming_trials(episodes: int, seed: int) -> list[Trial]:
+    """Grasp + lift with the scene name and each variant of :func:`relabel.templates.name_variants`."""
+    trials = []
+    for scene, obj, approach in NAMING_TARGETS:
+        kind = {"pink cup": "cup", "red can": "can", "white kettle": "kettle"}[obj]
+        variants = {"canonical": obj, **name_variants(obj, kind)}
+        for form, said in variants.items():
+            programs = {
+                "dense": _grasp_then_lift(obj, approach, name=said),
+                "original": [Command(original_task("pick", said), "pick", obj, None, TASK_STEPS)],
+            }
+            for i in range(episodes):
+                trials.append(
+                    Trial(
+                        "naming",
+                        f"{obj}/{form}:{said}",
+                        scene,
+                        seed + i,
+                        programs,
+                        _lift_scorer(obj),
+                        watch=(obj,),
+                    )
+                )
+    return trials
+
+
+SUITE_BUILDERS: dict[str, Callable[[int, int], list[Trial]]] = {
+    "steerability": steerability_trials,
+    "new_objects": new_object_trials,
+    "pouring": pouring_trials,
+    "naming": naming_trials,
+}
+
+
+def build_trials(suite: str, episodes: int, seed: int) -> list[Trial]:
+    """Trials of one suite (or ``all``)."""
+    if suite == "all":
+        return [t for name in SUITES for t in SUITE_BUILDERS[name](episodes, seed)]
+    if suite not in SUITE_BUILDERS:
+        raise EvalError(f"unknown suite {suite!r}; valid: {', '.join(SUITES)}, all")
+    if episodes < 1:
+        raise EvalError("--episodes must be at least 1")
+    return SUITE_BUILDERS[suite](episodes, seed)
+
+
+def run_trials(
+    executor: Executor, language: str, trials: list[Trial], envs: dict[str, Any] | None = None
+) -> Iterator[dict[str, Any]]:
+    """Run ``trials`` with ``executor`` in ``language``; yields one plain-data row per episode.
+
+    ``envs`` caches one environment per scene (built on first use; pass a dict to reuse them across calls).
+    """
+    if language not in LANGUAGES:
+        raise EvalError(f"unknown language {language!r}; valid: {', '.join(LANGUAGES)}")
+    from sim_scenes.tabletop import TabletopEnv, scene_config
+
+    envs = {} if envs is None else envs
+    for trial in trials:
+        if trial.scene not in envs:
+            envs[trial.scene] = TabletopEnv(scene_config(trial.scene))
+        log, outcome = run_episode(envs[trial.scene], executor, trial, language)
+        yield {
+            "suite": trial.suite,
+            "case": trial.case,
+            "seed": trial.seed,
+            "executor": executor.name,
+            "language": language,
+            "steps": log.steps,
+            "seconds": round(log.seconds, 3),
+            "commands": log.commands,
+            **outcome,
+        }
+
+
+__all__ = [
+    "APPROACH_PHRASES",
+    "Command",
+    "EpisodeLog",
+    "EvalError",
+    "SUITES",
+    "Trial",
+    "build_trials",
+    "pouring_program",
+    "run_episode",
+    "run_trials",
+]

@@ -1,0 +1,140 @@
+"""Summaries of evaluation rows: the figures ``steer eval`` prints and writes with ``--json``."""
+
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+from typing import Any
+
+APPROACH_ORDER = ("top-down", "side", "diagonal", "from-below", "none")
+
+
+def _rate(rows: list[dict], key: str) -> float:
+    return round(sum(bool(r[key]) for r in rows) / len(rows), 4) if rows else 0.0
+
+
+def summarize_steerability(rows: list[dict]) -> dict[str, Any]:
+    """Match rate, grasp rate, per-case match and the commanded x executed confusion matrix."""
+    confusion: dict[str, Counter] = defaultdict(Counter)
+    cases: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        confusion[r["commanded"]][r["executed"]] += 1
+        cases[r["case"]].append(r)
+    return {
+        "episodes": len(rows),
+        "match_rate": _rate(rows, "match"),
+        "grasp_rate": _rate(rows, "grasped"),
+        "per_case": {c: _rate(rs, "match") for c, rs in cases.items()},
+        "confusion": {k: dict(v) for k, v in confusion.items()},
+    }
+
+
+def summarize_outcomes(rows: list[dict]) -> dict[str, Any]:
+    """Success and partial-success rates overall and per case (new objects, pouring, naming)."""
+    cases: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        cases[r["case"]].append(r)
+    out: dict[str, Any] = {
+        "episodes": len(rows),
+        "success_rate": _rate(rows, "success"),
+        "partial_rate": _rate(rows, "partial"),
+        "per_case": {
+            c: {"success_rate": _rate(rs, "success"), "partial_rate": _rate(rs, "partial"), "n": len(rs)}
+            for c, rs in cases.items()
+        },
+    }
+    if rows and "balls_left" in rows[0]:
+        out["mean_balls_left"] = round(sum(r["balls_left"] for r in rows) / len(rows), 3)
+    return out
+
+
+def summarize_naming(rows: list[dict]) -> dict[str, Any]:
+    """Success per name form (canonical, short, synonym, overspecified, generic) and the drop from canonical."""
+    base = summarize_outcomes(rows)
+    forms: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        forms[r["case"].split("/", 1)[1].split(":", 1)[0]].append(r)
+    per_form = {f: _rate(rs, "success") for f, rs in forms.items()}
+    canonical = per_form.get("canonical", 0.0)
+    others = [r for f, rs in forms.items() if f != "canonical" for r in rs]
+    base["per_form"] = per_form
+    base["paraphrased_success_rate"] = _rate(others, "success")
+    base["drop_points"] = round(100 * (canonical - base["paraphrased_success_rate"]), 1)
+    return base
+
+
+SUMMARIZERS = {
+    "steerability": summarize_steerability,
+    "new_objects": summarize_outcomes,
+    "pouring": summarize_outcomes,
+    "naming": summarize_naming,
+}
+
+
+def summarize(rows: list[dict]) -> dict[str, dict[str, Any]]:
+    """``{suite: summary}`` for the rows of one executor."""
+    by_suite: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        by_suite[r["suite"]].append(r)
+    return {s: SUMMARIZERS[s](rs) for s, rs in by_suite.items()}
+
+
+def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """A readable table: one column per method (``results[method][suite]``)."""
+    methods = list(results)
+    lines: list[str] = []
+
+    def row(label: str, values: list[str]) -> None:
+        lines.append(f"  {label:<38}" + "".join(f"{v:>14}" for v in values))
+
+    suites = [s for s in SUMMARIZERS if any(s in results[m] for m in methods)]
+    for suite in suites:
+        lines.append(f"{suite}")
+        row("", methods)
+        get = [results[m].get(suite, {}) for m in methods]
+        pct = lambda d, k: f"{100 * d[k]:.0f}%" if k in d else "-"  # noqa: E731
+        if suite == "steerability":
+            row("approach matches command", [pct(d, "match_rate") for d in get])
+            row("object grasped", [pct(d, "grasp_rate") for d in get])
+            cases = sorted({c for d in get for c in d.get("per_case", {})})
+            for c in cases:
+                row(
+                    f"  {c}",
+                    [f"{100 * d['per_case'][c]:.0f}%" if c in d.get("per_case", {}) else "-" for d in get],
+                )
+            for m, d in zip(methods, get, strict=True):
+                conf = d.get("confusion", {})
+                if conf:
+                    lines.append(f"  confusion ({m}): commanded -> executed")
+                    for cmd in sorted(conf):
+                        cells = ", ".join(f"{e} {n}" for e, n in sorted(conf[cmd].items()))
+                        lines.append(f"    {cmd:<10} {cells}")
+        else:
+            row("success", [pct(d, "success_rate") for d in get])
+            row("partial success", [pct(d, "partial_rate") for d in get])
+            if suite == "naming":
+                forms = sorted({f for d in get for f in d.get("per_form", {})})
+                for f in forms:
+                    row(
+                        f"  {f}",
+                        [
+                            f"{100 * d['per_form'][f]:.0f}%" if f in d.get("per_form", {}) else "-"
+                            for d in get
+                        ],
+                    )
+                row("drop from canonical (points)", [str(d.get("drop_points", "-")) for d in get])
+            else:
+                cases = sorted({c for d in get for c in d.get("per_case", {})})
+                for c in cases:
+                    row(
+                        f"  {c}",
+                        [
+                            f"{100 * d['per_case'][c]['success_rate']:.0f}%"
+                            if c in d.get("per_case", {})
+                            else "-"
+                            for d in get
+                        ],
+                    )
+            if suite == "pouring":
+                row("balls left in the cup (mean)", [str(d.get("mean_balls_left", "-")) for d in get])
+        lines.append("")
+    return "\n".join(lines)

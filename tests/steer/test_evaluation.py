@@ -1,0 +1,94 @@
+"""The evaluation harness, measured on the scripted oracle (so the harness itself is tested), and its reports."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from steer.evaluation import EvalError, build_trials, run_trials
+from steer.evaluation.executors import Command, OracleExecutor
+from steer.evaluation.harness import Trial, pouring_program
+from steer.evaluation.report import format_table, summarize
+
+
+def _pick(trials: list[Trial], case: str, n: int = 1) -> list[Trial]:
+    chosen = [t for t in trials if t.case == case][:n]
+    assert chosen, f"no trial {case!r}"
+    return chosen
+
+
+def test_build_trials_covers_every_suite_and_rejects_bad_names():
+    steer_trials = build_trials("steerability", 2, 0)
+    cases = {t.case for t in steer_trials}
+    assert {"pink cup/side", "pink cup/top-down", "red can/top-down"} <= cases
+    assert len(steer_trials) == 2 * len(cases)
+    assert {t.case for t in build_trials("new_objects", 1, 0)} == {
+        "white kettle",
+        "potted plant",
+        "red apple",
+    }
+    naming = {t.case.split(":")[1] for t in build_trials("naming", 1, 0) if t.case.startswith("white kettle")}
+    assert {"white kettle", "kettle", "white teapot", "shiny white kettle", "white object"} == naming
+    dense, original = pouring_program()["dense"], pouring_program()["original"]
+    assert [c.primitive for c in dense] == ["grasp", "lift", "reorient", "reorient", "place"]
+    assert [c.instruction for c in original] == ["knock pink cup over", "place pink cup upright"]
+    with pytest.raises(EvalError, match="valid: steerability"):
+        build_trials("juggling", 1, 0)
+    with pytest.raises(EvalError, match="language"):
+        next(run_trials(OracleExecutor(), "klingon", steer_trials[:1]))
+
+
+def test_oracle_steerability_measures_the_commanded_approach():
+    trials = build_trials("steerability", 1, 3)
+    chosen = _pick(trials, "pink cup/side") + _pick(trials, "red can/top-down")
+    rows = list(run_trials(OracleExecutor(), "dense", chosen))
+    assert [r["executed"] for r in rows] == ["side", "top-down"]
+    assert all(r["match"] and r["grasped"] for r in rows)
+    s = summarize(rows)["steerability"]
+    assert s["match_rate"] == 1.0 and s["confusion"] == {"side": {"side": 1}, "top-down": {"top-down": 1}}
+
+
+class _WrongApproachOracle(OracleExecutor):
+    """A test double that always grasps top-down, whatever it is told: the harness must score it a mismatch."""
+
+    name = "stubborn"
+
+    def execute(self, env, command: Command, step):
+        if command.primitive == "grasp":
+            command = Command(command.instruction, "grasp", command.obj, "top-down", command.max_steps)
+        return super().execute(env, command, step)
+
+
+def test_harness_detects_a_wrong_approach():
+    trial = _pick(build_trials("steerability", 1, 3), "pink cup/side")
+    row = next(run_trials(_WrongApproachOracle(), "dense", trial))
+    assert row["commanded"] == "side" and row["executed"] == "top-down" and not row["match"]
+
+
+def test_oracle_pours_with_the_dense_program():
+    trial = build_trials("pouring", 1, 100)
+    dense = next(run_trials(OracleExecutor(), "dense", trial))
+    assert dense["success"], dense
+    assert dense["balls_left"] == 0 and dense["cup_upright"]
+    assert [c["finished"] for c in dense["commands"]] == [True] * 5
+    assert dense["steps"] == sum(c["steps"] for c in dense["commands"])
+    table = format_table({"oracle": summarize([dense])})
+    assert "pouring" in table and "100%" in table
+    json.dumps(summarize([dense]))  # the --json figures are plain data
+
+
+def test_executed_approach_is_none_without_a_close():
+    class Idle:
+        name = "idle"
+
+        def execute(self, env, command, step):
+            for _ in range(3):
+                step(np.zeros(7) - np.r_[np.zeros(6), 1.0])
+            return 3, False
+
+    trial = _pick(build_trials("steerability", 1, 0), "red can/top-down")
+    row = next(run_trials(Idle(), "dense", trial))
+    assert row["executed"] == "none" and not row["match"] and not row["grasped"]
+    assert row["steps"] == 3 and row["commands"][0]["finished"] is False
