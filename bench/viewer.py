@@ -1,20 +1,23 @@
-"""Benchmark: `steer view` load time of a >=1000-step rollout, scrubbing cost, and the viser message sizes.
+"""Benchmark: `steer view` load time of a >=1000-step rollout (cold and warm), scrubbing cost, message sizes.
 
-    python bench/viewer.py [--rollout DIR] [--steps 1000] [--port 8190]
+    python bench/viewer.py [--rollout DIR] [--steps 1000] [--port 8190] [--repeats 3]
 
 Without ``--rollout`` a real rollout is recorded first with the scripted reference backend (the pour program,
-then two pick-and-place calls), the same way ``steer run --record`` does, aiming at ``--steps`` steps (the length it got is printed).
+then two pick-and-place calls), the same way ``steer run --record`` does, aiming at ``--steps`` steps (the
+length it got is printed). Recording fills the viewer cache; it is recorded into a cache of its own, so the
+measurements below start from an empty one.
 
-Measured (all on a real viser server, no browser needed):
+Measured (all on a real viser server, no browser needed), and printed with the machine and its load:
 
-- load: ``open_viewer`` from the rollout directory to a ready scene + GUI, with the scene geometry from the
-  cache (the normal case) and, once, built from robosuite (cold; the cache is then filled);
-- scrub: wall time of ``ReplayViewer.show(frame)`` for random frames (what dragging the scrubber does: all pose
-  updates of a frame in one ``server.atomic()`` block);
-- message sizes: the initial scene a client receives (serialized by viser, compressed and raw), the bytes one
-  frame update sends (msgpack + binary payloads, poses + trail + GUI text), and the exported ``.viser`` file.
+- baseline (same run): a fresh process that imports viser + the viewer, reads the rollout and starts a bare
+  viser server: the floor any `steer view` pays; the loads are reported as ratios to it;
+- load, fresh process: ``steer view DIR --for 0`` from start to the printed URL (a ready scene + GUI):
+  *cold* = empty geometry cache (builds the robosuite scene, then fills the cache), *warm* = cache filled;
+- load, in process: ``open_viewer`` (read + geometry + server + per-frame poses + scene push), warm;
+- scrub: wall time of ``ReplayViewer.show(frame)`` for random frames (what dragging the scrubber does);
+- message sizes: the initial scene a client receives (raw and zstd), bytes per frame update, the export.
 
-Target (issue 7 §5): a 1000-step rollout loads in under 2 s. Prints the machine it ran on.
+Target (issue 7 §5): a 1000-step rollout loads in under 2 s.
 """
 
 from __future__ import annotations
@@ -84,62 +87,105 @@ def message_bytes(serializer) -> tuple[int, int]:
     return len(msgs), meta + sum(b.nbytes for b in serializer._binary_buffers)
 
 
+def time_to_ready(cmd: list[str]) -> tuple[float, str, int]:
+    """Run ``cmd`` (a ``steer view ... --for 0``); seconds from start to its ``viewer at`` line, its timing line."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=os.environ.copy()
+    )
+    ready, loaded, tail = float("nan"), "", []
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        tail = [*tail[-5:], line.strip()]
+        if line.startswith("loaded in"):
+            loaded = line.strip()
+        if line.startswith("viewer at"):
+            ready = time.perf_counter() - t0
+    proc.wait()
+    return ready, loaded or " | ".join(tail), proc.returncode
+
+
+FLOOR = """
+import sys, time
+t0 = time.perf_counter()
+import viser
+from steer.viewer import load_episode
+ep = load_episode(sys.argv[1])
+server = viser.ViserServer(port=int(sys.argv[2]), verbose=False)
+print(f"ready {time.perf_counter() - t0:.3f}", flush=True)
+server.stop()
+"""
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rollout", type=Path, help="an existing rollout directory (else one is recorded)")
     ap.add_argument("--steps", type=int, default=1000, help="minimum rollout length to record (default 1000)")
     ap.add_argument("--port", type=int, default=8190)
+    ap.add_argument("--repeats", type=int, default=3, help="fresh-process runs per case (default 3)")
     ap.add_argument("--scrubs", type=int, default=300, help="random frames to show for the scrub timing")
     args = ap.parse_args()
 
     import numpy as np
 
     tmp = Path(tempfile.mkdtemp(prefix="steer-bench-viewer-"))
-    os.environ["STEER_CACHE_DIR"] = str(tmp / "cache")  # empty: the first load is cold
+    cache = tmp / "cache"
+    os.environ["STEER_CACHE_DIR"] = str(
+        tmp / "record_cache"
+    )  # recording warms this one, not the measured one
     rollout = args.rollout or record(tmp / "rollout", args.steps)
+    os.environ["STEER_CACHE_DIR"] = str(cache)
 
+    from steer.viewer import load_episode
     from steer.viewer.serve import open_viewer
 
+    ep0 = load_episode(rollout)
+    joints = "with joint_pos: arm links drawn" if ep0.joint_pos is not None else "no joint_pos: gripper only"
     print(describe_machine())
-    # Fresh processes, as a user runs it: `steer view DIR --export F` (load, export, exit), without and with the
-    # geometry cache. "loaded in" is the viewer's own timing; the wall time adds interpreter and import start-up.
-    runs = (
-        ("fresh process, --no-cache (cold)", ["--no-cache"]),
-        ("fresh process, empty cache (cold, fills it)", []),
-        ("fresh process, cached (warm)", []),
-    )
-    for label, extra in runs:
-        cmd = [sys.executable, "-m", "steer.cli", "view", str(rollout), "--export", str(tmp / "cli.viser")]
-        t0 = time.perf_counter()
-        proc = subprocess.run(
-            [*cmd, "--port", str(args.port), *extra], capture_output=True, text=True, env=os.environ.copy()
-        )
-        wall = time.perf_counter() - t0
-        loaded = next(
-            (ln for ln in proc.stdout.splitlines() if ln.startswith("loaded in")), proc.stderr[-300:]
-        )
-        print(f"{label}: wall {wall:.2f} s (rc {proc.returncode}); {loaded}")
+    print(f"rollout {rollout}: {ep0.n_frames} frames, {joints}")
 
-    # In this process: the cache directory was filled above, so clear it for a cold in-process open.
-    shutil.rmtree(Path(os.environ["STEER_CACHE_DIR"]), ignore_errors=True)
-    # The first open builds robosuite (cold: robosuite is already imported here) and fills the cache; the second is warm.
-    server, viewer, cold = open_viewer(rollout, port=args.port)
-    print(f"cold (geometry built from robosuite): {viewer.episode.n_frames} frames, {cold.format()}")
-    viewer.close()
-    server.stop()
-    server, viewer, warm = open_viewer(rollout, port=args.port)
-    print(f"warm (geometry cache): {viewer.episode.n_frames} frames, {warm.format()}")
+    def run_case(label: str, cmd: list[str], clear: bool) -> list[float]:
+        times = []
+        for i in range(args.repeats if not clear else max(1, min(args.repeats, 2))):
+            if clear:
+                shutil.rmtree(cache, ignore_errors=True)
+            t, line, rc = time_to_ready(cmd)
+            times.append(t)
+            print(f"  {label} #{i + 1}: {t:.2f} s to ready (rc {rc}); {line}")
+        return times
+
+    view = [sys.executable, "-m", "steer.cli", "view", str(rollout), "--port", str(args.port), "--for", "0"]
+    floors = []
+    for i in range(args.repeats):
+        t0 = time.perf_counter()
+        out = subprocess.run(
+            [sys.executable, "-c", FLOOR, str(rollout), str(args.port)], capture_output=True, text=True
+        )
+        floors.append(time.perf_counter() - t0)
+        ready = next((ln for ln in out.stdout.splitlines() if ln.startswith("ready")), out.stderr[-200:])
+        print(f"  baseline #{i + 1}: {floors[-1]:.2f} s wall ({ready} s in the script, rc {out.returncode})")
+    cold = run_case("cold (empty cache)", view, clear=True)
+    warm = run_case("warm (cache filled)", view, clear=False)
+    floor, c, w = statistics.median(floors), statistics.median(cold), statistics.median(warm)
+    print(
+        f"fresh process, median: baseline (python + viser + read + bare server) {floor:.2f} s; "
+        f"cold {c:.2f} s ({c / floor:.1f}x baseline); warm {w:.2f} s ({w / floor:.1f}x baseline); "
+        f"cold/warm {c / w:.1f}x"
+    )
+
+    server, viewer, warm_in = open_viewer(rollout, port=args.port)
+    print(f"in process, warm: {viewer.episode.n_frames} frames, {warm_in.format()}")
 
     ep = viewer.episode
     geo = viewer.geometry
     snap = server.get_scene_serializer()
     n_init, raw_init = message_bytes(snap)
     init_file = len(snap.serialize())
+    links = sum(1 for n in viewer.node_names if n.startswith("/robot/links/"))
     print(
-        f"initial scene: {len(viewer.node_names)} named nodes, {n_init} messages, {raw_init / 1e6:.2f} MB raw "
-        f"({init_file / 1e6:.2f} MB zstd as .viser); meshes {geo.n_triangles} triangles"
+        f"initial scene: {len(viewer.node_names)} named nodes ({links} under /robot/links), {n_init} messages, "
+        f"{raw_init / 1e6:.2f} MB raw ({init_file / 1e6:.2f} MB zstd as .viser); meshes {geo.n_triangles} triangles"
     )
-
     # Per-frame update size: record everything (scene + GUI) a frame change sends.
     live = server._websock_server.get_message_serializer(filter=lambda m: True)
     frames = list(range(1, ep.n_frames))
@@ -174,10 +220,12 @@ def main() -> int:
     print(f"export at 5 fps: {thin.bytes / 1e6:.2f} MB for {thin.frames} frames, {thin.seconds:.2f} s")
     viewer.close()
     server.stop()
-    verdict = "OK" if warm.total < 2.0 else "OVER"
-    print(
-        f"target: {ep.n_frames}-step rollout loads in < 2 s with the geometry cache: {warm.total:.2f} s {verdict}"
-    )
+    for label, t in (("warm", w), ("cold", c)):
+        verdict = "OK" if t < 2.0 else "OVER"
+        print(
+            f"target: {ep.n_frames}-step rollout ready in < 2 s, fresh process, {label}: {t:.2f} s {verdict}"
+        )
+    shutil.rmtree(tmp, ignore_errors=True)
     return 0
 
 

@@ -13,10 +13,14 @@ null), ``primitive``, ``object``, ``arg``, ``instruction``, ``success``, ``steps
 ``n_steps`` and ``meta`` (free-form extras).
 
 ``steps.npz`` arrays (step ``t`` is the state *after* applying action ``t``; ``initial_*`` is before any):
-``eef_pos`` (T, 3), ``eef_quat`` (T, 4, xyzw), ``gripper_qpos`` (T, 2), ``object_poses`` (T, N, 7: position
-+ xyzw), ``balls`` (T, B, 3), ``action`` (T, 7), ``call_index`` (T,) int, ``program_line`` (T,) int (-1 when
-not from a program), ``instruction`` (T,) unicode, ``initial_eef_pos`` (3,), ``initial_object_poses`` (N, 7).
-Load with ``numpy.load(path)`` (no pickle needed).
+``eef_pos`` (T, 3), ``eef_quat`` (T, 4, xyzw), ``gripper_qpos`` (T, 2), ``joint_pos`` (T, 7: the arm joint
+angles, ``robot0_joint1`` ... ``robot0_joint7``, radians), ``object_poses`` (T, N, 7: position + xyzw), ``balls``
+(T, B, 3), ``action`` (T, 7), ``call_index`` (T,) int, ``program_line`` (T,) int (-1 when not from a program),
+``instruction`` (T,) unicode, ``initial_eef_pos`` (3,), ``initial_joint_pos`` (7,), ``initial_object_poses``
+(N, 7). Load with ``numpy.load(path)`` (no pickle needed).
+
+``joint_pos`` and ``initial_joint_pos`` were added within version 1 (readers treat them as optional: older
+recordings lack them, and the viewer then draws the gripper without the arm links).
 """
 
 from __future__ import annotations
@@ -59,6 +63,8 @@ class Recorder:
                 np.float32
             ),
         }
+        if "joint_pos" in obs:
+            self._initial["initial_joint_pos"] = np.asarray(obs["joint_pos"], dtype=np.float32)
 
     @property
     def n_steps(self) -> int:
@@ -74,6 +80,8 @@ class Recorder:
         r.setdefault("eef_pos", []).append(np.asarray(obs["eef_pos"], dtype=np.float32))
         r.setdefault("eef_quat", []).append(np.asarray(obs["eef_quat"], dtype=np.float32))
         r.setdefault("gripper_qpos", []).append(np.asarray(obs["gripper_qpos"], dtype=np.float32))
+        if "joint_pos" in obs:
+            r.setdefault("joint_pos", []).append(np.asarray(obs["joint_pos"], dtype=np.float32))
         r.setdefault("object_poses", []).append(
             np.stack([obs["objects"][n] for n in self.object_names]).astype(np.float32)
         )
@@ -103,6 +111,11 @@ class Recorder:
         for key, shape in empty.items():
             rows = self._rows.get(key)
             arrays[key] = np.stack(rows) if rows else np.zeros(shape, dtype=np.float32)
+        joints = self._rows.get("joint_pos")
+        if joints and len(joints) == self.n_steps:  # observations without joints: leave it out
+            arrays["joint_pos"] = np.stack(joints)
+        elif not joints and "initial_joint_pos" in self._initial:
+            arrays["joint_pos"] = np.zeros((0, 7), dtype=np.float32)
         arrays["call_index"] = np.asarray(self._rows.get("call_index", []), dtype=np.int32)
         arrays["program_line"] = np.asarray(self._rows.get("program_line", []), dtype=np.int32)
         arrays["instruction"] = np.asarray(self._rows.get("instruction", []), dtype=np.str_)

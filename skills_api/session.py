@@ -279,9 +279,20 @@ class Session:
         return self._recorder is not None
 
     def stop_recording(self, success: bool | None = None, **meta: Any) -> Path | None:
-        """Write the rollout being recorded; returns its manifest path (None if nothing was recorded)."""
+        """Write the rollout being recorded; returns its manifest path (None if nothing was recorded).
+
+        Also fills the viewer's scene-geometry cache from this session's environment when it lacks the scene
+        (:func:`steer.viewer.geometry.warm_cache`, ~20 ms), so ``steer view`` of the rollout never builds
+        robosuite; a cache failure never fails the recording.
+        """
         rec, self._recorder = self._recorder, None
-        return rec.save(success=success, **meta) if rec else None
+        if rec is None:
+            return None
+        out = rec.save(success=success, **meta)
+        from steer.viewer.geometry import warm_cache
+
+        warm_cache(self.config.scene, self.env)
+        return out
 
     # ------------------------------------------------------------------------------------------------
     def _in_workspace(self, xy: np.ndarray) -> bool:

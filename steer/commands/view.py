@@ -10,9 +10,11 @@ Examples::
 
 Opens http://127.0.0.1:8080 (viser moves to the next free port if it is taken; the URL is printed). The page
 has play/pause, a frame scrubber, speed, the current instruction and program line, the segment timeline and
-the end-effector trail. The scene (table, robot base, gripper at the end-effector pose, objects, balls) is
-rebuilt from the MuJoCo model of the recording's scene; the arm links are not drawn (recordings hold the
-end-effector pose, not the joints). Scene geometry is cached under ~/.cache/steer/viewer ($STEER_CACHE_DIR).
+the end-effector trail. The scene (table, robot base, arm links, gripper at the end-effector pose, objects,
+balls) is rebuilt from the MuJoCo model of the recording's scene; the arm links are posed from the recorded
+joint angles (rollouts without them, and LeRobot datasets, show the gripper alone). Scene geometry is cached
+under ~/.cache/steer/viewer ($STEER_CACHE_DIR); recording a rollout fills it, otherwise the first view of a
+scene builds robosuite once (seconds).
 In a browser without a GPU (software WebGL) use --lite: the environment map alone takes it tens of seconds.
 
 Exit status: 0 ok, 2 the path cannot be read or the export failed.

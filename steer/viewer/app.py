@@ -11,18 +11,24 @@ Scene (node names are stable; tests check them through the server):
 - ``/balls/ball<i>``: pouring balls;
 - ``/robot/eef`` (a frame at the end-effector pose) with ``/robot/eef/hand/<geom>`` and the fingers
   ``/robot/eef/finger<i>`` (moved along their slide axis by ``gripper_qpos``);
+- ``/robot/links/<body>`` (``robot0_link1`` ... ``robot0_link7``, frames posed per frame by forward kinematics
+  of the recorded ``joint_pos``) with ``/robot/links/<body>/<geom>`` children; only when the episode has joints;
 - ``/trail/path`` (the whole end-effector path, colored by segment) and ``/trail/recent`` (the last steps);
 - ``/hud/instruction``: a 3D label with the current instruction (so exported recordings show it too).
 
-Without scene geometry the objects and the end-effector are drawn as coordinate frames with labels.
-The arm links are not drawn (recordings hold the end-effector pose, not the joints).
+Without scene geometry the objects and the end-effector are drawn as coordinate frames with labels. Without
+``joint_pos`` (older rollouts, LeRobot datasets) the arm links are not drawn: the gripper floats at the
+end-effector pose over the static base.
 
 GUI: play/pause, frame scrubber, speed, loop, trail toggle; the task, current instruction, segment and the
 planner's program with the current line marked; a colored segment timeline with a cursor (relabeled datasets:
 grasp / reorient / lift / place; rollouts: one segment per skill call); a uPlot chart of the per-frame series.
 
-Every frame update (:meth:`ReplayViewer.show`) runs inside ``server.atomic()``, so clients apply all pose
-changes of a frame together, and only sends what changed (poses, the short trail, text when it changes).
+All per-frame poses (objects in wxyz, fingers, arm links by ``mj_kinematics``) are computed for the whole
+episode when the viewer opens (:class:`FramePoses`), so a frame update only assigns precomputed rows. Every
+frame update (:meth:`ReplayViewer.show`) runs inside ``server.atomic()``, so clients apply all pose changes of
+a frame together, and only sends what changed (poses, the short trail, text when it changes). Meshes go out
+once, when a client connects.
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ import numpy as np
 
 from steer.viewer.episode import Episode
 from steer.viewer.errors import ExportError
-from steer.viewer.geometry import GeomSpec, SceneGeometry
+from steer.viewer.geometry import GeomSpec, SceneGeometry, arm_kinematics
 
 #: Timeline colors of the STEER primitive labels (others get a stable hashed hue).
 LABEL_COLORS: dict[str, tuple[int, int, int]] = {
@@ -119,6 +125,52 @@ class ExportStats:
 
 
 @dataclass
+class FramePoses:
+    """Every frame's poses in viser's conventions, computed once when the viewer opens (vectorized).
+
+    Attributes:
+        object_pos: ``(T, N, 3)`` object positions, or ``None``.
+        object_wxyz: ``(T, N, 4)`` object orientations (wxyz), or ``None``.
+        eef_wxyz: ``(T, 4)`` end-effector orientation (wxyz), or ``None``.
+        finger_pos: ``(T, 2, 3)`` finger offsets along their slide axes in the end-effector frame, or ``None``.
+        link_names: arm link bodies posed per frame (empty when the episode has no ``joint_pos``).
+        link_pos: ``(T, L, 3)`` link body positions, or ``None``.
+        link_wxyz: ``(T, L, 4)`` link body orientations (wxyz), or ``None``.
+        seconds: time the precomputation took.
+    """
+
+    object_pos: np.ndarray | None = None
+    object_wxyz: np.ndarray | None = None
+    eef_wxyz: np.ndarray | None = None
+    finger_pos: np.ndarray | None = None
+    link_names: list[str] = field(default_factory=list)
+    link_pos: np.ndarray | None = None
+    link_wxyz: np.ndarray | None = None
+    seconds: float = 0.0
+
+
+def frame_poses(episode: Episode, geometry: SceneGeometry | None) -> FramePoses:
+    """Precompute :class:`FramePoses` of ``episode`` (arm links when it has joints and ``geometry`` an arm)."""
+    t0 = time.perf_counter()
+    ep, geo = episode, geometry
+    out = FramePoses()
+    if ep.object_poses is not None:
+        out.object_pos = np.ascontiguousarray(ep.object_poses[..., :3], dtype=np.float64)
+        out.object_wxyz = xyzw_to_wxyz(ep.object_poses[..., 3:7]).astype(np.float64)
+    if ep.eef_quat is not None:
+        out.eef_wxyz = xyzw_to_wxyz(ep.eef_quat).astype(np.float64)
+    if geo is not None and ep.gripper_qpos is not None:
+        dq = ep.gripper_qpos.astype(np.float64) - geo.finger_q0[None, :]  # (T, 2)
+        out.finger_pos = dq[:, :, None] * geo.finger_axes[None, :, :]
+    if geo is not None and geo.arm is not None and ep.joint_pos is not None and geo.owned("link"):
+        poses = arm_kinematics(geo.arm, ep.joint_pos)
+        out.link_names = list(geo.arm.links)
+        out.link_pos, out.link_wxyz = poses.link_pos, poses.link_wxyz
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+@dataclass
 class _State:
     frame: int = -1
     instruction: str | None = None
@@ -173,6 +225,7 @@ class ReplayViewer:
         self._ball_nodes: list[Any] = []
         self._eef: Any = None
         self._fingers: list[Any] = []
+        self._links: list[Any] = []
         self._trail: Any = None
         self._path: Any = None
         self._label: Any = None
@@ -183,6 +236,7 @@ class ReplayViewer:
         self._loop = True
         self._show_gui = gui
         self._lite = bool(lite)
+        self.poses = frame_poses(episode, geometry)
         t0 = time.perf_counter()
         with server.atomic():
             self._build_scene()
@@ -277,6 +331,18 @@ class ReplayViewer:
                     )
                 )
         scene.add_frame(self._add("/robot"), show_axes=False)
+        poses = self.poses
+        if geo is not None and poses.link_pos is not None:
+            scene.add_frame(self._add("/robot/links"), show_axes=False)
+            for i, body in enumerate(poses.link_names):
+                node = self._add(f"/robot/links/{body}")
+                self._links.append(
+                    scene.add_frame(
+                        node, show_axes=False, position=poses.link_pos[0, i], wxyz=poses.link_wxyz[0, i]
+                    )
+                )
+                for g in geo.owned("link", body):
+                    self._add_geom(node, g)
         self._eef = scene.add_frame(
             self._add("/robot/eef"), show_axes=True, axes_length=0.05, axes_radius=0.003
         )
@@ -449,22 +515,25 @@ class ReplayViewer:
             st = self._state
             if frame == st.frame:
                 return
+            poses = self.poses
             with self.server.atomic():
-                if ep.object_poses is not None:
+                if poses.object_pos is not None and poses.object_wxyz is not None:
                     for i, name in enumerate(ep.object_names):
                         node = self._object_frames[name]
-                        pose = ep.object_poses[frame, i]
-                        node.position = pose[:3]
-                        node.wxyz = xyzw_to_wxyz(pose[3:7])
+                        node.position = poses.object_pos[frame, i]
+                        node.wxyz = poses.object_wxyz[frame, i]
                 for i, node in enumerate(self._ball_nodes):
                     node.position = ep.balls[frame, i]
                 self._eef.position = ep.eef_pos[frame]
-                if ep.eef_quat is not None:
-                    self._eef.wxyz = xyzw_to_wxyz(ep.eef_quat[frame])
-                if self._fingers and ep.gripper_qpos is not None and self.geometry is not None:
-                    dq = ep.gripper_qpos[frame] - self.geometry.finger_q0
+                if poses.eef_wxyz is not None:
+                    self._eef.wxyz = poses.eef_wxyz[frame]
+                if self._fingers and poses.finger_pos is not None:
                     for i, node in enumerate(self._fingers):
-                        node.position = self.geometry.finger_axes[i] * float(dq[i])
+                        node.position = poses.finger_pos[frame, i]
+                if self._links and poses.link_pos is not None and poses.link_wxyz is not None:
+                    for i, node in enumerate(self._links):
+                        node.position = poses.link_pos[frame, i]
+                        node.wxyz = poses.link_wxyz[frame, i]
                 if self._trail is not None:
                     self._trail.points = self._recent_trail(frame)
                 text = self._instruction(frame)

@@ -14,6 +14,9 @@ Sources understood by :func:`load_episode`:
   the instruction. A dataset relabeled by ``steer relabel`` also has ``steer/segments.jsonl``, whose segments
   (grasp, reorient, lift, place ...) become the colored timeline.
 
+Rollouts also carry the arm's ``joint_pos`` (recordings made before it was added, and ``steer collect`` datasets,
+whose ``observation.state`` is the end-effector pose + fingers only, do not: the arm links are then not drawn).
+
 Everything lands in an :class:`Episode`: ``T`` frames of end-effector pose, finger positions, object poses (by
 name), balls, per-frame instruction and program line, labeled segments and free per-step scalar ``series``
 (plotted as a chart). Fields a source lacks are ``None`` or empty; the viewer then draws less (a source with
@@ -66,6 +69,8 @@ class Episode:
         eef_pos: ``(T, 3)`` end-effector position (the trail follows it).
         eef_quat: ``(T, 4)`` end-effector orientation (xyzw), or ``None``.
         gripper_qpos: ``(T, 2)`` finger joint positions, or ``None``.
+        joint_pos: ``(T, 7)`` arm joint angles (``robot0_joint1..7``), or ``None`` (older rollouts, datasets):
+            with them the viewer poses the arm links, without them it draws the gripper alone.
         object_names: object names, the order of ``object_poses``' second axis.
         object_poses: ``(T, N, 7)`` object position + xyzw, or ``None``.
         balls: ``(T, B, 3)`` ball positions, or ``None``.
@@ -87,6 +92,7 @@ class Episode:
     eef_pos: np.ndarray
     eef_quat: np.ndarray | None = None
     gripper_qpos: np.ndarray | None = None
+    joint_pos: np.ndarray | None = None
     object_names: list[str] = field(default_factory=list)
     object_poses: np.ndarray | None = None
     balls: np.ndarray | None = None
@@ -125,6 +131,7 @@ class Episode:
         checks: dict[str, tuple[np.ndarray | None, tuple[int, ...]]] = {
             "eef_quat": (self.eef_quat, (t, 4)),
             "gripper_qpos": (self.gripper_qpos, (t, 2)),
+            "joint_pos": (self.joint_pos, (t, 7)),
             "object_poses": (self.object_poses, (t, len(self.object_names), 7)),
             "instruction": (self.instruction, (t,)),
             "program_line": (self.program_line, (t,)),
@@ -203,6 +210,7 @@ def load_rollout_dir(path: str | Path) -> Episode:
         np.float32
     )
     balls = arrays.get("balls")
+    joints = arrays.get("joint_pos")  # optional: recordings before it was added lack it
     episode = Episode(
         source="rollout",
         path=p,
@@ -210,6 +218,7 @@ def load_rollout_dir(path: str | Path) -> Episode:
         eef_pos=arrays["eef_pos"].astype(np.float32),
         eef_quat=arrays["eef_quat"].astype(np.float32),
         gripper_qpos=arrays["gripper_qpos"].astype(np.float32),
+        joint_pos=joints.astype(np.float32) if joints is not None and len(joints) else None,
         object_names=objects,
         object_poses=arrays["object_poses"].astype(np.float32),
         balls=balls.astype(np.float32) if balls is not None and balls.size else None,

@@ -10,16 +10,19 @@ vertices and faces) and expresses each in the frame of its *owner*:
 - ``gripper``: the Panda hand relative to the end-effector frame (``eef_pos`` = grip site, ``eef_quat`` =
   hand body orientation, as ``robot0_eef_pos``/``robot0_eef_quat`` are observed);
 - ``finger``: each finger relative to the end-effector frame at the finger joint position ``finger_q0``, and
-  the slide axis (``finger_axes``) it moves along with ``gripper_qpos``.
+  the slide axis (``finger_axes``) it moves along with ``gripper_qpos``;
+- ``link``: the arm links ``robot0_link1`` ... ``robot0_link7``, each relative to its own body frame.
 
-Arm links 1-7 are *not* extracted: recordings hold the end-effector pose, not the arm joints, so the viewer
-draws the base, the gripper at the end-effector pose, the objects and the table. Planes (the floor) and the
-arena walls are left out (the viewer draws a grid).
+The arm's kinematic chain (:class:`ArmChain`) is kept as a tiny MJCF (bodies, hinge joints and a grip body, no
+geoms): :func:`arm_kinematics` compiles it with plain MuJoCo (milliseconds, no robosuite) and runs
+``mj_kinematics`` per frame on recorded ``joint_pos``, ahead of playback, to pose the links. Planes (the floor)
+and the arena walls are left out (the viewer draws a grid).
 
-Building robosuite costs seconds (``robosuite.make`` ~1.7 s, more on a loaded machine), so the result is cached
-as an ``.npz`` under ``$STEER_CACHE_DIR/viewer`` (default ``~/.cache/steer/viewer``), keyed by the scene name,
-the installed robosuite/mujoco versions and the source of the scene modules and of this module: a changed
-scene (or extractor) rebuilds.
+Building robosuite costs seconds (importing it ~1.5 s plus ``TabletopEnv`` ~1.9 s on an idle 2-core machine,
+more under load), so the result is cached as an ``.npz`` under ``$STEER_CACHE_DIR/viewer`` (default
+``~/.cache/steer/viewer``), keyed by the scene name, the installed robosuite/mujoco versions and the source of
+the scene modules and of this module: a changed scene (or extractor) rebuilds. A warm cache never imports
+robosuite. Recording a rollout (``skills_api``) fills the cache from the recording's own environment.
 """
 
 from __future__ import annotations
@@ -37,12 +40,15 @@ import numpy as np
 from steer.viewer.errors import SceneGeometryError
 
 #: Bumped when the extracted layout changes (invalidates caches).
-GEOMETRY_VERSION = 1
+GEOMETRY_VERSION = 2
 #: MuJoCo geom types (``mjtGeom``) the viewer draws.
 GEOM_KINDS = {2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box", 7: "mesh"}
 #: Colour drawn for white-tinted textured materials (the table's wood), which viser cannot texture.
 TEXTURED_COLOR = (0.72, 0.6, 0.46)
 STATIC_BODY_PREFIXES = ("table", "fixed_mount0_", "robot0_base", "robot0_link0")
+#: The Panda's moving links (drawn when a recording holds ``joint_pos``) and its arm joints, in qpos order.
+ARM_LINKS = tuple(f"robot0_link{i}" for i in range(1, 8))
+ARM_JOINTS = tuple(f"robot0_joint{i}" for i in range(1, 8))
 
 
 @dataclass
@@ -51,8 +57,8 @@ class GeomSpec:
 
     Attributes:
         name: scene-node-safe name, unique within its owner.
-        owner: ``static``, ``object``, ``ball``, ``gripper`` or ``finger``.
-        key: the object name, ball index or finger index (``""`` for static and gripper).
+        owner: ``static``, ``object``, ``ball``, ``gripper``, ``finger`` or ``link``.
+        key: the object name, ball index, finger index or link body name (``""`` for static and gripper).
         kind: ``box``, ``cylinder``, ``sphere``, ``capsule``, ``ellipsoid`` or ``mesh``.
         size: MuJoCo ``geom_size`` (half extents / radius, half length ...).
         rgba: colour in 0..1 (the material's colour when the geom has one).
@@ -73,6 +79,22 @@ class GeomSpec:
 
 
 @dataclass
+class ArmChain:
+    """The arm's kinematic chain as a standalone MJCF, enough to pose the links from the 7 joint angles.
+
+    Attributes:
+        joints: arm joint names in the order of the recorded ``joint_pos`` (= the chain model's qpos).
+        links: link body names, in the order :func:`arm_kinematics` returns their poses.
+        xml: MJCF with ``robot0_link0`` at its world pose and the nested links, their hinge joints and a fixed
+            body ``grip`` at the grip site with the hand body's orientation (= the recorded ``eef_pos``/``eef_quat``).
+    """
+
+    joints: list[str]
+    links: list[str]
+    xml: str
+
+
+@dataclass
 class SceneGeometry:
     """All visual geoms of a scene plus the mesh data and the finger kinematics.
 
@@ -84,6 +106,7 @@ class SceneGeometry:
         n_balls: pouring balls in the scene.
         finger_axes: ``(2, 3)`` slide axis of each finger in the end-effector frame.
         finger_q0: ``(2,)`` finger joint positions the ``finger`` geoms are posed at.
+        arm: the arm's kinematic chain, or ``None`` (a scene whose robot is not the Panda layout).
         from_cache: whether this came from the cache (not measured from a fresh build).
     """
 
@@ -94,6 +117,7 @@ class SceneGeometry:
     n_balls: int
     finger_axes: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     finger_q0: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    arm: ArmChain | None = None
     from_cache: bool = False
 
     def owned(self, owner: str, key: str | None = None) -> list[GeomSpec]:
@@ -114,6 +138,7 @@ class SceneGeometry:
             "geoms": [asdict(g) for g in self.geoms],
             "object_names": self.object_names,
             "n_balls": self.n_balls,
+            "arm": asdict(self.arm) if self.arm is not None else None,
             "version": GEOMETRY_VERSION,
         }
         arrays: dict[str, np.ndarray] = {
@@ -147,6 +172,7 @@ class SceneGeometry:
                 n_balls=int(header["n_balls"]),
                 finger_axes=data["finger_axes"],
                 finger_q0=data["finger_q0"],
+                arm=ArmChain(**header["arm"]) if header.get("arm") else None,
                 from_cache=True,
             )
 
@@ -239,6 +265,13 @@ def extract_geometry(scene: str, env: Any = None) -> SceneGeometry:
         for fb, i in finger_roots.items():
             for b in subtree(fb):
                 owner_of_body[b] = ("finger", str(i), *eef_ref)
+        arm = _arm_chain(model, data, site, hand)
+        if arm is not None:
+            for name in arm.links:
+                b = model.body(name).id
+                owner_of_body.setdefault(
+                    b, ("link", name, data.xpos[b].copy(), data.xmat[b].reshape(3, 3).copy())
+                )
         for b in range(model.nbody):
             if b not in owner_of_body and body_name(b).startswith(STATIC_BODY_PREFIXES):
                 owner_of_body[b] = ("static", "", np.zeros(3), np.eye(3))
@@ -297,10 +330,109 @@ def extract_geometry(scene: str, env: Any = None) -> SceneGeometry:
             n_balls=len(rs.balls),
             finger_axes=finger_axes,
             finger_q0=finger_q0,
+            arm=arm,
         )
     finally:
         if owned:
             env.close()
+
+
+def _fmt(values: Any) -> str:
+    return " ".join(f"{float(v):.17g}" for v in np.asarray(values).reshape(-1))
+
+
+def _arm_chain(model: Any, data: Any, grip_site: int, hand: int) -> ArmChain | None:
+    """The arm's chain (link0 at its world pose, links 1-7 with their hinges, a grip body), or ``None``.
+
+    ``None`` when the model lacks the Panda's link/joint names or they do not form one chain with one hinge
+    per link (nothing else is assumed about the robot).
+    """
+    import mujoco
+
+    try:
+        bodies = [model.body(n).id for n in ("robot0_link0", *ARM_LINKS)]
+        joints = [model.joint(n).id for n in ARM_JOINTS]
+    except KeyError:
+        return None
+    for parent, child in zip(bodies, bodies[1:], strict=False):
+        if int(model.body_parentid[child]) != parent:
+            return None
+    if [int(model.jnt_bodyid[j]) for j in joints] != bodies[1:] or any(
+        int(model.jnt_type[j]) != mujoco.mjtJoint.mjJNT_HINGE for j in joints
+    ):
+        return None
+    last = bodies[-1]
+    r_last = data.xmat[last].reshape(3, 3)
+    site_pos = r_last.T @ (data.site_xpos[grip_site] - data.xpos[last])
+    site_quat = _mat_to_wxyz(r_last.T @ data.xmat[hand].reshape(3, 3))
+    inertial = '<inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>'
+    head = (
+        f'<body name="robot0_link0" pos="{_fmt(data.xpos[bodies[0]])}" quat="{_fmt(data.xquat[bodies[0]])}">'
+        + inertial
+    )
+    parts = [head]
+    for b, j in zip(bodies[1:], joints, strict=True):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+        jname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+        parts.append(
+            f'<body name="{name}" pos="{_fmt(model.body_pos[b])}" quat="{_fmt(model.body_quat[b])}">{inertial}'
+            f'<joint name="{jname}" type="hinge" pos="{_fmt(model.jnt_pos[j])}" axis="{_fmt(model.jnt_axis[j])}"/>'
+        )
+    parts.append(f'<body name="grip" pos="{_fmt(site_pos)}" quat="{_fmt(site_quat)}">{inertial}</body>')
+    parts.append("</body>" * len(bodies))
+    xml = '<mujoco model="arm_chain"><worldbody>' + "".join(parts) + "</worldbody></mujoco>"
+    return ArmChain(joints=list(ARM_JOINTS), links=list(ARM_LINKS), xml=xml)
+
+
+@dataclass
+class ArmPoses:
+    """Per-frame poses from :func:`arm_kinematics` (world frame, viser's wxyz quaternions).
+
+    Attributes:
+        link_pos: ``(T, L, 3)`` position of each link body (order :attr:`ArmChain.links`).
+        link_wxyz: ``(T, L, 4)`` orientation of each link body.
+        grip_pos: ``(T, 3)`` the grip site (what a recording's ``eef_pos`` holds).
+        grip_wxyz: ``(T, 4)`` the hand orientation (what ``eef_quat`` holds, reordered to wxyz).
+    """
+
+    link_pos: np.ndarray
+    link_wxyz: np.ndarray
+    grip_pos: np.ndarray
+    grip_wxyz: np.ndarray
+
+
+def arm_kinematics(arm: ArmChain, joint_pos: np.ndarray) -> ArmPoses:
+    """Pose the arm links for every frame of ``joint_pos`` ``(T, 7)`` with ``mj_kinematics`` on the chain model.
+
+    Compiles :attr:`ArmChain.xml` (a plain ``mujoco.MjModel``, no robosuite) and runs forward kinematics once
+    per frame ahead of playback (~1 ms per 100 frames).
+
+    Raises:
+        SceneGeometryError: ``joint_pos`` is not ``(T, n_joints)`` or the chain does not compile.
+    """
+    import mujoco
+
+    q = np.asarray(joint_pos, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != len(arm.joints):
+        raise SceneGeometryError(f"joint_pos must be (T, {len(arm.joints)}), got {q.shape}")
+    try:
+        model = mujoco.MjModel.from_xml_string(arm.xml)
+    except ValueError as exc:
+        raise SceneGeometryError(f"the cached arm chain does not compile: {exc}") from exc
+    data = mujoco.MjData(model)
+    ids = np.array([model.body(n).id for n in (*arm.links, "grip")])
+    qpos, xpos, xquat = data.qpos, data.xpos, data.xquat  # views into MjData, valid for its lifetime
+    t = q.shape[0]
+    pos = np.empty((t, len(ids), 3))
+    wxyz = np.empty((t, len(ids), 4))
+    for i in range(t):
+        qpos[:] = q[i]
+        mujoco.mj_kinematics(model, data)
+        pos[i] = xpos[ids]
+        wxyz[i] = xquat[ids]
+    link_pos, link_wxyz = pos[:, :-1], wxyz[:, :-1]
+    grip_pos, grip_wxyz = pos[:, -1], wxyz[:, -1]
+    return ArmPoses(link_pos, link_wxyz, grip_pos, grip_wxyz)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -349,8 +481,41 @@ def scene_geometry(scene: str, use_cache: bool = True, env: Any = None) -> Scene
     geometry = extract_geometry(scene, env=env)
     if use_cache:
         with contextlib.suppress(OSError):  # read-only home: work without the cache
-            geometry.save(path)
+            _save_evicting(geometry, path)
     return geometry
+
+
+def _save_evicting(geometry: SceneGeometry, path: Path) -> None:
+    """Save ``geometry`` to ``path`` and delete the scene's entries under other (stale) keys."""
+    geometry.save(path)
+    for old in path.parent.glob(f"{geometry.scene}-*.npz"):
+        if old != path and len(old.stem) == len(path.stem):
+            with contextlib.suppress(OSError):
+                old.unlink()
+
+
+def warm_cache(scene: str, env: Any) -> bool:
+    """Fill the cache for ``scene`` from an already built ``TabletopEnv`` ``env`` unless it is current.
+
+    Called by the rollout recorder (``skills_api``) so that viewing a recording never builds robosuite.
+    Returns whether the cache holds the scene afterwards; never raises (a read-only home, an unknown scene or
+    an extraction failure just leave the cache cold).
+    """
+    try:
+        if scene not in known_scenes():
+            return False
+        from sim_scenes.tabletop import scene_config
+
+        preset, built = scene_config(scene), env.config
+        if tuple(built.objects) != tuple(preset.objects) or built.n_balls != preset.n_balls:
+            return False  # a customised scene: the preset's cache entry must not hold its geometry
+        path = cache_dir() / f"{scene}-{cache_key(scene)}.npz"
+        if path.is_file():
+            return True
+        _save_evicting(extract_geometry(scene, env=env), path)
+        return True
+    except Exception:  # noqa: BLE001 - a cache is an optimisation; recording must not fail on it
+        return False
 
 
 def known_scenes() -> list[str]:

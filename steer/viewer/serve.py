@@ -25,7 +25,8 @@ class LoadTimings:
         read: reading the rollout or dataset episode.
         geometry: getting the scene geometry (``geometry_cached`` says whether from the cache).
         server: starting the viser server.
-        scene: pushing scene nodes and GUI and showing frame 0.
+        poses: precomputing every frame's poses (arm forward kinematics included); part of ``scene``.
+        scene: precomputing the poses, pushing scene nodes and GUI and showing frame 0.
         total: everything.
         geometry_cached: the geometry came from the on-disk cache.
     """
@@ -33,6 +34,7 @@ class LoadTimings:
     read: float = 0.0
     geometry: float = 0.0
     server: float = 0.0
+    poses: float = 0.0
     scene: float = 0.0
     total: float = 0.0
     geometry_cached: bool = False
@@ -41,7 +43,7 @@ class LoadTimings:
         src = "cache" if self.geometry_cached else "built"
         return (
             f"loaded in {self.total:.2f} s (read {self.read:.2f} s, scene geometry {self.geometry:.2f} s [{src}], "
-            f"server {self.server:.2f} s, push {self.scene:.2f} s)"
+            f"server {self.server:.2f} s, poses {self.poses:.3f} s + push {self.scene - self.poses:.2f} s)"
         )
 
 
@@ -127,5 +129,6 @@ def open_viewer(
         raise
     t4 = time.perf_counter()
     timings.scene = t4 - t3
+    timings.poses = viewer.poses.seconds
     timings.total = t4 - t0
     return server, viewer, timings

@@ -1,9 +1,9 @@
 """Fixtures of the viewer tests: one real recorded rollout, its scene geometry and free ports.
 
 The rollout is recorded once per run by the real path ``steer run --record`` takes (``skills_api.run_task`` on
-a reference-backend ``Session``: scripted grasp + lift on the robosuite tabletop); its environment is reused to
-extract the scene geometry into the run's cache (``STEER_CACHE_DIR``), so nothing builds robosuite twice, even
-with pytest-xdist workers.
+a reference-backend ``Session``: scripted grasp + lift on the robosuite tabletop); stopping the recording fills
+the run's geometry cache (``STEER_CACHE_DIR``) from the session's environment, so nothing builds robosuite
+twice, even with pytest-xdist workers.
 """
 
 from __future__ import annotations
@@ -59,15 +59,14 @@ def recorded(tmp_path_factory: pytest.TempPathFactory, viewer_cache: Path):
 
                 session = Session(SessionConfig(scene="tabletop", seed=0, backend="reference"))
                 try:
-                    run_task(session, task=TASK, program=PROGRAM, seed=0, record=out)
-                    scene_geometry("tabletop", env=session.env)  # fills the shared cache
+                    run_task(session, task=TASK, program=PROGRAM, seed=0, record=out)  # also fills the cache
                 finally:
                     session.env.close()
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     manifest = json.loads((out / "manifest.json").read_text())
     geometry = scene_geometry("tabletop")
-    assert geometry.from_cache, "the geometry should come from the cache the recording filled"
+    assert geometry.from_cache, "stopping the recording should have filled the viewer's geometry cache"
     return out, manifest, geometry
 
 

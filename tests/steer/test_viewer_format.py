@@ -12,6 +12,7 @@ import pytest
 
 from steer.viewer import EpisodeFormatError, EpisodeNotFoundError, load_episode
 from steer.viewer.episode import load_lerobot_episode
+from steer.viewer.errors import SceneGeometryError
 
 
 def test_rollout_round_trip(recorded):
@@ -28,6 +29,9 @@ def test_rollout_round_trip(recorded):
     np.testing.assert_array_equal(ep.eef_pos, arrays["eef_pos"])
     np.testing.assert_array_equal(ep.eef_quat, arrays["eef_quat"])
     np.testing.assert_array_equal(ep.gripper_qpos, arrays["gripper_qpos"])
+    np.testing.assert_array_equal(ep.joint_pos, arrays["joint_pos"])
+    assert ep.joint_pos.shape == (ep.n_frames, 7) and arrays["initial_joint_pos"].shape == (7,)
+    assert np.ptp(ep.joint_pos, axis=0).max() > 0.1  # the arm really moved during grasp + lift
     np.testing.assert_array_equal(ep.object_poses, arrays["object_poses"])
     np.testing.assert_array_equal(ep.balls, arrays["balls"])
     assert ep.object_names == [o["name"] for o in manifest["objects"]]
@@ -45,6 +49,60 @@ def test_rollout_round_trip(recorded):
     # The cup goes up during the lift (the data is the real rollout, not zeros).
     cup = ep.object_names.index("pink cup")
     assert ep.object_poses[-1, cup, 2] > ep.object_poses[lift.start, cup, 2] + 0.05
+
+
+def test_recorded_joints_reproduce_the_recorded_end_effector(recorded):
+    """Forward kinematics of the recorded joint angles on the cached arm chain lands on the recorded eef pose."""
+    from steer.viewer.app import xyzw_to_wxyz
+    from steer.viewer.geometry import arm_kinematics
+
+    path, _, geo = recorded
+    ep = load_episode(path)
+    poses = arm_kinematics(geo.arm, ep.joint_pos)
+    assert poses.link_pos.shape == (ep.n_frames, 7, 3) and poses.link_wxyz.shape == (ep.n_frames, 7, 4)
+    np.testing.assert_allclose(poses.grip_pos, ep.eef_pos, atol=2e-3)  # float32 joints: sub-mm
+    dots = np.abs(np.sum(poses.grip_wxyz * xyzw_to_wxyz(ep.eef_quat), axis=1))
+    assert dots.min() > 0.9999, dots.min()
+    # Link 1 turns about the base's vertical axis only; link 7 moves with the hand.
+    assert np.ptp(poses.link_pos[:, 0], axis=0).max() < 1e-6
+    assert np.ptp(poses.link_pos[:, 6], axis=0).max() > 0.05
+    with pytest.raises(SceneGeometryError, match="joint_pos"):
+        arm_kinematics(geo.arm, ep.joint_pos[:, :6])
+
+
+def test_recording_without_joints_stays_readable(recorded, tmp_path: Path):
+    """Rollouts recorded before ``joint_pos`` existed (and observations without joints) read as joint-less."""
+    from skills_api.recording import Recorder
+
+    path, _, _ = recorded
+    old = tmp_path / "old"
+    shutil.copytree(path, old)
+    with np.load(old / "steps.npz") as data:
+        arrays = {k: data[k] for k in data.files if k not in ("joint_pos", "initial_joint_pos")}
+    np.savez_compressed(old / "steps.npz", **arrays)
+    ep = load_episode(old)
+    assert ep.joint_pos is None and ep.n_frames == arrays["eef_pos"].shape[0]
+    # The recorder leaves joint_pos out when the observations have none, and writes it when they do.
+    obs = {
+        "eef_pos": np.zeros(3),
+        "eef_quat": np.array([0.0, 0.0, 0.0, 1.0]),
+        "gripper_qpos": np.zeros(2),
+        "objects": {"cup": np.array([0, 0, 0.8, 0, 0, 0, 1.0])},
+        "balls": np.zeros((0, 3)),
+    }
+    for name, extra in (("nojoints", {}), ("joints", {"joint_pos": np.arange(7.0)})):
+        rec = Recorder(tmp_path / name, ["cup"], {"scene": "tabletop"})
+        rec.start({**obs, **extra})
+        for _ in range(3):
+            rec.add_step({**obs, **extra}, np.zeros(7), 0, 1, "grasp the cup")
+        rec.save(success=True)
+        got = load_episode(tmp_path / name)
+        if extra:
+            np.testing.assert_array_equal(got.joint_pos, np.tile(np.arange(7.0), (3, 1)))
+        else:
+            assert got.joint_pos is None
+            with np.load(tmp_path / name / "steps.npz") as data:
+                assert "joint_pos" not in data.files
 
 
 def test_rollout_rejects_malformed(recorded, tmp_path: Path):
@@ -213,6 +271,8 @@ def test_scene_geometry_and_cache(recorded, viewer_cache: Path):
     for name in ("pink cup", "blue bowl", "red can", "green block"):
         assert ("object", name) in owners
     assert {("gripper", ""), ("finger", "0"), ("finger", "1"), ("ball", "0")} <= owners
+    assert {("link", f"robot0_link{i}") for i in range(1, 8)} <= owners  # every moving arm link has geoms
+    assert geo.arm is not None and geo.arm.joints == [f"robot0_joint{i}" for i in range(1, 8)]
     kinds = {g.kind for g in geo.geoms}
     assert {"box", "cylinder", "sphere", "mesh"} <= kinds
     table = [g for g in geo.owned("static") if "table_visual" in g.name]
@@ -230,9 +290,24 @@ def test_scene_geometry_and_cache(recorded, viewer_cache: Path):
     assert str(cache_dir()).startswith(str(viewer_cache))
     cached = scene_geometry("tabletop")
     assert cached.from_cache and [g.name for g in cached.geoms] == [g.name for g in geo.geoms]
+    assert cached.arm == geo.arm
     path = next(cache_dir().glob("tabletop-*.npz"))
     again = SceneGeometry.load(path)
     assert again.n_triangles == geo.n_triangles > 1000
     assert guess_scene(["pink cup", "red_can"]) == "tabletop"
     assert guess_scene(["white kettle"]) == "tabletop_novel"
     assert guess_scene(["a unicorn"]) is None
+
+
+def test_warm_cache_skips_customised_scenes(tmp_path: Path, monkeypatch):
+    """The recorder's cache fill only stores a preset's geometry for an env built from that preset."""
+    from types import SimpleNamespace
+
+    from sim_scenes.tabletop import scene_config
+    from steer.viewer.geometry import cache_dir, warm_cache
+
+    monkeypatch.setenv("STEER_CACHE_DIR", str(tmp_path))
+    custom = SimpleNamespace(config=scene_config("tabletop", n_balls=0))
+    assert warm_cache("tabletop", custom) is False
+    assert warm_cache("kitchen", custom) is False
+    assert not cache_dir().exists() or not any(cache_dir().iterdir())

@@ -42,6 +42,7 @@ def _expected_nodes(viewer) -> set[str]:
         "/robot/eef",
         "/robot/eef/finger0",
         "/robot/eef/finger1",
+        *(f"/robot/links/robot0_link{i}" for i in range(1, 8)),
         "/trail/path",
         "/trail/recent",
         "/hud/instruction",
@@ -66,6 +67,8 @@ def test_server_serves_client_and_scene(live):
     assert set(viewer.node_names) <= held
     assert any(n.startswith("/objects/pink_cup/g") for n in held)  # the cup's own geoms
     assert any(n.startswith("/robot/eef/hand/g") for n in held)
+    for i in range(1, 8):  # every arm link has its geoms under its frame
+        assert any(n.startswith(f"/robot/links/robot0_link{i}/g") for n in held), i
     # ... and as the server's scene serializer (what a newly connecting client gets) sends them.
     snap = server.get_scene_serializer()
     path = Path(viewer.episode.path).parent / "snapshot.viser"
@@ -91,6 +94,16 @@ def test_show_poses_every_node_and_updates_gui(live):
     np.testing.assert_allclose(finger.position, expected, atol=1e-6)
     ball = server.scene._handle_from_node_name["/balls/ball0"]
     np.testing.assert_allclose(ball.position, ep.balls[k, 0], atol=1e-6)
+    # Arm links: posed by forward kinematics of the recorded joints; the last link sits next to the hand.
+    link7 = server.scene._handle_from_node_name["/robot/links/robot0_link7"]
+    np.testing.assert_allclose(link7.position, viewer.poses.link_pos[k, 6], atol=1e-6)
+    np.testing.assert_allclose(link7.wxyz, viewer.poses.link_wxyz[k, 6], atol=1e-6)
+    assert 0.05 < np.linalg.norm(link7.position - ep.eef_pos[k]) < 0.3
+    link2 = server.scene._handle_from_node_name["/robot/links/robot0_link2"]
+    before = np.array(link2.wxyz)
+    viewer.show(ep.n_frames - 1)
+    assert not np.allclose(link2.wxyz, before, atol=1e-3)  # the shoulder moved between the two frames
+    viewer.show(k)
     trail = server.scene._handle_from_node_name["/trail/recent"]
     np.testing.assert_allclose(trail.points[-1, 1], ep.eef_pos[k], atol=1e-6)
     # GUI: scrubber, instruction, program line marker and timeline cursor follow the frame.
@@ -114,6 +127,64 @@ def test_show_poses_every_node_and_updates_gui(live):
     assert stopped > 3 + 10  # 4x of 20 Hz for 0.6 s is ~48 frames; allow a slow machine
     time.sleep(0.2)
     assert viewer.frame == stopped and gui["play"].label == "Play"
+
+
+def test_without_joints_the_gripper_is_drawn_alone(recorded, free_port):
+    """An episode without joint_pos (older rollouts, datasets) gets the gripper but no arm link nodes."""
+    from steer.viewer import load_episode
+    from steer.viewer.serve import open_viewer
+
+    path, _, geometry = recorded
+    ep = load_episode(path)
+    ep.joint_pos = None
+    server, viewer, _ = open_viewer(ep, port=free_port, geometry=geometry, gui=False)
+    try:
+        held = set(server.scene._handle_from_node_name)
+        assert not any(n.startswith("/robot/links") for n in held)
+        assert {"/robot/eef", "/robot/eef/finger0", "/static/g0_table_visual"} <= held
+        assert viewer.poses.link_pos is None
+        viewer.show(10)
+    finally:
+        viewer.close()
+        server.stop()
+
+
+LOAD_SCRIPT = """
+import json, sys, time
+t0 = time.perf_counter()
+from steer.viewer.serve import open_viewer
+server, viewer, timings = open_viewer(sys.argv[1], port=int(sys.argv[2]))
+ready = time.perf_counter() - t0
+links = sum(n.startswith("/robot/links/") for n in viewer.node_names)
+viewer.close()
+server.stop()
+print(json.dumps({"total": timings.total, "ready": ready, "cached": timings.geometry_cached,
+                  "robosuite": "robosuite" in sys.modules, "links": links}))
+"""
+
+
+def test_warm_load_in_a_fresh_process_skips_robosuite(recorded, free_port):
+    """With the cache filled, a fresh process opens the rollout without importing robosuite, well under 2 s.
+
+    Measured on a loaded 2-core machine: ~0.4 s (docs/viewer.md); building robosuite instead costs 3.5-5 s,
+    and the old first load was ~7 s, so the bound catches a regression while leaving CI slack.
+    """
+    import json
+    import subprocess
+    import sys
+
+    path, _, _ = recorded
+    proc = subprocess.run(
+        [sys.executable, "-c", LOAD_SCRIPT, str(path), str(free_port)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["cached"] and not got["robosuite"], got
+    assert got["links"] > 7, got  # the arm is drawn (link frames + their geoms)
+    assert got["total"] < 2.0, got
 
 
 def test_chromium_screenshot_shows_the_scene(live):
