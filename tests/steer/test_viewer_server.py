@@ -166,7 +166,7 @@ print(json.dumps({"total": timings.total, "ready": ready, "cached": timings.geom
 def test_warm_load_in_a_fresh_process_skips_robosuite(recorded, free_port):
     """With the cache filled, a fresh process opens the rollout without importing robosuite, well under 2 s.
 
-    Measured on a loaded 2-core machine: ~0.4 s (docs/viewer.md); building robosuite instead costs 3.5-5 s,
+    Measured on a loaded 2-core machine: ~0.5 s (docs/viewer.md); building robosuite instead costs 3.5-5 s,
     and the old first load was ~7 s, so the bound catches a regression while leaving CI slack.
     """
     import json
