@@ -12,7 +12,7 @@ import importlib
 import sys
 
 #: Subcommand modules under ``steer.commands``, in the order ``--help`` lists them.
-COMMANDS: tuple[str, ...] = ("collect", "relabel", "train", "eval", "run", "serve", "demo", "view")
+COMMANDS: tuple[str, ...] = ("collect", "relabel", "train", "eval", "run", "serve", "demo", "view", "roam")
 
 
 def build_parser() -> argparse.ArgumentParser:

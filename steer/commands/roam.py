@@ -1,0 +1,188 @@
+"""``steer roam``: prior locomotion behaviors on the Go1-class quadruped, ROAM selection, baselines.
+
+Subcommands::
+
+    steer roam pretrain --suite stiffness --out outputs/roam/stiffness          # walking + 9 behaviors
+    steer roam pretrain --suite friction --walk-run outputs/roam/stiffness/runs/walk   # reuse walking
+    steer roam bench --suite stiffness --seeds 10 --json roam_stiffness.json    # every method, the paper's table
+    steer roam deploy --suite friction --seed 0 --record runs/roam_friction     # one single life with ROAM
+
+``pretrain`` trains the base walking policy from scratch, then fine-tunes one behavior per prior condition from
+it, keeping each behavior's last transitions as its buffer, and caches ROAM's cross-entropy fine-tuned critics
+(beta 0.5) beside the set. Runs checkpoint under ``<out>/runs`` and resume by default, so a budget can be spread
+over several invocations (``--only`` trains some behaviors now, the rest later). Budgets default to what 2
+CPU cores allow, far below the paper's 250k (stiffness) / 50k (friction) steps per behavior at UTD 20.
+
+``bench`` and ``deploy`` use the shipped behaviors (``steer/assets/roam/<suite>``) unless ``--behaviors DIR``.
+A life ends at the goal distance or the step cap; falls trigger a get-up and the life goes on.
+
+Exit status: 0 ok (whatever the numbers), 2 usage error or unusable behavior directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+METHOD_NAMES = ("roam", "roam_noft", "hlc", "rlpd", "walking")
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--suite", required=True, choices=("stiffness", "friction"), help="ROAM suite")
+    p.add_argument("--behaviors", default=None, help="behavior directory (default: the shipped behaviors)")
+    p.add_argument("--cap", type=int, default=10_000, help="step cap of a life (default 10000, the paper's)")
+    p.add_argument("--goal", type=float, default=None, help="goal distance in m (default: the suite's, 10)")
+    p.add_argument("--update-every", type=int, default=1, help="online fine-tuning every N steps (default 1)")
+    p.add_argument("--no-online-finetune", action="store_true", help="select only, never fine-tune online")
+    p.add_argument("--beta", type=float, default=0.5, help="ROAM's cross-entropy weight (default 0.5)")
+    p.add_argument("--ft-steps", type=int, default=300, help="critic fine-tuning steps (default 300)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "roam",
+        help="quadruped locomotion: pretrain behaviors, deploy ROAM for a single life, benchmark baselines",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = p.add_subparsers(dest="roam_command", metavar="SUBCOMMAND")
+    pre = sub.add_parser("pretrain", help="train walking and the suite's prior behaviors")
+    pre.add_argument("--suite", required=True, choices=("stiffness", "friction"))
+    pre.add_argument("--out", default=None, help="output directory (default outputs/roam/<suite>)")
+    pre.add_argument("--walk-steps", type=int, default=40_000, help="walking steps (default 40000)")
+    pre.add_argument("--behavior-steps", type=int, default=4_000, help="steps per behavior (default 4000)")
+    pre.add_argument("--keep", type=int, default=2_000, help="transitions kept per behavior (default 2000)")
+    pre.add_argument("--walk-run", default=None, help="reuse a finished walking run directory")
+    pre.add_argument("--only", default=None, help="comma-separated behavior indices to train now")
+    pre.add_argument("--no-resume", action="store_true", help="start over instead of resuming")
+    pre.add_argument(
+        "--export", default=None, help="also write a float16 copy here (e.g. steer/assets/roam/<suite>)"
+    )
+    pre.add_argument("--ft-steps", type=int, default=300, help="ROAM critic fine-tuning steps (default 300)")
+    pre.add_argument("--seed", type=int, default=0)
+    pre.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    bench = sub.add_parser("bench", help="every method over several single lives (the paper's table)")
+    _common(bench)
+    bench.add_argument("--seeds", type=int, default=10, help="lives per method (default 10)")
+    bench.add_argument("--methods", default=",".join(METHOD_NAMES), help="comma-separated methods")
+    bench.add_argument("--betas", default="", help="beta sensitivity, e.g. 0.01,0.1,0.5,0.9 (default none)")
+    bench.add_argument("--json", default=None, help="write the report here")
+    bench.add_argument("--record", default=None, help="record every life under this directory")
+    dep = sub.add_parser("deploy", help="one single life with ROAM (or another method)")
+    _common(dep)
+    dep.add_argument("--seed", type=int, default=0)
+    dep.add_argument("--method", default="roam", choices=METHOD_NAMES)
+    dep.add_argument("--record", default=None, help="write summary.json, steps.jsonl, behaviors.png here")
+    return p
+
+
+def _load_set(args: argparse.Namespace):
+    from steer.roam.behaviors import BehaviorSet, default_dir
+
+    path = Path(args.behaviors) if args.behaviors else default_dir(args.suite)
+    return BehaviorSet.load(path, args.suite), path
+
+
+def _configs(args: argparse.Namespace):
+    from steer.roam.deploy import DeployConfig
+    from steer.roam.finetune import FinetuneConfig
+
+    deploy = DeployConfig(
+        cap=args.cap,
+        goal_m=args.goal,
+        update_every=args.update_every,
+        online_finetune=not args.no_online_finetune,
+    )
+    return deploy, FinetuneConfig(beta=args.beta, steps=args.ft_steps)
+
+
+def _pretrain(args: argparse.Namespace) -> int:
+    from steer.roam.finetune import FinetuneConfig, finetuned_dir, roam_agents, save_finetuned
+    from steer.roam.pretrain import PretrainConfig, pretrain
+
+    out = Path(args.out or f"outputs/roam/{args.suite}")
+    cfg = PretrainConfig(
+        walk_steps=args.walk_steps, behavior_steps=args.behavior_steps, keep=args.keep, seed=args.seed
+    )
+    only = [int(x) for x in args.only.split(",")] if args.only else None
+    bset = pretrain(args.suite, out, cfg, args.walk_run, resume=not args.no_resume, only=only)
+    if bset is None:
+        print("steer roam pretrain: some behaviors are still to train; run again (without --only) to finish")
+        return 0
+    ft = FinetuneConfig(steps=args.ft_steps)
+    agents = roam_agents(bset, None, ft, print)
+    save_finetuned(bset, agents, ft, finetuned_dir(out), half=False)
+    print(f"behaviors written to {out}")
+    if args.export:
+        bset.save(args.export, half=True)
+        save_finetuned(bset, agents, ft, finetuned_dir(args.export), half=True)
+        print(f"float16 copy written to {args.export}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from steer.roam.bench import format_table, run_bench
+
+    bset, _ = _load_set(args)
+    deploy, ft = _configs(args)
+    methods = tuple(m for m in args.methods.split(",") if m)
+    bad = [m for m in methods if m not in METHOD_NAMES]
+    if bad:
+        print(
+            f"steer roam bench: unknown methods {bad}; choose from {', '.join(METHOD_NAMES)}", file=sys.stderr
+        )
+        return 2
+    betas = tuple(float(b) for b in args.betas.split(",") if b)
+    report = run_bench(bset, methods, args.seeds, deploy, ft, betas, args.json, args.record)
+    print(format_table(report))
+    if args.json:
+        print(f"report written to {args.json}")
+    return 0
+
+
+def _deploy(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from steer.roam.deploy import prepare, run_life
+    from steer.roam.finetune import roam_agents
+
+    bset, path = _load_set(args)
+    deploy, ft = _configs(args)
+    finetuned = roam_agents(bset, path, ft, print) if args.method == "roam" else None
+    prepared = prepare(args.method, bset, ft, finetuned)
+    res = run_life(prepared, args.suite, replace(deploy, seed=args.seed), args.record, log=print)
+    goal = (
+        f"reached the goal in {res.steps} steps"
+        if res.reached
+        else f"did not reach the goal in {res.steps} steps"
+    )
+    print(
+        f"{args.method} on {args.suite}, seed {args.seed}: {goal}, {res.falls} falls, {res.distance:.2f} m, "
+        f"selection accuracy {res.selection_accuracy}, switch rate {res.switch_rate}, {res.wall_s:.1f} s"
+    )
+    if args.record:
+        print(f"recorded to {args.record}")
+    print(json.dumps(res.summary()))
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.roam_command:
+        print(
+            "steer roam: choose a subcommand: pretrain, bench or deploy (see steer roam --help)",
+            file=sys.stderr,
+        )
+        return 2
+    import torch
+
+    from steer.roam.errors import RoamError
+
+    torch.set_num_threads(max(1, args.threads))
+    try:
+        return {"pretrain": _pretrain, "bench": _bench, "deploy": _deploy}[args.roam_command](args)
+    except RoamError as e:
+        print(f"steer roam {args.roam_command}: {e}", file=sys.stderr)
+        return 2

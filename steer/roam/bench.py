@@ -1,0 +1,134 @@
+"""``steer roam bench``: every method over several single lives, in the paper's terms.
+
+Per method: mean ± standard error and median of the steps to the goal (a failed life counts as ``cap``),
+successes out of the seeds, falls, behavior-selection accuracy (share of steps whose behavior is relevant to
+the active test condition, :attr:`Suite.relevant`), switch frequency, and wall time. Also ID versus OOD values
+before and after ROAM's critic fine-tuning, and optionally ROAM's sensitivity to ``beta``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from steer.rl.checkpoint import atomic_write_bytes
+from steer.roam.behaviors import BehaviorSet
+from steer.roam.deploy import METHODS, DeployConfig, LifeResult, prepare, run_life
+from steer.roam.finetune import FinetuneConfig, finetune_critics, id_ood_values
+
+
+def aggregate(results: list[LifeResult], cap: int) -> dict[str, Any]:
+    """The table's figures for one method's lives."""
+    steps = np.array([r.steps if r.reached else cap for r in results], float)
+    n = len(steps)
+    out: dict[str, Any] = {
+        "seeds": n,
+        "mean_steps": float(steps.mean()),
+        "se_steps": float(steps.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
+        "median_steps": float(np.median(steps)),
+        "successes": int(sum(r.reached for r in results)),
+        "mean_falls": float(np.mean([r.falls for r in results])),
+        "mean_distance_m": float(np.mean([r.distance for r in results])),
+        "wall_s": float(sum(r.wall_s for r in results)),
+        "lives": [r.summary() for r in results],
+    }
+    acc = [r.selection_accuracy for r in results if r.selection_accuracy is not None]
+    sw = [r.switch_rate for r in results if r.switch_rate is not None]
+    out["selection_accuracy"] = float(np.mean(acc)) if acc else None
+    out["switch_rate"] = float(np.mean(sw)) if sw else None
+    return out
+
+
+def run_bench(
+    bset: BehaviorSet,
+    methods: tuple[str, ...] = METHODS,
+    seeds: int = 10,
+    deploy: DeployConfig | None = None,
+    ft: FinetuneConfig | None = None,
+    betas: tuple[float, ...] = (),
+    json_path: str | Path | None = None,
+    record_dir: str | Path | None = None,
+    log: Callable[[str], None] | None = print,
+) -> dict[str, Any]:
+    """Run ``methods`` for ``seeds`` lives each on ``bset``'s suite; returns (and optionally writes) the report."""
+    deploy = deploy or DeployConfig()
+    ft = ft or FinetuneConfig()
+    t0 = time.perf_counter()
+    buffers = [b.buffer for b in bset.behaviors]
+    agents = [b.agent for b in bset.behaviors]
+    report: dict[str, Any] = {
+        "suite": bset.suite,
+        "behaviors": bset.names,
+        "deploy": asdict(deploy),
+        "finetune": asdict(ft),
+        "pretrain_budget": bset.info.get("budget"),
+        "methods": {},
+    }
+    finetuned = None
+    if "roam" in methods or betas:
+        tf = time.perf_counter()
+        finetuned = finetune_critics(agents, buffers, ft, log)
+        report["finetune_s"] = time.perf_counter() - tf
+        report["values_before"] = id_ood_values(agents, buffers)
+        report["values_after"] = id_ood_values(finetuned, buffers)
+        if log:
+            log(f"ID/OOD values before {report['values_before']}, after {report['values_after']}")
+    for method in methods:
+        prepared = prepare(method, bset, ft, finetuned if method == "roam" else None)
+        lives = []
+        for s in range(seeds):
+            rec = Path(record_dir) / f"{method}_seed{s}" if record_dir is not None else None
+            lives.append(run_life(prepared, bset.suite, replace(deploy, seed=s), rec))
+            if log:
+                r = lives[-1]
+                log(
+                    f"{method} seed {s}: {r.steps} steps, reached {r.reached}, falls {r.falls}, {r.distance:.2f} m"
+                )
+        report["methods"][method] = {**aggregate(lives, deploy.cap), "prepare_s": prepared.prep_s}
+    if betas:
+        report["beta_sensitivity"] = {}
+        for beta in betas:
+            agents_b = finetuned if beta == ft.beta and finetuned is not None else None
+            if agents_b is None:
+                agents_b = finetune_critics(agents, buffers, replace(ft, beta=beta))
+            prepared = prepare("roam", bset, ft, agents_b)
+            lives = [run_life(prepared, bset.suite, replace(deploy, seed=s)) for s in range(seeds)]
+            agg = aggregate(lives, deploy.cap)
+            agg.pop("lives")
+            report["beta_sensitivity"][str(beta)] = {**agg, "values_after": id_ood_values(agents_b, buffers)}
+    report["wall_s"] = time.perf_counter() - t0
+    if json_path is not None:
+        atomic_write_bytes(json_path, json.dumps(report, indent=1).encode())
+    return report
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """A plain-text table of the report's methods."""
+    lines = [
+        f"suite {report['suite']}, cap {report['deploy']['cap']} steps, {len(report['behaviors'])} behaviors",
+        f"{'method':<10} {'mean±se steps':>16} {'median':>8} {'succ':>6} {'falls':>6} {'sel.acc':>8} {'switch':>7}",
+    ]
+    for m, r in report["methods"].items():
+        acc = f"{r['selection_accuracy']:.2f}" if r["selection_accuracy"] is not None else "-"
+        sw = f"{r['switch_rate']:.3f}" if r["switch_rate"] is not None else "-"
+        lines.append(
+            f"{m:<10} {r['mean_steps']:>9.0f} ± {r['se_steps']:<5.0f} {r['median_steps']:>8.0f} "
+            f"{r['successes']:>3}/{r['seeds']:<2} {r['mean_falls']:>6.1f} {acc:>8} {sw:>7}"
+        )
+    for key in ("values_before", "values_after"):
+        if key in report:
+            v = report[key]
+            lines.append(
+                f"{key}: ID {v['id']:.2f}, OOD {v['ood']:.2f}, argmax accuracy {v['argmax_accuracy']:.2f}"
+            )
+    for beta, r in report.get("beta_sensitivity", {}).items():
+        lines.append(
+            f"beta {beta}: {r['mean_steps']:.0f} ± {r['se_steps']:.0f} steps, {r['successes']}/{r['seeds']}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,163 @@
+"""ROAM: stacked values, the cross-entropy critic fine-tuning, value-based selection, the single-life harness."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from steer.rl.buffer import Batch, ReplayBuffer
+from steer.rl.networks import tanh_gaussian_sample
+from steer.rl.sac import SAC, SACConfig
+from steer.roam.behaviors import Behavior, BehaviorSet
+from steer.roam.deploy import METHODS, DeployConfig, prepare, run_life
+from steer.roam.errors import BehaviorSetError, RoamError
+from steer.roam.finetune import FinetuneConfig, finetune_critics, id_ood_values
+from steer.roam.selection import BehaviorStack, softmax_probs
+
+torch.set_num_threads(1)
+
+
+def _cfg() -> SACConfig:
+    return SACConfig(hidden=(32, 32), n_critics=2, n_min=2, batch_size=64)
+
+
+def _region_buffer(center: tuple[float, float], n: int, seed: int, obs_dim: int = 2) -> ReplayBuffer:
+    """Transitions around ``center`` with the same reward everywhere: Bellman alone cannot tell regions apart."""
+    rng = np.random.default_rng(seed)
+    obs = (np.asarray(center) + 0.2 * rng.standard_normal((n, obs_dim))).astype(np.float32)
+    buf = ReplayBuffer(obs_dim, 1, n)
+    buf.add_batch(
+        Batch(
+            obs,
+            rng.uniform(-1, 1, (n, 1)).astype(np.float32),
+            np.full(n, 0.5, np.float32),
+            (obs + 0.01 * rng.standard_normal(obs.shape)).astype(np.float32),
+            np.zeros(n, np.float32),
+        )
+    )
+    return buf
+
+
+@pytest.fixture(scope="module")
+def two_behaviors():
+    agents = [SAC(2, 1, _cfg(), seed=s) for s in (0, 1)]
+    buffers = [_region_buffer((1.0, 0.0), 512, 0), _region_buffer((-1.0, 0.0), 512, 1)]
+    return agents, buffers
+
+
+@pytest.fixture(scope="module")
+def finetuned(two_behaviors):
+    agents, buffers = two_behaviors
+    return finetune_critics(agents, buffers, FinetuneConfig(beta=0.5, steps=150, batch_size=64, seed=0))
+
+
+def test_stack_values_match_each_agent(two_behaviors):
+    agents, _ = two_behaviors
+    stack = BehaviorStack(agents, n_actions=3, seed=7)
+    obs = torch.randn(4, 2)
+    v = stack.values(obs)
+    assert v.shape == (2, 4)
+    gen = torch.Generator().manual_seed(7)  # the same noise the stack drew, recomputed agent by agent
+    rep = obs.repeat_interleave(3, 0)
+    eps_head = torch.stack([a.actor(rep)[0] for a in agents])
+    acts, _ = tanh_gaussian_sample(eps_head, generator=gen)
+    for i, a in enumerate(agents):
+        a.critic.eval()
+        manual = a.q(rep, acts[i]).mean(0).reshape(4, 3).mean(1)
+        torch.testing.assert_close(v[i], manual, rtol=1e-5, atol=1e-5)
+
+
+def test_cross_entropy_raises_in_distribution_values(two_behaviors, finetuned):
+    agents, buffers = two_behaviors
+    bellman_only = finetune_critics(
+        agents, buffers, FinetuneConfig(beta=0.0, steps=150, batch_size=64, seed=0)
+    )
+    before = id_ood_values(agents, buffers)
+    plain = id_ood_values(bellman_only, buffers)
+    after = id_ood_values(finetuned, buffers)
+    gap = {k: v["id"] - v["ood"] for k, v in (("before", before), ("plain", plain), ("after", after))}
+    # the same reward everywhere: without the classification term ID and OOD values stay alike
+    assert abs(gap["plain"]) < 0.5 * gap["after"], gap
+    assert gap["after"] > gap["before"] + 0.5, gap
+    assert after["argmax_accuracy"] > 0.9
+
+
+def test_roam_selects_the_behavior_of_the_region(finetuned):
+    stack = BehaviorStack(finetuned, seed=0)
+    rng = np.random.default_rng(3)
+    for region, center in ((0, (1.0, 0.0)), (1, (-1.0, 0.0))):
+        obs = (np.asarray(center) + 0.2 * rng.standard_normal((64, 2))).astype(np.float32)
+        v = stack.values(obs)
+        picks = [int(rng.choice(2, p=softmax_probs(v[:, j]))) for j in range(64)]
+        assert np.mean(np.asarray(picks) == region) > 0.8, (region, np.mean(picks))
+
+
+# ---------------------------------------------------------------------- the harness on the real quadruped
+@pytest.fixture(scope="module")
+def tiny_set(tmp_path_factory):
+    """Untrained 44-d behaviors for the friction suite with small buffers (harness plumbing, not skill)."""
+    from sim_scenes.quadruped import ACT_DIM, OBS_DIM, SUITES
+
+    rng = np.random.default_rng(0)
+    behaviors = []
+    for i, cond in enumerate([*SUITES["friction"].priors, None]):
+        buf = ReplayBuffer(OBS_DIM, ACT_DIM, 64)
+        o = rng.standard_normal((64, OBS_DIM)).astype(np.float32) + i
+        buf.add_batch(
+            Batch(
+                o,
+                rng.uniform(-1, 1, (64, ACT_DIM)).astype(np.float32),
+                np.zeros(64, np.float32),
+                o,
+                np.zeros(64, np.float32),
+            )
+        )
+        behaviors.append(
+            Behavior(cond.name if cond else "walking", SAC(OBS_DIM, ACT_DIM, _cfg(), seed=i), buf)
+        )
+    walking = behaviors.pop()
+    bset = BehaviorSet("friction", behaviors, {"budget": "test"}, walking)
+    path = tmp_path_factory.mktemp("behaviors")
+    bset.save(path, half=True)
+    return BehaviorSet.load(path, "friction"), path, bset
+
+
+def test_behavior_set_round_trip(tiny_set):
+    loaded, path, original = tiny_set
+    assert loaded.names == original.names and loaded.walking is not None and len(loaded) == 4
+    obs = torch.randn(3, 44)
+    act = torch.rand(3, 12) * 2 - 1
+    for a, b in zip(loaded.behaviors, original.behaviors, strict=True):
+        a.agent.critic.eval(), b.agent.critic.eval()
+        torch.testing.assert_close(a.agent.q(obs, act), b.agent.q(obs, act), rtol=1e-2, atol=1e-2)  # float16
+        np.testing.assert_allclose(a.buffer.all().obs, b.buffer.all().obs, rtol=1e-3, atol=1e-2)
+    with pytest.raises(BehaviorSetError):
+        BehaviorSet.load(path, "stiffness")
+    with pytest.raises(BehaviorSetError):
+        BehaviorSet.load(path / "nowhere")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_single_life_harness_runs_every_method(tiny_set, method, tmp_path):
+    bset = tiny_set[0]
+    ft = FinetuneConfig(steps=2, batch_size=16)
+    prepared = prepare(method, bset, ft, hlc_iters=50)
+    res = run_life(prepared, "friction", DeployConfig(cap=60, min_online=8, batch_size=16), tmp_path / "rec")
+    assert res.steps == 60 and not res.reached and len(res.chosen) == 60
+    assert res.conditions[0] == 0 and res.conditions[55] == 1  # the schedule switched at step 50
+    if method in ("roam", "roam_noft", "hlc"):
+        assert 0.0 <= res.selection_accuracy <= 1.0 and res.switch_rate is not None
+    else:
+        assert set(res.chosen) == {0}
+    summary = json.loads((tmp_path / "rec" / "summary.json").read_text())
+    assert summary["steps"] == 60 and (tmp_path / "rec" / "steps.jsonl").is_file()
+    # the prepared agents are not changed by a life's online fine-tuning
+    assert prepared.agents[0].updates == (2 if method == "roam" else 0)
+
+
+def test_unknown_method_is_a_typed_error(tiny_set):
+    with pytest.raises(RoamError):
+        prepare("magic", tiny_set[0])
