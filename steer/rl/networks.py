@@ -61,16 +61,21 @@ class EnsembleMLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``x``: ``(B, in)`` (shared by all members) or ``(E, B, in)``; returns ``(E, B, out)``."""
-        if x.dim() == 2:
-            x = x.unsqueeze(0).expand(self.n_members, -1, -1)
         n_hidden = len(self.hidden)
         for i in range(n_hidden + 1):
-            x = torch.baddbmm(self.biases[i], x, self.weights[i])
+            if i == 0 and x.dim() == 2:
+                # a shared input: one wide GEMM against every member's first layer side by side, (B, E*out),
+                # is faster than E copies of the input through a batched matmul
+                e, a, b = self.weights[0].shape
+                w = self.weights[0].permute(1, 0, 2).reshape(a, e * b)
+                x = (x @ w).reshape(-1, e, b).transpose(0, 1) + self.biases[0]
+            else:
+                x = torch.baddbmm(self.biases[i], x, self.weights[i])
             if i < n_hidden:
                 if self.dropout > 0:
                     x = F.dropout(x, self.dropout, self.training)
                 if self.layer_norm:
-                    x = F.layer_norm(x, x.shape[-1:]) * self.ln_weights[i] + self.ln_biases[i]
+                    x = torch.addcmul(self.ln_biases[i], F.layer_norm(x, x.shape[-1:]), self.ln_weights[i])
                 x = F.relu(x)
         return x
 
@@ -116,6 +121,13 @@ class EnsembleMLP(nn.Module):
             for params in zip(out.parameters(), *(n.parameters() for n in nets), strict=True):
                 params[0].copy_(torch.cat(params[1:], dim=0))
         return out
+
+
+def tanh_gaussian_action(head: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """A squashed-Gaussian action without its log-probability (the cheaper path value estimates use)."""
+    mean, log_std = head.chunk(2, dim=-1)
+    eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
+    return torch.tanh(torch.addcmul(mean, eps, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp()))
 
 
 def tanh_gaussian_sample(

@@ -35,7 +35,7 @@ from steer.rl.sac import SAC
 from steer.roam.behaviors import BehaviorSet
 from steer.roam.errors import RoamError
 from steer.roam.finetune import FinetuneConfig, finetune_critics
-from steer.roam.selection import BehaviorStack, softmax_probs
+from steer.roam.selection import BehaviorStack, FastValues
 
 METHODS = ("roam", "roam_noft", "hlc", "rlpd", "walking")
 
@@ -199,6 +199,7 @@ def run_life(
     n = len(agents)
     online = [ReplayBuffer(agents[0].obs_dim, agents[0].act_dim, cfg.online_capacity) for _ in range(n)]
     stack = BehaviorStack(agents, seed=cfg.seed) if prepared.select == "values" else None
+    fast = FastValues(stack, seed=cfg.seed) if stack is not None else None  # shares the stack's weights
     rng = np.random.default_rng(cfg.seed)
     env = make_life_env(suite)
     obs, _ = env.reset(seed=cfg.seed)
@@ -206,9 +207,8 @@ def run_life(
     finetune = cfg.online_finetune and prepared.finetune
     t0 = time.perf_counter()
     for t in range(cfg.cap):
-        if stack is not None:
-            p = softmax_probs(stack.values(obs)[:, 0], cfg.temperature)
-            b = int(rng.choice(n, p=p))
+        if fast is not None:
+            b, p = fast.select(obs, cfg.temperature)
             res.probs.append([round(float(x), 4) for x in p])
         elif prepared.classifier is not None:
             with torch.no_grad():

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from steer.rl.buffer import Batch, ReplayBuffer
-from steer.rl.networks import tanh_gaussian_sample
+from steer.rl.networks import tanh_gaussian_action
 from steer.rl.sac import SAC, SACConfig
 from steer.roam.behaviors import Behavior, BehaviorSet
 from steer.roam.deploy import METHODS, DeployConfig, prepare, run_life
@@ -62,8 +62,8 @@ def test_stack_values_match_each_agent(two_behaviors):
     assert v.shape == (2, 4)
     gen = torch.Generator().manual_seed(7)  # the same noise the stack drew, recomputed agent by agent
     rep = obs.repeat_interleave(3, 0)
-    eps_head = torch.stack([a.actor(rep)[0] for a in agents])
-    acts, _ = tanh_gaussian_sample(eps_head, generator=gen)
+    heads = torch.stack([a.actor(rep)[0] for a in agents])
+    acts = tanh_gaussian_action(heads, generator=gen)
     for i, a in enumerate(agents):
         a.critic.eval()
         manual = a.q(rep, acts[i]).mean(0).reshape(4, 3).mean(1)
@@ -161,3 +161,23 @@ def test_single_life_harness_runs_every_method(tiny_set, method, tmp_path):
 def test_unknown_method_is_a_typed_error(tiny_set):
     with pytest.raises(RoamError):
         prepare("magic", tiny_set[0])
+
+
+def test_fast_numpy_values_match_torch(two_behaviors):
+    from steer.roam.selection import FastValues
+
+    agents, _ = two_behaviors
+    stack = BehaviorStack(agents, n_actions=5)
+    fast = FastValues(stack)
+    obs = np.array([0.3, -0.7], np.float32)
+    eps = np.random.default_rng(0).standard_normal((2, 5, 1)).astype(np.float32)
+    for i, a in enumerate(agents):
+        a.critic.eval()
+        with torch.no_grad():
+            head = a.actor(torch.as_tensor(obs)[None])[0]
+            mean, log_std = head.chunk(2, -1)
+            acts = torch.tanh(mean + torch.as_tensor(eps[i]) * log_std.clamp(-10, 2).exp())
+            manual = float(a.q(torch.as_tensor(obs).expand(5, -1), acts).mean())
+        assert fast(obs, eps)[i] == pytest.approx(manual, rel=1e-4, abs=1e-4)
+    b, p = fast.select(obs)
+    assert b in (0, 1) and p.sum() == pytest.approx(1.0)
