@@ -62,6 +62,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--export", default=None, help="also write a float16 copy here (e.g. steer/assets/roam/<suite>)"
     )
     pre.add_argument("--ft-steps", type=int, default=300, help="ROAM critic fine-tuning steps (default 300)")
+    pre.add_argument(
+        "--export-keep",
+        type=int,
+        default=500,
+        help="transitions per behavior in the --export copy (default 500)",
+    )
     pre.add_argument("--seed", type=int, default=0)
     pre.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     bench = sub.add_parser("bench", help="every method over several single lives (the paper's table)")
@@ -117,7 +123,7 @@ def _pretrain(args: argparse.Namespace) -> int:
     save_finetuned(bset, agents, ft, finetuned_dir(out), half=False)
     print(f"behaviors written to {out}")
     if args.export:
-        bset.save(args.export, half=True)
+        bset.save(args.export, half=True, keep=args.export_keep)
         save_finetuned(bset, agents, ft, finetuned_dir(args.export), half=True)
         print(f"float16 copy written to {args.export}")
     return 0

@@ -220,14 +220,19 @@ class SAC:
             tp.lerp_(p, tau)
 
     # ----------------------------------------------------------------- persistence
-    def state_tensors(self, prefix: str = "", optimizers: bool = True) -> dict[str, torch.Tensor]:
-        """Every tensor needed to resume (or, with ``optimizers=False``, to act and fine-tune afresh)."""
+    def state_tensors(
+        self, prefix: str = "", optimizers: bool = True, target: bool = True
+    ) -> dict[str, torch.Tensor]:
+        """Every tensor needed to resume (or, with ``optimizers=False``, to act and fine-tune afresh).
+
+        ``target=False`` leaves out the target critics (loading then starts them equal to the critics: what
+        small shipped behaviors do).
+        """
         out: dict[str, torch.Tensor] = {}
-        for name, mod in (
-            ("actor", self.actor),
-            ("critic", self.critic),
-            ("critic_target", self.critic_target),
-        ):
+        mods = [("actor", self.actor), ("critic", self.critic)]
+        if target:
+            mods.append(("critic_target", self.critic_target))
+        for name, mod in mods:
             for k, v in mod.state_dict().items():
                 out[f"{prefix}{name}.{k}"] = v
         out[f"{prefix}log_alpha"] = self.log_alpha.detach().reshape(1)
@@ -271,6 +276,9 @@ class SAC:
                 ("critic", self.critic),
                 ("critic_target", self.critic_target),
             ):
+                if name == "critic_target" and not any(k.startswith("critic_target.") for k in t):
+                    mod.load_state_dict(self.critic.state_dict())  # saved without targets
+                    continue
                 sd = {k: t[f"{name}.{k}"] for k in mod.state_dict()}
                 mod.load_state_dict(sd)
             with torch.no_grad():

@@ -57,15 +57,24 @@ class BehaviorSet:
     def names(self) -> list[str]:
         return [b.name for b in self.behaviors]
 
-    def save(self, directory: str | Path, half: bool = False) -> Path:
-        """Write the set; ``half`` stores tensors as float16 (the shipped assets), loaded back as float32."""
+    def save(self, directory: str | Path, half: bool = False, keep: int | None = None) -> Path:
+        """Write the set.
+
+        ``half`` makes it small for shipping: tensors as float16 (loaded back as float32), no target critics
+        (they restart equal to the critics). ``keep`` stores only each buffer's newest ``keep`` transitions.
+        """
         directory = Path(directory)
         named = [(str(k), b) for k, b in enumerate(self.behaviors)]
         if self.walking is not None:
             named.append(("walking", self.walking))
         for k, b in named:
-            tensors = {n: v.detach().float() for n, v in b.agent.state_tensors(optimizers=False).items()}
-            arrays, bmeta = b.buffer.state(prefix="buf.", dtype=np.float16 if half else np.float32)
+            state = b.agent.state_tensors(optimizers=False, target=not half)
+            tensors = {n: v.detach().float() for n, v in state.items()}
+            buffer = b.buffer
+            if keep is not None and keep < len(buffer):
+                buffer = ReplayBuffer(buffer.obs_dim, buffer.act_dim, keep)
+                buffer.add_batch(b.buffer.last(keep))
+            arrays, bmeta = buffer.state(prefix="buf.", dtype=np.float16 if half else np.float32)
             if half:
                 tensors = {n: v.half() for n, v in tensors.items()}
             meta = {**b.agent.meta(), "buffer": bmeta, "name": b.name, "condition": b.condition}

@@ -127,8 +127,12 @@ def roam_agents(
 def save_finetuned(
     bset: BehaviorSet, agents: list[SAC], cfg: FinetuneConfig, out: str | Path, half: bool
 ) -> None:
-    """Write the fine-tuned agents (with the same buffers) as a behavior set, tagged with ``cfg``."""
+    """Write the fine-tuned agents as a behavior set tagged with ``cfg``.
+
+    Their buffers are the base set's, so none are stored here (:func:`roam_agents` only takes the agents).
+    """
     behaviors = [
-        Behavior(b.name, a, b.buffer, b.condition) for b, a in zip(bset.behaviors, agents, strict=True)
+        Behavior(b.name, a, ReplayBuffer(b.buffer.obs_dim, b.buffer.act_dim, 1), b.condition)
+        for b, a in zip(bset.behaviors, agents, strict=True)
     ]
     BehaviorSet(bset.suite, behaviors, {"finetune": asdict(cfg)}).save(out, half=half)
