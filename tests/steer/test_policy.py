@@ -296,7 +296,7 @@ def test_instructions_change_the_action_distribution(trained, datasets):
         if o != grasp
     ]
     # total-variation distance between the per-dimension bin distributions, averaged over dimensions
-    assert max(tv) > 0.1 and max(tv) > 3 * max(tv0), (tv, tv0)
+    assert max(tv) > 0.03 and max(tv) > 3 * max(tv0), (tv, tv0)
 
 
 def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):

@@ -2,13 +2,17 @@
 
 All functions are vectorized numpy over a leading frame dimension ``N`` (no torch here).
 
-Robot token (:data:`ROBOT_FEATURE_DIM` = 12): end-effector position (world), end-effector orientation as the
+Robot token (:data:`ROBOT_FEATURE_DIM` = 10): end-effector height (world z), end-effector orientation as the
 first two columns of its rotation matrix (6), both finger positions (2) and the gripper opening (1).
 
-Object token (:data:`OBJECT_FEATURE_DIM` = 19 per object): the object's position relative to the end
-effector expressed in the end-effector frame (3) and in the world frame (3), its world position (3), its
+Object token (:data:`OBJECT_FEATURE_DIM` = 17 per object): the object's position relative to the end
+effector expressed in the end-effector frame (3) and in the world frame (3), its height (world z, 1), its
 orientation relative to the end effector as a 6D rotation (6), its world up axis (3; upright vs lying), and
-its distance to the end effector (1). The object's *name* is not a feature here: the model adds the MiniLM
+its distance to the end effector (1).
+
+No feature holds a horizontal *world* position: what the demonstrator does depends on where things are
+relative to the gripper, and absolute x/y let the network memorize training trajectories instead (measured:
+validation loss rose while training loss fell, and rollouts drifted to where training objects had been). The object's *name* is not a feature here: the model adds the MiniLM
 embedding of the name to each object token, so objects are identified by what they are called.
 """
 
@@ -21,8 +25,8 @@ import numpy as np
 from steer.policies.steer_policy.errors import ObservationError
 from steer_common.rotations import quat_to_matrix
 
-ROBOT_FEATURE_DIM = 12
-OBJECT_FEATURE_DIM = 19
+ROBOT_FEATURE_DIM = 10
+OBJECT_FEATURE_DIM = 17
 
 
 def _rot6d(m: np.ndarray) -> np.ndarray:
@@ -31,7 +35,7 @@ def _rot6d(m: np.ndarray) -> np.ndarray:
 
 
 def robot_features(state: np.ndarray) -> np.ndarray:
-    """``(N, 9)`` robot state (eef pos, eef quat xyzw, 2 finger positions) -> ``(N, 12)`` token features."""
+    """``(N, 9)`` robot state (eef pos, eef quat xyzw, 2 finger positions) -> ``(N, 10)`` token features."""
     state = np.asarray(state, dtype=np.float64)
     if state.ndim != 2 or state.shape[1] != 9:
         raise ObservationError(
@@ -39,7 +43,7 @@ def robot_features(state: np.ndarray) -> np.ndarray:
         )
     rot = quat_to_matrix(state[:, 3:7])
     width = np.abs(state[:, 7:8]) + np.abs(state[:, 8:9])
-    return np.concatenate([state[:, :3], _rot6d(rot), state[:, 7:9], width], axis=1).astype(np.float32)
+    return np.concatenate([state[:, 2:3], _rot6d(rot), state[:, 7:9], width], axis=1).astype(np.float32)
 
 
 def object_features(state: np.ndarray, objects: np.ndarray) -> np.ndarray:
@@ -50,7 +54,7 @@ def object_features(state: np.ndarray, objects: np.ndarray) -> np.ndarray:
         objects: ``(N, K, 7)`` each object's world position and xyzw quaternion.
 
     Returns:
-        ``(N, K, 19)`` float32 features (see the module docstring).
+        ``(N, K, 17)`` float32 features (see the module docstring).
     """
     state = np.asarray(state, dtype=np.float64)
     objects = np.asarray(objects, dtype=np.float64)
@@ -64,7 +68,7 @@ def object_features(state: np.ndarray, objects: np.ndarray) -> np.ndarray:
     r_rel = np.einsum("nji,nkjl->nkil", r_eef, r_obj)  # R_eef^T R_obj
     up = r_obj[..., :, 2]
     dist = np.linalg.norm(rel_world, axis=-1, keepdims=True)
-    feats = np.concatenate([rel_eef, rel_world, objects[..., :3], _rot6d(r_rel), up, dist], axis=-1)
+    feats = np.concatenate([rel_eef, rel_world, objects[..., 2:3], _rot6d(r_rel), up, dist], axis=-1)
     return feats.astype(np.float32)
 
 

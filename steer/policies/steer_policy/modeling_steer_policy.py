@@ -83,7 +83,12 @@ class SteerPolicyModel(nn.Module):
             nn.init.zeros_(film.weight)
             nn.init.zeros_(film.bias)
         self.norm = nn.LayerNorm(d)
-        self.trunk = _mlp(2 * d, 2 * d, d)
+        # Target pointer: attention from the instruction to the object *names* only, so which object the
+        # instruction means is learned from text alone; its pose features then reach the heads directly.
+        self.point_q = nn.Linear(config.text_dim, config.pointer_dim)
+        self.point_k = nn.Linear(config.text_dim, config.pointer_dim)
+        self.target_in = _mlp(config.object_feature_dim, d, d)
+        self.trunk = _mlp(3 * d, 2 * d, d)
         self.arm_head = nn.Linear(d, 6 * config.n_bins)
         self.gripper_head = nn.Linear(d, 2)
         self.done_head = nn.Linear(d, 1)
@@ -119,13 +124,15 @@ class SteerPolicyModel(nn.Module):
             object_mask: optional ``(B, K)`` bool, True where an object slot is padding.
 
         Returns:
-            ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits.
+            ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits, and ``pointer``
+            ``(B, K)``: the target pointer's weights over the objects.
         """
         b, k = objects.shape[0], objects.shape[1]
         if names.dim() == 2:
             names = names.unsqueeze(0).expand(b, k, names.shape[-1])
         r = self.robot_in((robot - self.robot_mean) / self.robot_std) + self.type_emb[1]
-        o = self.object_in((objects - self.object_mean) / self.object_std) + self.name_proj(names)
+        obj_n = (objects - self.object_mean) / self.object_std
+        o = self.object_in(obj_n) + self.name_proj(names)
         o = o + self.type_emb[2]
         i = self.instr_in(instruction) + self.type_emb[0]
         x = torch.cat([i.unsqueeze(1), r.unsqueeze(1), o], dim=1)
@@ -137,11 +144,18 @@ class SteerPolicyModel(nn.Module):
             gamma, beta = film(instruction).chunk(2, dim=-1)
             x = x * (1 + gamma.unsqueeze(1)) + beta.unsqueeze(1)
         x = self.norm(x)
-        h = self.trunk(torch.cat([x[:, 1], x[:, 0]], dim=-1))
+        score = (self.point_q(instruction).unsqueeze(1) * self.point_k(names)).sum(-1)
+        score = score / self.config.pointer_dim**0.5
+        if object_mask is not None:
+            score = score.masked_fill(object_mask, float("-inf"))
+        pointer = torch.softmax(score, dim=-1)  # (B, K)
+        target = self.target_in((pointer.unsqueeze(-1) * obj_n).sum(1))
+        h = self.trunk(torch.cat([x[:, 1], x[:, 0], target], dim=-1))
         return {
             "arm": self.arm_head(h).view(b, 6, self.config.n_bins),
             "gripper": self.gripper_head(h),
             "done": self.done_head(h).squeeze(-1),
+            "pointer": pointer,
         }
 
 
@@ -167,6 +181,20 @@ def bins_to_actions(bins: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
     """``(..., 6)`` bin indices -> bin-centre arm actions."""
     low, width = bin_edges(config)
     return low + (np.asarray(bins) + 0.5) * width
+
+
+def local_mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
+    """``(..., 6)`` actions: the mean bin centre weighted by ``probs`` within ``decode_window`` bins of the mode.
+
+    ``probs``: ``(..., 6, n_bins)`` bin probabilities. Only the neighbourhood of the most likely bin counts, so
+    two separated modes are never averaged into a motion neither demonstrated.
+    """
+    low, width = bin_edges(config)
+    n = probs.shape[-1]
+    centres = low[:, None] + (np.arange(n)[None, :] + 0.5) * width[:, None]  # (6, n_bins)
+    near = np.abs(np.arange(n) - probs.argmax(-1)[..., None]) <= config.decode_window
+    w = probs * near
+    return (w * centres).sum(-1) / w.sum(-1)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -335,12 +363,14 @@ class SteerPolicy:
         arm = torch.softmax(out["arm"][0], dim=-1).numpy()
         grip = float(torch.softmax(out["gripper"][0], dim=-1)[1])
         done = float(torch.sigmoid(out["done"][0]))
+        action = np.empty(7)
         if self.sample:
             bins = np.array([self._rng.choice(arm.shape[1], p=p / p.sum()) for p in arm])
+            action[:6] = bins_to_actions(bins, self.config)
+        elif self.config.decode == "local_mean":
+            action[:6] = local_mean_actions(arm, self.config)
         else:
-            bins = arm.argmax(axis=1)
-        action = np.empty(7)
-        action[:6] = bins_to_actions(bins, self.config)
+            action[:6] = bins_to_actions(arm.argmax(axis=1), self.config)
         action[6] = 1.0 if grip > 0.5 else -1.0
         result = PolicyOutput(action=action, arm_probs=arm, gripper_close=grip, done=done)
         self._last = (obs, instruction, result)

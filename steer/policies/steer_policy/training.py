@@ -640,6 +640,7 @@ def train(
         "val_episodes": val_eps.tolist(),
         "vocabulary": data.vocabulary,
         "steps_per_second": result.steps_per_second,
+        "seconds": result.seconds,
         "first_train_loss": history["train"][0] if history["train"] else None,
         "last_train_loss": float(np.mean(history["train"][-50:])) if history["train"] else None,
         "val": history["val"],

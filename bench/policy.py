@@ -1,0 +1,157 @@
+"""Benchmark: STEER policy inference latency per step, training throughput, and the default training's wall-clock.
+
+    python bench/policy.py [--policy CKPT] [--dataset DIR] [--steps 200] [--calls 300]
+
+- **Inference** (target at most 2 ms per step): ``done`` + ``act`` on a live ``TabletopEnv`` observation,
+  batch 1, one torch thread (they share one forward), beside the simulator's own control step measured in the
+  same run (the ratio says how much of a rollout step the policy costs).
+- **Training throughput**: optimizer steps/s of ``steer train``'s loop at the default batch size on
+  ``--dataset`` (a relabeled dataset; default: the shipped checkpoint's record of its training run when the
+  dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead).
+- **Default training wall-clock** (target at most 20 minutes on 2 cores): read from the shipped
+  checkpoint's ``train_log.json`` (``steps_per_second`` and ``seconds`` of the run that produced it), and
+  projected from this run's throughput for the default step count.
+
+Prints the machine it ran on; the load average matters on shared machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from steer_common.machine import describe_machine  # noqa: E402
+
+
+def _median_ms(fn, n: int) -> float:
+    out = []
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(out)
+
+
+def bench_inference(policy_dir: Path, calls: int) -> None:
+    import numpy as np
+    import torch
+
+    torch.set_num_threads(1)
+    import steer
+    from sim_scenes.tabletop import TabletopEnv, scene_config
+
+    policy = steer.load_policy(policy_dir)
+    env = TabletopEnv(scene_config("tabletop"))
+    obs = env.reset(seed=0)
+    instruction = "grasp the pink cup from the side"
+    for _ in range(20):
+        policy.done(dict(obs), instruction)
+        policy.act(obs, instruction)
+
+    def one_step() -> None:
+        o = dict(obs)  # a new observation object each step, as in a rollout (no cached forward)
+        policy.done(o, instruction)
+        policy.act(o, instruction)
+
+    policy_ms = _median_ms(one_step, calls)
+    zero = np.zeros(7)
+    env_ms = _median_ms(lambda: env.step(zero), min(calls, 100))
+    print(f"inference: {policy_ms:.2f} ms per step (done + act, batch 1, 1 thread; target <= 2 ms)")
+    print(
+        f"  simulator control step (same run): {env_ms:.2f} ms; policy / simulator = {policy_ms / env_ms:.3f}"
+    )
+
+
+def bench_training(dataset: Path, steps: int) -> float:
+    import torch
+
+    from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.embeddings import TextEmbedder
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel
+    from steer.policies.steer_policy.training import (
+        TrainConfig,
+        _Tensors,
+        action_range,
+        compute_loss,
+        load_training_data,
+    )
+
+    cfg = TrainConfig(dataset=dataset, out=Path(tempfile.mkdtemp()))
+    data = load_training_data(dataset, "dense")
+    low, high = action_range(data.actions)
+    pcfg = SteerPolicyConfig.from_dict(cfg.policy.to_dict() | {"action_low": low, "action_high": high})
+    emb = TextEmbedder()
+    t = _Tensors(data, pcfg, emb.embed(data.vocabulary))
+    names = torch.from_numpy(emb.embed(data.object_names))
+    model = SteerPolicyModel(pcfg)
+    model.set_normalization(data.robot, data.objects)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, foreach=True)
+    gen = torch.Generator().manual_seed(0)
+    batches = [torch.randint(0, t.frame.numel(), (cfg.batch_size,), generator=gen) for _ in range(steps)]
+
+    model.train()
+    t0 = time.perf_counter()
+    for idx in batches:
+        loss, _ = compute_loss(model, t, names, idx)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    train_sps = steps / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    with torch.no_grad():
+        for idx in batches:
+            compute_loss(model, t, names, idx)
+    fwd_sps = steps / (time.perf_counter() - t0)
+    print(
+        f"training: {train_sps:.1f} steps/s at batch {cfg.batch_size} ({train_sps * cfg.batch_size:,.0f} samples/s, "
+        f"torch threads {torch.get_num_threads()}); forward only (same batches): {fwd_sps:.1f} steps/s, "
+        f"ratio {train_sps / fwd_sps:.2f}"
+    )
+    return train_sps
+
+
+def main() -> int:
+    from steer.evaluation.runner import DEFAULT_POLICY
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument(
+        "--policy", type=Path, default=DEFAULT_POLICY, help="checkpoint (default: the shipped one)"
+    )
+    ap.add_argument("--dataset", type=Path, default=None, help="relabeled dataset for the throughput run")
+    ap.add_argument("--steps", type=int, default=200, help="training steps to time (default 200)")
+    ap.add_argument("--calls", type=int, default=300, help="inference calls to time (default 300)")
+    args = ap.parse_args()
+    print(f"machine: {describe_machine()}")
+    if not (args.policy / "model.safetensors").is_file():
+        print(f"no checkpoint at {args.policy}; train one (docs/policy.md) or pass --policy", file=sys.stderr)
+        return 1
+    bench_inference(args.policy, args.calls)
+    log_path = args.policy / "train_log.json"
+    record = json.loads(log_path.read_text()) if log_path.is_file() else {}
+    default_steps = int(record.get("steps", 0)) or None
+    sps = None
+    if args.dataset is not None:
+        sps = bench_training(args.dataset, args.steps)
+    if record:
+        wall = record.get("seconds")
+        wall_s = f"{wall / 60:.1f} min" if wall else "not recorded"
+        print(
+            f"default training run (from {log_path}): {default_steps} steps at "
+            f"{record.get('steps_per_second', float('nan')):.1f} steps/s, wall-clock {wall_s} (target <= 20 min)"
+        )
+    if sps and default_steps:
+        print(
+            f"  projected from this run's throughput: {default_steps / sps / 60:.1f} min for {default_steps} steps"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
