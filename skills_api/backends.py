@@ -192,10 +192,12 @@ class PolicyBackend:
 
 
 def make_backend(name: str = "auto", checkpoint: str | None = None) -> Backend:
-    """Backend by name: ``reference``, ``policy`` (needs ``checkpoint``) or ``auto``.
+    """Backend by name: ``reference``, ``policy`` or ``auto``.
 
-    ``auto`` picks the learned policy when a checkpoint is given (argument or ``STEER_POLICY`` environment
-    variable) and the reference backend otherwise.
+    ``policy`` loads ``checkpoint`` (argument or ``STEER_POLICY`` environment variable), else the shipped
+    checkpoint (``steer.DEFAULT_POLICY``). ``auto`` picks the learned policy only when a checkpoint is given
+    explicitly and the reference backend otherwise: the shipped policy does not yet reach the scripted
+    reference's success rates (``steer/assets/policies/README.md``), so the demo stays on the reference.
     """
     checkpoint = checkpoint or os.environ.get("STEER_POLICY") or None
     if name == "auto":
@@ -204,8 +206,13 @@ def make_backend(name: str = "auto", checkpoint: str | None = None) -> Backend:
         return ReferenceBackend()
     if name == "policy":
         if not checkpoint:
-            raise BackendUnavailable(
-                "the policy backend needs a checkpoint: pass --checkpoint PATH or set STEER_POLICY"
-            )
+            from steer import DEFAULT_POLICY
+
+            if not (DEFAULT_POLICY / "model.safetensors").is_file():
+                raise BackendUnavailable(
+                    "the policy backend needs a checkpoint: pass --checkpoint PATH or set STEER_POLICY "
+                    f"(no shipped checkpoint at {DEFAULT_POLICY})"
+                )
+            checkpoint = str(DEFAULT_POLICY)
         return PolicyBackend(checkpoint)
     raise BackendUnavailable(f"unknown backend {name!r}; valid: {', '.join(BACKEND_NAMES)}")

@@ -13,12 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from steer import DEFAULT_BASELINE, DEFAULT_POLICY  # noqa: F401  (re-exported for steer eval)
 from steer.evaluation.harness import EvalError, build_trials, run_trials
-
-#: Where the shipped checkpoints live (``steer/assets/policies/``).
-ASSETS = Path(__file__).resolve().parent.parent / "assets" / "policies"
-DEFAULT_POLICY = ASSETS / "steer"
-DEFAULT_BASELINE = ASSETS / "rt1_baseline"
 
 
 @dataclass(frozen=True)

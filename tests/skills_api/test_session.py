@@ -85,10 +85,14 @@ def test_workspace_and_step_limits(env) -> None:
     assert short.total_steps == 0
 
 
-def test_policy_backend_is_lazy_and_explains_what_is_missing(env, tmp_path) -> None:
+def test_policy_backend_is_lazy_and_explains_what_is_missing(env, tmp_path, monkeypatch) -> None:
     import steer
 
+    monkeypatch.delenv("STEER_POLICY", raising=False)
     assert make_backend("auto").name == "reference"
+    if (steer.DEFAULT_POLICY / "model.safetensors").is_file():  # the shipped checkpoint is the default
+        assert make_backend("policy").checkpoint == str(steer.DEFAULT_POLICY)
+    monkeypatch.setattr(steer, "DEFAULT_POLICY", tmp_path / "nothing_shipped")
     with pytest.raises(BackendUnavailable, match="needs a checkpoint"):
         make_backend("policy")
     ckpt = tmp_path / "policy.pt"

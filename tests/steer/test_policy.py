@@ -348,3 +348,19 @@ def test_name_augmentation_table_paraphrases_only_the_object():
     assert {texts[i] for i in table[1]} >= {"lift the can", "lift the red tin"}
     assert set(table[3].tolist()) == {3}  # names no object: only itself
     assert all(table[i, 0] == i for i in range(len(vocab)))
+
+
+def test_local_mean_decoding_stays_inside_the_winning_mode():
+    from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.modeling_steer_policy import bins_to_actions, local_mean_actions
+
+    cfg = SteerPolicyConfig(decode_window=3)
+    p = np.zeros((6, cfg.n_bins))
+    p[:, 10], p[:, 11] = 0.3, 0.1  # the winning mode, skewed towards bin 11
+    p[:, 50] = 0.25  # a distant mode: averaging it in would give a motion never demonstrated
+    a = local_mean_actions(p, cfg)
+    lo, hi = bins_to_actions(np.full(6, 10), cfg), bins_to_actions(np.full(6, 11), cfg)
+    assert np.all(a > lo) and np.all(a < hi)
+    np.testing.assert_allclose(a, lo + 0.25 * (hi - lo))
+    with pytest.raises(Exception, match="decode"):
+        SteerPolicyConfig(decode="mean")
