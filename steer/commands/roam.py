@@ -132,7 +132,7 @@ def _pretrain(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from steer.roam.bench import format_table, run_bench
 
-    bset, _ = _load_set(args)
+    bset, path = _load_set(args)
     deploy, ft = _configs(args)
     methods = tuple(m for m in args.methods.split(",") if m)
     bad = [m for m in methods if m not in METHOD_NAMES]
@@ -142,7 +142,9 @@ def _bench(args: argparse.Namespace) -> int:
         )
         return 2
     betas = tuple(float(b) for b in args.betas.split(",") if b)
-    report = run_bench(bset, methods, args.seeds, deploy, ft, betas, args.json, args.record)
+    report = run_bench(
+        bset, methods, args.seeds, deploy, ft, betas, args.json, args.record, behaviors_dir=path
+    )
     print(format_table(report))
     if args.json:
         print(f"report written to {args.json}")

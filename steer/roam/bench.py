@@ -20,7 +20,7 @@ import numpy as np
 from steer.rl.checkpoint import atomic_write_bytes
 from steer.roam.behaviors import BehaviorSet
 from steer.roam.deploy import METHODS, DeployConfig, LifeResult, prepare, run_life
-from steer.roam.finetune import FinetuneConfig, finetune_critics, id_ood_values
+from steer.roam.finetune import FinetuneConfig, finetune_critics, id_ood_values, roam_agents
 
 
 def aggregate(results: list[LifeResult], cap: int) -> dict[str, Any]:
@@ -55,8 +55,12 @@ def run_bench(
     json_path: str | Path | None = None,
     record_dir: str | Path | None = None,
     log: Callable[[str], None] | None = print,
+    behaviors_dir: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Run ``methods`` for ``seeds`` lives each on ``bset``'s suite; returns (and optionally writes) the report."""
+    """Run ``methods`` for ``seeds`` lives each on ``bset``'s suite; returns (and optionally writes) the report.
+
+    ``behaviors_dir``: where ``bset`` came from, to reuse its cached ROAM critics when made with ``ft``.
+    """
     deploy = deploy or DeployConfig()
     ft = ft or FinetuneConfig()
     t0 = time.perf_counter()
@@ -73,7 +77,7 @@ def run_bench(
     finetuned = None
     if "roam" in methods or betas:
         tf = time.perf_counter()
-        finetuned = finetune_critics(agents, buffers, ft, log)
+        finetuned = roam_agents(bset, behaviors_dir, ft, log)  # the cache beside the set when it matches
         report["finetune_s"] = time.perf_counter() - tf
         report["values_before"] = id_ood_values(agents, buffers)
         report["values_after"] = id_ood_values(finetuned, buffers)
@@ -104,8 +108,28 @@ def run_bench(
             report["beta_sensitivity"][str(beta)] = {**agg, "values_after": id_ood_values(agents_b, buffers)}
     report["wall_s"] = time.perf_counter() - t0
     if json_path is not None:
+        report = merge_into(Path(json_path), report)
         atomic_write_bytes(json_path, json.dumps(report, indent=1).encode())
     return report
+
+
+def merge_into(path: Path, report: dict[str, Any]) -> dict[str, Any]:
+    """``report`` merged over an earlier report of the same suite and settings at ``path`` (methods run in
+    separate invocations, to keep each one short, end up in one file); otherwise ``report`` itself."""
+    if not path.is_file():
+        return report
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return report
+    if old.get("suite") != report["suite"] or old.get("deploy") != report["deploy"]:
+        return report
+    merged = {**old, **{k: v for k, v in report.items() if k not in ("methods", "beta_sensitivity")}}
+    merged["methods"] = {**old.get("methods", {}), **report["methods"]}
+    if "beta_sensitivity" in old or "beta_sensitivity" in report:
+        merged["beta_sensitivity"] = {**old.get("beta_sensitivity", {}), **report.get("beta_sensitivity", {})}
+    merged["wall_s"] = old.get("wall_s", 0.0) + report["wall_s"]
+    return merged
 
 
 def format_table(report: dict[str, Any]) -> str:

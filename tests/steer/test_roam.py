@@ -181,3 +181,16 @@ def test_fast_numpy_values_match_torch(two_behaviors):
         assert fast(obs, eps)[i] == pytest.approx(manual, rel=1e-4, abs=1e-4)
     b, p = fast.select(obs)
     assert b in (0, 1) and p.sum() == pytest.approx(1.0)
+
+
+def test_bench_reports_merge_across_invocations(tmp_path):
+    from steer.roam.bench import merge_into
+
+    path = tmp_path / "r.json"
+    a = {"suite": "friction", "deploy": {"cap": 5}, "methods": {"roam": {"mean_steps": 3}}, "wall_s": 1.0}
+    path.write_text(json.dumps(a))
+    b = {"suite": "friction", "deploy": {"cap": 5}, "methods": {"hlc": {"mean_steps": 4}}, "wall_s": 2.0}
+    merged = merge_into(path, b)
+    assert set(merged["methods"]) == {"roam", "hlc"} and merged["wall_s"] == 3.0
+    other = {**b, "deploy": {"cap": 6}}  # different settings: not mixed
+    assert set(merge_into(path, other)["methods"]) == {"hlc"}
