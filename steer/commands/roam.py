@@ -52,7 +52,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     pre = sub.add_parser("pretrain", help="train walking and the suite's prior behaviors")
     pre.add_argument("--suite", required=True, choices=("stiffness", "friction"))
     pre.add_argument("--out", default=None, help="output directory (default outputs/roam/<suite>)")
-    pre.add_argument("--walk-steps", type=int, default=40_000, help="walking steps (default 40000)")
+    pre.add_argument("--walk-steps", type=int, default=150_000, help="walking steps (default 150000)")
+    pre.add_argument(
+        "--walk-select-every",
+        type=int,
+        default=4_000,
+        help="score walking every N steps from --walk-select-from on and keep the best (0: the last; default 4000)",
+    )
+    pre.add_argument("--walk-select-from", type=int, default=100_000, help="(default 100000)")
     pre.add_argument("--behavior-steps", type=int, default=4_000, help="steps per behavior (default 4000)")
     pre.add_argument("--keep", type=int, default=2_000, help="transitions kept per behavior (default 2000)")
     pre.add_argument("--walk-run", default=None, help="reuse a finished walking run directory")
@@ -111,7 +118,12 @@ def _pretrain(args: argparse.Namespace) -> int:
 
     out = Path(args.out or f"outputs/roam/{args.suite}")
     cfg = PretrainConfig(
-        walk_steps=args.walk_steps, behavior_steps=args.behavior_steps, keep=args.keep, seed=args.seed
+        walk_steps=args.walk_steps,
+        behavior_steps=args.behavior_steps,
+        keep=args.keep,
+        seed=args.seed,
+        walk_select_every=args.walk_select_every,
+        walk_select_from=args.walk_select_from,
     )
     only = [int(x) for x in args.only.split(",")] if args.only else None
     bset = pretrain(args.suite, out, cfg, args.walk_run, resume=not args.no_resume, only=only)

@@ -18,14 +18,18 @@ from __future__ import annotations
 import copy
 import json
 import shlex
+import shutil
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+
+import numpy as np
 
 from sim_scenes.quadruped import ACT_DIM, OBS_DIM, QuadrupedConfig, QuadrupedEnv, get_suite
 from steer.rl.buffer import ReplayBuffer
+from steer.rl.checkpoint import atomic_write_bytes
 from steer.rl.loop import LoopConfig, evaluate, load_run, train_online
 from steer.rl.sac import SAC, SACConfig
 from steer.roam.behaviors import Behavior, BehaviorSet
@@ -40,13 +44,15 @@ def default_sac_config() -> SACConfig:
 class PretrainConfig:
     """Pretraining budget (paper: 250k stiffness / 50k friction steps per behavior, UTD 20, 40k kept)."""
 
-    walk_steps: int = 40_000
+    walk_steps: int = 150_000
     behavior_steps: int = 4_000
     keep: int = 2_000  # transitions kept as D_i (paper 40k)
     episode_steps: int = 400
     sac: SACConfig = field(default_factory=default_sac_config)
     seed: int = 0
     checkpoint_every: int = 2_000
+    walk_select_every: int = 4_000  # score walking every this many steps and keep the best (0: keep the last)
+    walk_select_from: int = 100_000  # ...from this step on
 
 
 def make_env(condition=None, episode_steps: int = 400) -> QuadrupedEnv:
@@ -68,7 +74,40 @@ def train_walking(
         checkpoint_every=cfg.checkpoint_every,
         seed=cfg.seed,
     )
-    agent, buffer, stats = train_online(env, agent, loop, run, resume=resume, log=log)
+    if cfg.walk_select_every <= 0:
+        agent, buffer, stats = train_online(env, agent, loop, run, resume=resume, log=log)
+        return agent, buffer
+    # SAC's walking gait is not monotone in training (it can unlearn a gait for a while and fall more): train in
+    # chunks, score each chunk's end by the distance its *stochastic* policy walks (deployment samples actions),
+    # and keep the best snapshot in runs/walk_best.
+    best_dir = out / "runs" / "walk_best"
+    score_path = best_dir / "score.json"
+    best = json.loads(score_path.read_text())["distance"] if resume and score_path.is_file() else -np.inf
+    done = (
+        json.loads((run / "loop.json").read_text())["stats"]["step"]
+        if resume and (run / "loop.json").is_file()
+        else 0
+    )
+    first = cfg.walk_select_from
+    targets = [t for t in range(first, cfg.walk_steps + 1, cfg.walk_select_every) if t > done] or [
+        cfg.walk_steps
+    ]
+    for target in targets:
+        agent, buffer, stats = train_online(
+            env, agent, replace(loop, steps=target), run, resume=True, log=log
+        )
+        if target < first:
+            continue
+        ev = evaluate(make_env(None, cfg.episode_steps), agent, episodes=4, seed=1000, deterministic=False)
+        if log:
+            log(f"walking at {stats.step} steps: {ev}")
+        if ev["distance"] > best:
+            best = ev["distance"]
+            if best_dir.exists():
+                shutil.rmtree(best_dir)
+            shutil.copytree(run, best_dir)
+            atomic_write_bytes(score_path, json.dumps({**ev, "step": stats.step}).encode())
+    agent, buffer, _, _ = load_run(best_dir)
     return agent, buffer
 
 
