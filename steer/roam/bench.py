@@ -95,6 +95,8 @@ def run_bench(
                     f"{method} seed {s}: {r.steps} steps, reached {r.reached}, falls {r.falls}, {r.distance:.2f} m"
                 )
         report["methods"][method] = {**aggregate(lives, deploy.cap), "prepare_s": prepared.prep_s}
+        if json_path is not None:  # write after every method: a long bench interrupted keeps what it measured
+            atomic_write_bytes(json_path, json.dumps(merge_into(Path(json_path), report), indent=1).encode())
     if betas:
         report["beta_sensitivity"] = {}
         for beta in betas:
@@ -128,7 +130,8 @@ def merge_into(path: Path, report: dict[str, Any]) -> dict[str, Any]:
     merged["methods"] = {**old.get("methods", {}), **report["methods"]}
     if "beta_sensitivity" in old or "beta_sensitivity" in report:
         merged["beta_sensitivity"] = {**old.get("beta_sensitivity", {}), **report.get("beta_sensitivity", {})}
-    merged["wall_s"] = old.get("wall_s", 0.0) + report["wall_s"]
+    # total time of the lives and their preparation, whichever invocation ran them
+    merged["lives_wall_s"] = sum(m["wall_s"] + m.get("prepare_s", 0.0) for m in merged["methods"].values())
     return merged
 
 

@@ -187,10 +187,11 @@ def test_bench_reports_merge_across_invocations(tmp_path):
     from steer.roam.bench import merge_into
 
     path = tmp_path / "r.json"
-    a = {"suite": "friction", "deploy": {"cap": 5}, "methods": {"roam": {"mean_steps": 3}}, "wall_s": 1.0}
+    roam = {"mean_steps": 3, "wall_s": 1.0, "prepare_s": 0.5}
+    a = {"suite": "friction", "deploy": {"cap": 5}, "methods": {"roam": roam}, "wall_s": 1.0}
     path.write_text(json.dumps(a))
-    b = {"suite": "friction", "deploy": {"cap": 5}, "methods": {"hlc": {"mean_steps": 4}}, "wall_s": 2.0}
+    b = {"suite": "friction", "deploy": {"cap": 5}, "methods": {"hlc": {"mean_steps": 4, "wall_s": 2.0}}}
     merged = merge_into(path, b)
-    assert set(merged["methods"]) == {"roam", "hlc"} and merged["wall_s"] == 3.0
+    assert set(merged["methods"]) == {"roam", "hlc"} and merged["lives_wall_s"] == 3.5
     other = {**b, "deploy": {"cap": 6}}  # different settings: not mixed
     assert set(merge_into(path, other)["methods"]) == {"hlc"}
