@@ -1,6 +1,6 @@
 """Benchmark ``relabel`` on a synthetic dataset of at least 1M frames, against two references in the same run.
 
-    python bench/relabel.py [--frames 1000000] [--shards 4] [--workers 1] [--naive-frames 2000] [--keep DIR]
+    python bench/relabel.py [--frames 1000000] [--shards 4] [--workers 1,2] [--naive-frames 2000] [--keep DIR]
 
 Dataset: ``--seed-episodes`` episodes are recorded with lerobot's own writer (``LeRobotDataset.create`` /
 ``add_frame`` / ``save_episode`` / ``finalize``), then replicated column-wise (pyarrow) into ``--shards`` data
@@ -11,8 +11,9 @@ Printed, all measured in this process on this machine:
 
 * (a) read-only rate: reading the columns the profile needs from every shard into numpy (the limit);
 * (b) naive rate: ``LeRobotDataset.__getitem__`` over the first ``--naive-frames`` frames;
-* relabel rates: labeling only (phase 1) and end to end (labeling, language rows, writing the new dataset),
-  with the ratios to (a) and (b). The one-time lerobot import is done before any timing.
+* relabel rates, for each of ``--workers``: labeling only (phase 1) and end to end (labeling, language rows,
+  writing the new dataset), with the ratios to (a) and (b). The one-time lerobot import is done before any timing;
+* (c) the format's floor: reading the source data files whole and writing the relabeled tables, nothing else.
 """
 
 from __future__ import annotations
@@ -101,10 +102,15 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=1_000_000)
     ap.add_argument("--shards", type=int, default=4)
     ap.add_argument("--seed-episodes", type=int, default=12)
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument(
+        "--workers",
+        default="1,2",
+        help="comma-separated worker counts, each measured in this run (default 1,2)",
+    )
     ap.add_argument("--naive-frames", type=int, default=2000)
     ap.add_argument("--keep", help="keep the bench dataset here (default: a temp dir, removed)")
     args = ap.parse_args()
+    workers_list = [int(w) for w in str(args.workers).split(",") if w.strip()]
 
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="steer-bench-"))
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -141,41 +147,48 @@ def main() -> None:
         _ = item["observation.state"], item["action"]
     naive_rate = n_naive / (time.perf_counter() - t)
 
-    cfg = RelabelConfig(workers=args.workers, report=False)
-    t = time.perf_counter()
-    _, _, eps = label_dataset(src, cfg)
-    label_s = time.perf_counter() - t
-    label_rate = total / label_s
-
-    out = work / "out"
-    t = time.perf_counter()
-    res = relabel(src, out, cfg)
-    e2e_s = time.perf_counter() - t
-    e2e_rate = total / e2e_s
     print(f"(a) read needed parquet columns only: {read_rate:,.0f} frames/s ({read_s:.2f} s)")
     print(f"(b) naive LeRobotDataset[i] loop over {n_naive} frames: {naive_rate:,.0f} frames/s")
-    print(
-        f"relabel, labeling only (workers={args.workers}): {label_rate:,.0f} frames/s ({label_s:.2f} s) = "
-        f"{label_rate / read_rate:.1%} of (a), {label_rate / naive_rate:.0f}x (b)"
-    )
-    print(
-        f"relabel, end to end incl. writing the new dataset: {e2e_rate:,.0f} frames/s ({e2e_s:.2f} s) = "
-        f"{e2e_rate / read_rate:.1%} of (a), {e2e_rate / naive_rate:.0f}x (b)"
-    )
-    # the format's own floor: re-reading and re-writing the output data files alone (no labeling at all)
+    out = work / "out"
+    for workers in workers_list:
+        cfg = RelabelConfig(workers=workers, report=False, overwrite=True)
+        t = time.perf_counter()
+        _, _, eps = label_dataset(src, cfg)
+        label_s = time.perf_counter() - t
+        label_rate = total / label_s
+        t = time.perf_counter()
+        res = relabel(src, out, cfg)
+        e2e_s = time.perf_counter() - t
+        e2e_rate = total / e2e_s
+        print(
+            f"relabel workers={workers}, labeling only: {label_rate:,.0f} frames/s ({label_s:.2f} s) = "
+            f"{label_rate / read_rate:.1%} of (a), {label_rate / naive_rate:.0f}x (b)"
+        )
+        print(
+            f"relabel workers={workers}, end to end incl. writing the new dataset: {e2e_rate:,.0f} frames/s "
+            f"({e2e_s:.2f} s) = {e2e_rate / read_rate:.1%} of (a), {e2e_rate / naive_rate:.0f}x (b)"
+        )
+        print("  phase timings (s): " + ", ".join(f"{k}={v:.2f}" for k, v in res.timings.items()))
+    # the format's own floor: reading every source shard whole and writing the relabeled tables (built
+    # beforehand, untimed), one process, no labeling at all: what any rewrite of the data files costs
     from relabel.pipeline import write_table_episode_row_groups
 
     floor_dir = work / "floor"
     floor_dir.mkdir(exist_ok=True)
-    t = time.perf_counter()
-    for i, p in enumerate(sorted((out / "data").rglob("*.parquet"))):
-        write_table_episode_row_groups(pq.ParquetFile(p).read(), floor_dir / f"{i}.parquet")
-    floor_s = time.perf_counter() - t
+    floor_s = 0.0
+    for i, (p, q) in enumerate(
+        zip(layout.data_files, sorted((out / "data").rglob("*.parquet")), strict=True)
+    ):
+        built = pq.ParquetFile(q).read()
+        t = time.perf_counter()
+        pq.ParquetFile(p).read()
+        write_table_episode_row_groups(built, floor_dir / f"{i}.parquet")
+        floor_s += time.perf_counter() - t
+        del built
     print(
-        f"(c) floor: read + write the output data files alone, one process: {total / floor_s:,.0f} frames/s "
-        f"({floor_s:.2f} s) = {total / floor_s / read_rate:.1%} of (a)"
+        f"(c) floor: read the source data files + write the relabeled tables, one process: "
+        f"{total / floor_s:,.0f} frames/s ({floor_s:.2f} s) = {total / floor_s / read_rate:.1%} of (a)"
     )
-    print("phase timings (s): " + ", ".join(f"{k}={v:.2f}" for k, v in res.timings.items()))
     print(f"labeled {len(res.labeled)}/{len(eps)} episodes")
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)

@@ -29,6 +29,7 @@ Rules (STEER, thesis chapter 8, made explicit):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -232,31 +233,57 @@ def _runs(codes: np.ndarray, min_len: int) -> list[list[int]]:
     return out
 
 
+def _mean_unit(block: np.ndarray) -> tuple[np.ndarray, float]:
+    """Unit mean direction of ``(k, 3)`` approach vectors and its downward elevation in degrees.
+
+    Scalar ``math`` instead of ``np.linalg.norm`` / ``elevation_deg`` on one 3-vector: those are a few
+    microseconds of call overhead each, and this runs per mode switch of every held window.
+    """
+    m = block.mean(axis=0)
+    x, y, z = m.tolist()
+    n = math.sqrt(x * x + y * y + z * z)
+    if n > 1e-12:
+        m = m / n
+        z /= n
+    return m, math.degrees(math.asin(min(1.0, max(-1.0, -z))))
+
+
 def detect_reorientations(
-    approach: np.ndarray, names: np.ndarray, fps: float, cfg: EventConfig
+    approach: np.ndarray,
+    names: np.ndarray | None,
+    fps: float,
+    cfg: EventConfig,
+    codes: np.ndarray | None = None,
 ) -> list[tuple[int, int, str]]:
-    """Reorientations ``(start, end, direction)`` within one held window (frames relative to the window)."""
+    """Reorientations ``(start, end, direction)`` within one held window (frames relative to the window).
+
+    ``codes``: integer codes of ``names`` (equal names, equal codes), when the caller has them for the whole
+    dataset; ``np.unique`` over an object array of names is the slowest step otherwise.
+    """
     n = approach.shape[0]
     if n < 2:
         return []
-    _, codes = np.unique(names, return_inverse=True)
+    if codes is None:
+        _, codes = np.unique(np.asarray(names), return_inverse=True)
     min_len = max(1, round(cfg.mode_min_s * fps))
-    runs = _runs(codes.astype(np.int64), min_len)
+    runs = _runs(np.asarray(codes, dtype=np.int64), min_len)
+    if len(runs) < 2:
+        return []
+    # within ``settle`` degrees of a reference  <=>  cosine above cos(settle) (arccos is decreasing)
+    cos_settle = math.cos(math.radians(cfg.reorient_settle_deg))
     out: list[tuple[int, int, str]] = []
     prev_end = 0
     for (_, a0, b0), (_, a1, b1) in zip(runs[:-1], runs[1:], strict=True):
         k = max(1, min(min_len, b0 - a0))
-        old_ref = _unit(approach[a0 : a0 + k].mean(axis=0))
+        old_ref, old_el = _mean_unit(approach[a0 : a0 + k])
         k1 = max(1, min(min_len, b1 - a1))
-        new_ref = _unit(approach[b1 - k1 : b1].mean(axis=0))
-        d_el = float(elevation_deg(new_ref) - elevation_deg(old_ref))
+        new_ref, new_el = _mean_unit(approach[b1 - k1 : b1])
+        d_el = new_el - old_el
         if abs(d_el) < cfg.reorient_min_deg:
             continue
-        before = _angles_deg(approach[prev_end:a1], old_ref) < cfg.reorient_settle_deg
-        near_old = np.flatnonzero(before)
+        near_old = np.flatnonzero(approach[prev_end:a1] @ old_ref > cos_settle)
         start = prev_end + int(near_old[-1]) if near_old.size else prev_end
-        after = _angles_deg(approach[a1:b1], new_ref) < cfg.reorient_settle_deg
-        near_new = np.flatnonzero(after)
+        near_new = np.flatnonzero(approach[a1:b1] @ new_ref > cos_settle)
         end = a1 + int(near_new[0]) + 1 if near_new.size else b1
         direction = "horizontal" if d_el > 0 else "vertical"
         if out and out[-1][2] == direction and start - out[-1][1] <= min_len:
@@ -297,6 +324,7 @@ def segment_episode(
         )
         return out
     names = label_map.names[anchor_idx]
+    codes = label_map.codes[anchor_idx]
     settle = max(1, round(cfg.grasp_settle_s * fps))
     cursor = 0
     segments: list[Segment] = []
@@ -335,7 +363,7 @@ def segment_episode(
             continue
         # reorientations while held
         window = slice(g, hold_end)
-        reos = detect_reorientations(approach[window], names[window], fps, cfg)
+        reos = detect_reorientations(approach[window], None, fps, cfg, codes=codes[window])
         for rs, re_, direction in reos:
             rs, re_ = rs + g, re_ + g
             rs = max(rs, cursor)
@@ -481,8 +509,7 @@ def segment_episodes(
     hold_end = np.where(has_r, r_cand, stop_g)
     # episodes the fast path leaves to segment_episode
     phrase_ok = np.array([str(n) in templates.APPROACH_PHRASES for n in label_map.names])
-    _, code_of_anchor = np.unique(label_map.names.astype(str), return_inverse=True)
-    code = code_of_anchor[anchor_idx]
+    code = label_map.codes[anchor_idx]
     chg = np.zeros(state.size, dtype=np.int64)
     chg[1:] = code[1:] != code[:-1]
     csum = np.cumsum(chg)

@@ -217,6 +217,28 @@ def episode_values(
     return values, off
 
 
+def empty_persistent(n: int) -> Any:
+    """A ``language_persistent`` column of ``n`` empty lists, of the type the labeled rows have."""
+    import pyarrow as pa
+
+    return pa.ListArray.from_arrays(pa.array(np.zeros(n + 1, dtype=np.int32)), pa.array([], type=_row_type()))
+
+
+def _take(values: Any, idx: Any) -> Any:
+    """``values.take(idx)``; strings with few distinct values (the instructions) through their dictionary.
+
+    Taking int32 codes and then the few dictionary strings, which stay in cache, is ~2x faster than gathering
+    the long strings straight from an array as large as a shard's distinct rows.
+    """
+    import pyarrow as pa
+
+    if pa.types.is_string(values.type) and len(values) > 64:
+        d = values.dictionary_encode()
+        if len(d.dictionary) * 8 <= len(values):
+            return d.dictionary.take(d.indices.take(idx))
+    return values.take(idx)
+
+
 def language_columns(
     episode_index: np.ndarray, rows_by_episode: dict[int, list[dict[str, Any]]]
 ) -> tuple[Any, Any]:
@@ -246,7 +268,7 @@ def language_columns(
         idx = pa.array(take)
         # a struct ``take`` is several times slower than taking its children one by one
         taken = pa.StructArray.from_arrays(
-            [values.field(i).take(idx) for i in range(values.type.num_fields)], fields=list(values.type)
+            [_take(values.field(i), idx) for i in range(values.type.num_fields)], fields=list(values.type)
         )
         persistent = pa.ListArray.from_arrays(pa.array(offsets), taken)
     events = pa.ListArray.from_arrays(pa.array(np.zeros(n + 1, dtype=np.int32)), pa.nulls(0))

@@ -373,15 +373,38 @@ def _dictionary_columns(schema: Any) -> list[str]:
     return cols
 
 
+def _leaf_paths(field: Any, prefix: str = "") -> list[str]:
+    """Parquet column paths of an Arrow field's leaves (lists as ``name.list.element``, as pyarrow writes them)."""
+    import pyarrow as pa
+
+    name = prefix + field.name
+    t = field.type
+    if pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t):
+        return _leaf_paths(t.value_field, name + ".list.")
+    if pa.types.is_struct(t):
+        return [p for i in range(t.num_fields) for p in _leaf_paths(t.field(i), name + ".")]
+    return [name]
+
+
+def _open_writer(path: str | Path, schema: Any, row_group_frames: int) -> Any:
+    """A ``ParquetWriter`` with the data files' encoding options (see :func:`write_table_episode_row_groups`)."""
+    import pyarrow.parquet as pq
+
+    use_dict: Any = True if row_group_frames <= 1 else _dictionary_columns(schema)
+    # min/max statistics of the language leaves serve no reader (nobody filters on a row's content) and cost
+    # ~15% of the write: each frame repeats its episode's whole row list
+    stats = [p for f in schema if not f.name.startswith("language_") for p in _leaf_paths(f)]
+    return pq.ParquetWriter(
+        str(path), schema, compression="snappy", use_dictionary=use_dict, write_statistics=stats
+    )
+
+
 def write_table_episode_row_groups(
     table: Any, path: str | Path, row_group_frames: int = ROW_GROUP_FRAMES
 ) -> None:
     """Write ``table`` with row groups of whole episodes (``row_group_frames`` 1: one per episode, like lerobot)."""
-    import pyarrow.parquet as pq
-
     ep = table.column("episode_index").to_numpy()
-    use_dict: Any = True if row_group_frames <= 1 else _dictionary_columns(table.schema)
-    writer = pq.ParquetWriter(str(path), table.schema, compression="snappy", use_dictionary=use_dict)
+    writer = _open_writer(path, table.schema, row_group_frames)
     try:
         for a, b in episode_row_groups(ep, row_group_frames):
             writer.write_table(table.slice(a, b - a), row_group_size=b - a)
@@ -395,27 +418,55 @@ def write_table_one_row_group_per_episode(table: Any, path: str | Path) -> None:
 
 
 def write_shard(job: _WriteJob) -> None:
-    """Rewrite one shard: new ``task_index`` per frame plus the language columns."""
+    """Rewrite one shard: new ``task_index`` per frame plus the language columns.
+
+    Streamed one output row group at a time (source row groups read, language columns built, written): the
+    buffers of one group are reused for the next, instead of materializing the whole shard's per-frame
+    language lists (hundreds of MB per million frames) at once, whose fresh pages cost more than the copy.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from relabel.language import language_columns
+    from relabel.language import empty_persistent, language_columns
 
-    table = pq.ParquetFile(job.src).read()  # much faster than pq.read_table on many row groups
-    ep = table.column("episode_index").to_numpy()
+    pf = pq.ParquetFile(job.src)
+    ep = pf.read(columns=["episode_index"]).column(0).to_numpy()
     eps, starts, stops = episode_bounds(ep)
     if not (np.array_equal(eps, job.episodes) and np.array_equal(stops - starts, job.lengths)):
         raise SourceDatasetError(f"{job.src} changed while it was being relabeled; run again")
-    persistent, events = language_columns(ep, job.rows)
-    cols, names = [], []
-    for name in table.column_names:
-        if name in ("subtask_index", "language_persistent", "language_events", "tools"):
-            continue
-        cols.append(pa.array(job.task_index) if name == "task_index" else table.column(name))
-        names.append(name)
-    cols += [persistent, events]
-    names += ["language_persistent", "language_events"]
-    write_table_episode_row_groups(pa.Table.from_arrays(cols, names=names), job.dst, job.row_group_frames)
+    meta = pf.metadata
+    rg_start = np.zeros(meta.num_row_groups + 1, dtype=np.int64)
+    np.cumsum([meta.row_group(i).num_rows for i in range(meta.num_row_groups)], out=rg_start[1:])
+    # one shard-wide type for the persistent column: a group of skipped episodes only must match the rest
+    any_rows = any(job.rows.get(int(e)) for e in eps.tolist())
+    keep = [
+        n
+        for n in pf.schema_arrow.names
+        if n not in ("subtask_index", "language_persistent", "language_events", "tools")
+    ]
+    writer = None
+    try:
+        # an empty shard still gets a file with the schema: one empty group
+        for a, b in episode_row_groups(ep, job.row_group_frames) or [(0, 0)]:
+            i0 = max(0, int(np.searchsorted(rg_start, a, side="right")) - 1)
+            i1 = int(np.searchsorted(rg_start, b, side="left"))
+            part = pf.read_row_groups(list(range(i0, i1)), columns=keep)
+            part = part.slice(a - int(rg_start[i0]), b - a)
+            persistent, events = language_columns(ep[a:b], job.rows)
+            if any_rows and not pa.types.is_struct(persistent.type.value_type):
+                persistent = empty_persistent(b - a)
+            cols = [
+                pa.array(job.task_index[a:b]) if name == "task_index" else part.column(name) for name in keep
+            ]
+            table = pa.Table.from_arrays(
+                [*cols, persistent, events], names=[*keep, "language_persistent", "language_events"]
+            )
+            if writer is None:
+                writer = _open_writer(job.dst, table.schema, job.row_group_frames)
+            writer.write_table(table, row_group_size=b - a)
+    finally:
+        if writer is not None:
+            writer.close()
 
 
 def _link_or_copy(src: Path, dst: Path, link: bool) -> None:
