@@ -212,7 +212,11 @@ def _runs(codes: np.ndarray, min_len: int) -> list[list[int]]:
     cut = np.flatnonzero(codes[1:] != codes[:-1]) + 1
     st = np.concatenate(([0], cut))
     sp = np.append(cut, codes.size)
-    runs = [[int(codes[a]), int(a), int(b)] for a, b in zip(st, sp, strict=True)]
+    return _merge_runs([[int(codes[a]), int(a), int(b)] for a, b in zip(st, sp, strict=True)], min_len)
+
+
+def _merge_runs(runs: list[list[int]], min_len: int) -> list[list[int]]:
+    """The merging part of :func:`_runs`, on raw ``[code, start, stop]`` runs (modified in place)."""
     merged: list[list[int]] = []
     for r in runs:
         if merged and (r[2] - r[1] < min_len or merged[-1][0] == r[0]):
@@ -464,6 +468,105 @@ def _window_max(values: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum.reduceat(values[idx], cum)
 
 
+def _range_means(values: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``values[a[i]:b[i]].mean(axis=0)`` of non-empty ranges (sequential sums, as ``mean`` along axis 0)."""
+    idx, _, cum = _window_frames(a, b)
+    return np.add.reduceat(values[idx], cum, axis=0) / (b - a)[:, None]
+
+
+def detect_reorientations_many(
+    approach: np.ndarray, codes: np.ndarray, wa: np.ndarray, wb: np.ndarray, fps: float, cfg: EventConfig
+) -> list[list[tuple[int, int, str]]]:
+    """:func:`detect_reorientations` of every held window ``[wa[i], wb[i])`` of global frame arrays at once.
+
+    The raw mode runs, the reference directions of every mode switch, their elevations and the settle frames
+    are computed with numpy over all windows; only the run merging and the chaining of accepted switches
+    (each starts no earlier than the previous one ended) are walked in Python, on a few numbers per window.
+    The start rule ``last settled frame in [prev_end, a1)`` is ``max(prev_end, last settled frame in
+    [0, a1))``, which is what makes the settle search independent of the chaining.
+    """
+    out: list[list[tuple[int, int, str]]] = [[] for _ in range(wa.size)]
+    keep = np.flatnonzero(wb - wa >= 2)
+    if not keep.size:
+        return out
+    min_len = max(1, round(cfg.mode_min_s * fps))
+    ka, kb = wa[keep], wb[keep]
+    idx, wid, cum = _window_frames(ka, kb)
+    c = codes[idx]
+    brk = np.ones(idx.size, dtype=bool)
+    brk[1:] = c[1:] != c[:-1]
+    brk[cum] = True
+    rs = np.flatnonzero(brk)
+    re_ = np.append(rs[1:], idx.size)
+    rw = wid[rs]
+    # run stops never cross a window end: the next window's first frame is always a break
+    r_code, r_a, r_b, r_w = c[rs].tolist(), (rs - cum[rw]).tolist(), (re_ - cum[rw]).tolist(), rw.tolist()
+    t_w: list[int] = []
+    t_runs: list[tuple[int, int, int, int]] = []
+    j = 0
+    n_runs = len(r_w)
+    while j < n_runs:
+        w = r_w[j]
+        k = j
+        while k < n_runs and r_w[k] == w:
+            k += 1
+        if k - j >= 2:
+            merged = _merge_runs([[r_code[i], r_a[i], r_b[i]] for i in range(j, k)], min_len)
+            for (_, a0, b0), (_, a1, b1) in zip(merged[:-1], merged[1:], strict=False):
+                t_w.append(w)
+                t_runs.append((a0, b0, a1, b1))
+        j = k
+    if not t_w:
+        return out
+    tw = np.asarray(t_w, dtype=np.int64)
+    a0, b0, a1, b1 = (np.asarray(x, dtype=np.int64) for x in zip(*t_runs, strict=True))
+    base = ka[tw]
+    k0 = np.maximum(1, np.minimum(min_len, b0 - a0))
+    k1 = np.maximum(1, np.minimum(min_len, b1 - a1))
+
+    def unit_and_elevation(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x, y, z = m[:, 0], m[:, 1], m[:, 2]
+        n = np.sqrt(x * x + y * y + z * z)
+        ok = n > 1e-12
+        u = np.where(ok[:, None], m / np.where(ok, n, 1.0)[:, None], m)
+        return u, np.degrees(np.arcsin(np.clip(-u[:, 2], -1.0, 1.0)))
+
+    old_ref, old_el = unit_and_elevation(_range_means(approach, base + a0, base + a0 + k0))
+    new_ref, new_el = unit_and_elevation(_range_means(approach, base + b1 - k1, base + b1))
+    d_el = new_el - old_el
+    acc = np.flatnonzero(np.abs(d_el) >= cfg.reorient_min_deg)
+    if not acc.size:
+        return out
+    cos_settle = math.cos(math.radians(cfg.reorient_settle_deg))
+    # last frame in [0, a1) settled at the old direction, first in [a1, b1) settled at the new one (-1: none)
+    sa, sb = base[acc], base[acc] + a1[acc]
+    fi, fw, fc = _window_frames(sa, sb)
+    near = np.einsum("ij,ij->i", approach[fi], np.repeat(old_ref[acc], sb - sa, axis=0)) > cos_settle
+    local = np.arange(fi.size) - np.repeat(fc, sb - sa)
+    last_old = np.maximum.reduceat(np.where(near, local, -1), fc)
+    sa, sb = base[acc] + a1[acc], base[acc] + b1[acc]
+    fi, fw, fc = _window_frames(sa, sb)
+    near = np.einsum("ij,ij->i", approach[fi], np.repeat(new_ref[acc], sb - sa, axis=0)) > cos_settle
+    local = np.arange(fi.size) - np.repeat(fc, sb - sa)
+    big = np.iinfo(np.int64).max
+    first_new = np.minimum.reduceat(np.where(near, local, big), fc)
+    ends = np.where(first_new < big, a1[acc] + first_new + 1, b1[acc])
+    prev_end: dict[int, int] = {}
+    for w, lo, en, de in zip(
+        tw[acc].tolist(), last_old.tolist(), ends.tolist(), d_el[acc].tolist(), strict=True
+    ):
+        res = out[int(keep[w])]
+        pe = prev_end.get(w, 0)
+        start = max(lo, pe)
+        direction = "horizontal" if de > 0 else "vertical"
+        if res and res[-1][2] == direction and start - res[-1][1] <= min_len:
+            # passing through an intermediate mode (side -> diagonal -> top-down) is one reorientation
+            start = res.pop()[0]
+        res.append((start, max(en, start + 1), direction))
+        prev_end[w] = en
+    return out
+
+
 def segment_episodes(
     *,
     episode_index: np.ndarray,
@@ -481,11 +584,12 @@ def segment_episodes(
 ) -> list[EpisodeLabels | None]:
     """:func:`segment_episode` for many episodes at once (global frame arrays, episodes ``[starts, stops)``).
 
-    Grasps, releases, grasp-segment ends, lift peaks and held-to-end checks are computed for every cycle of
+    Grasps, releases, grasp-segment ends, lift peaks, held-to-end checks and the reorientations of held
+    windows whose approach name changes (:func:`detect_reorientations_many`) are computed for every cycle of
     every episode with numpy; only the objects are built per cycle. Episodes this fast path does not cover
-    (shorter than 2 frames, without a grasp, with a grasp approach that has no phrase, or whose approach
-    name changes while held, i.e. possible reorientations) come back as ``None``: the caller segments those
-    with :func:`segment_episode`. Results are identical to :func:`segment_episode` (a test checks it).
+    (shorter than 2 frames, without a grasp, or with a grasp approach that has no phrase: they are skipped
+    with a reason) come back as ``None``: the caller segments those with :func:`segment_episode`. Results are
+    identical to :func:`segment_episode` (a test checks it).
     """
     n_ep = starts.size
     out: list[EpisodeLabels | None] = [None] * n_ep
@@ -514,7 +618,7 @@ def segment_episodes(
     chg[1:] = code[1:] != code[:-1]
     csum = np.cumsum(chg)
     changes = csum[hold_end - 1] - csum[grasps]
-    bad_g = ~phrase_ok[anchor_idx[grasps]] | (changes > 0)
+    bad_g = ~phrase_ok[anchor_idx[grasps]]
     fallback = np.zeros(n_ep, dtype=bool)
     fallback[ep_of_g[bad_g]] = True
     fallback |= stops - starts < 2
@@ -549,6 +653,13 @@ def segment_episodes(
         peak[lw] = pk
     release_settle = max(1, round(cfg.release_settle_s * fps))
     place_end = np.where(last, stop_g, np.minimum(hold_end + release_settle, nxt))
+    # reorientations of the held windows whose grasp mode changes (the others have a single mode run)
+    reo_of: list[list[tuple[int, int, str]]] = [[] for _ in range(grasps.size)]
+    chg_g = np.flatnonzero(changes > 0)
+    if chg_g.size:
+        found = detect_reorientations_many(approach, code, grasps[chg_g], hold_end[chg_g], fps, cfg)
+        for k, r in zip(chg_g.tolist(), found, strict=True):
+            reo_of[k] = r
     # build the objects
     names = label_map.names
     g_list = grasps.tolist()
@@ -565,6 +676,8 @@ def segment_episodes(
         if s is None:
             if kind == "grasp":
                 s = templates.grasp_instruction(obj, arg)
+            elif kind == "reorient":
+                s = templates.reorient_instruction(obj, arg)
             elif kind == "lift":
                 s = templates.lift_instruction(obj)
             else:
@@ -595,16 +708,36 @@ def segment_episodes(
             gsk = cols[2][k] - a0
             segs.append(Segment("grasp", cursor, gsk, text("grasp", obj, name), approach=name))
             cursor = gsk
+            reos = reo_of[k]
+            if not hr and not cols[3][k]:
+                continue  # held to the end, nothing after the grasp segment
+            hold_end_k = cols[1][k] - a0
+            for rs, re_, direction in reos:
+                # as segment_episode: a lift before the turn when the arm rose, else the turn starts earlier
+                rs, re_ = max(rs + g, cursor), re_ + g
+                if rs > cursor:
+                    if height[a0 + cursor : a0 + rs].max() - height[a0 + cursor] >= cfg.min_lift_m:
+                        segs.append(Segment("lift", cursor, rs, text("lift", obj)))
+                    else:
+                        rs = cursor
+                re_ = min(max(re_, rs + 1), hold_end_k)
+                if re_ <= rs:
+                    continue
+                segs.append(
+                    Segment("reorient", rs, re_, text("reorient", obj, direction), direction=direction)
+                )
+                ep.reorientations.append({"start": rs, "end": re_, "direction": direction})
+                cursor = re_
             if not hr:
-                if cols[3][k]:  # held to the end after the grasp segment
-                    if not cols[4][k]:
+                if cursor < length:  # held to the end after the grasp segment (and any turns)
+                    if not reos and not cols[4][k]:
                         ep.warnings.append(
                             f"held from frame {g} to the end without lifting by {cfg.min_lift_m} m"
                         )
                     segs.append(Segment("lift", cursor, length, text("lift", obj)))
                     cursor = length
                 continue
-            pk = cols[5][k]
+            pk = cols[5][k] if not reos else -1
             if pk >= 0:
                 segs.append(Segment("lift", cursor, pk - a0, text("lift", obj)))
                 cursor = pk - a0

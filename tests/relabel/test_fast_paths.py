@@ -112,3 +112,32 @@ def test_review_writes_non_blank_grasp_thumbnails(sim_dataset, tmp_path):
         assert img.std() > 5 and (img < 250).mean() > 0.3  # not blank, not just the white background
     html = (tmp_path / "rev" / "review.html").read_text()
     assert "clusters.png" in html and thumbs[0].name in html
+
+
+def test_batched_reorientations_equal_per_window():
+    """detect_reorientations_many == detect_reorientations on noisy multi-mode held windows (random turns)."""
+    from relabel.anchors import LabelMap, nearest_anchor
+    from relabel.events import EventConfig, detect_reorientations, detect_reorientations_many
+
+    rng = np.random.default_rng(3)
+    modes = np.array([[0, 0, -1.0], [1, 0, 0], [0.7071, 0, -0.7071], [0, 1, 0], [0, 0.7071, -0.7071]])
+    chunks, wa, wb, pos = [], [], [], 0
+    for _ in range(60):
+        n = int(rng.integers(1, 120))
+        seq = modes[rng.integers(0, len(modes), size=int(rng.integers(1, 5)))]
+        v = np.repeat(seq, -(-n // len(seq)), axis=0)[:n] + rng.normal(0, 0.05, size=(n, 3))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        chunks.append(v)
+        wa.append(pos)
+        wb.append(pos + n)
+        pos += n
+    approach = np.concatenate(chunks)
+    codes = LabelMap().codes[nearest_anchor(approach)]
+    cfg = EventConfig()
+    got = detect_reorientations_many(approach, codes, np.array(wa), np.array(wb), 20.0, cfg)
+    want = [
+        detect_reorientations(approach[a:b], None, 20.0, cfg, codes=codes[a:b])
+        for a, b in zip(wa, wb, strict=True)
+    ]
+    assert got == want
+    assert sum(map(len, want)) > 10  # the case is not trivial
