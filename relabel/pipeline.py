@@ -3,15 +3,21 @@
 Two phases, each parallel over the data shards (``workers``; an episode never spans shards in LeRobot v3):
 
 1. **label** (:func:`label_shard`): read only the profile's columns with pyarrow, convert orientations and
-   gripper signals for all frames at once (numpy), then segment each episode (:mod:`relabel.events`);
+   gripper signals for all frames at once (numpy), then segment all its episodes at once
+   (:func:`relabel.events.segment_episodes`, numpy over the concatenated frames and episode bounds);
 2. **write** (:func:`write_shard`): rewrite each shard with the per-frame dense instruction as its task and the
-   ``language_persistent`` / ``language_events`` columns, one row group per episode.
+   ``language_persistent`` / ``language_events`` columns (Arrow ``take``), streamed in row groups of whole
+   episodes.
 
 :func:`relabel` wraps both: it refuses to write into the source, builds the output in a temporary sibling
 directory (videos and other files hard-linked, or copied, byte for byte), stages the language rows through
 lerobot's ``EpisodeStaging`` and checks them with its ``StagingValidator``, updates ``meta/`` (tasks, episodes,
 stats, ``info.json``) so ``LeRobotDataset(root=out)`` reloads it, writes the segments file and the report,
 and finally moves the directory into place. The source is only ever read.
+
+Performance (``bench/relabel.py``): labeling runs at about 2.5x the time of reading its columns alone; end to
+end, most of the time is the format itself, re-reading every source column and writing each frame's copy of
+its episode's language rows (the bench prints that floor as (c)).
 """
 
 from __future__ import annotations
@@ -420,9 +426,9 @@ def write_table_one_row_group_per_episode(table: Any, path: str | Path) -> None:
 def write_shard(job: _WriteJob) -> None:
     """Rewrite one shard: new ``task_index`` per frame plus the language columns.
 
-    Streamed one output row group at a time (source row groups read, language columns built, written): the
-    buffers of one group are reused for the next, instead of materializing the whole shard's per-frame
-    language lists (hundreds of MB per million frames) at once, whose fresh pages cost more than the copy.
+    Streamed one output row group at a time (source row groups read, language columns built, written), so
+    peak memory is one group's worth, not the whole shard's per-frame language lists (hundreds of MB per
+    million frames).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
