@@ -150,11 +150,13 @@ def main() -> None:
     print(f"(a) read needed parquet columns only: {read_rate:,.0f} frames/s ({read_s:.2f} s)")
     print(f"(b) naive LeRobotDataset[i] loop over {n_naive} frames: {naive_rate:,.0f} frames/s")
     out = work / "out"
+    label_times: dict[int, float] = {}
     for workers in workers_list:
         cfg = RelabelConfig(workers=workers, report=False, overwrite=True)
         t = time.perf_counter()
         _, _, eps = label_dataset(src, cfg)
         label_s = time.perf_counter() - t
+        label_times[workers] = label_s
         label_rate = total / label_s
         t = time.perf_counter()
         res = relabel(src, out, cfg)
@@ -188,6 +190,12 @@ def main() -> None:
     print(
         f"(c) floor: read the source data files + write the relabeled tables, one process: "
         f"{total / floor_s:,.0f} frames/s ({floor_s:.2f} s) = {total / floor_s / read_rate:.1%} of (a)"
+    )
+    w0 = min(label_times)
+    bound_s = floor_s + label_times[w0]
+    print(
+        f"ceiling of a sequential run, (c) + labeling (workers={w0}) and nothing else: {total / bound_s:,.0f} "
+        f"frames/s = {total / bound_s / read_rate:.1%} of (a)"
     )
     print(f"labeled {len(res.labeled)}/{len(eps)} episodes")
     if not args.keep:
