@@ -35,6 +35,15 @@ from steer_common.machine import describe_machine
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 
+def cpu_s() -> float:
+    """CPU seconds of this process (all its threads) plus its waited-for children (the worker pools).
+
+    On a shared machine wall time is inflated by whatever else runs; CPU time is what the code itself costs.
+    """
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def build(root: Path, frames: int, shards: int, seed_episodes: int) -> int:
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -133,10 +142,10 @@ def main() -> None:
 
     layout = open_layout(src)
     cols = ["episode_index", "task_index"] + BUILTIN_PROFILES["steer-sim"].needed_columns()
-    t = time.perf_counter()
+    t, c = time.perf_counter(), cpu_s()
     for p in layout.data_files:
         read_columns(p, cols)
-    read_s = time.perf_counter() - t
+    read_s, read_cpu = time.perf_counter() - t, cpu_s() - c
     read_rate = total / read_s
 
     ds = LeRobotDataset("local/bench", root=src)
@@ -147,28 +156,32 @@ def main() -> None:
         _ = item["observation.state"], item["action"]
     naive_rate = n_naive / (time.perf_counter() - t)
 
-    print(f"(a) read needed parquet columns only: {read_rate:,.0f} frames/s ({read_s:.2f} s)")
+    print(
+        f"(a) read needed parquet columns only: {read_rate:,.0f} frames/s ({read_s:.2f} s; {read_cpu:.2f} cpu-s)"
+    )
     print(f"(b) naive LeRobotDataset[i] loop over {n_naive} frames: {naive_rate:,.0f} frames/s")
     out = work / "out"
     label_times: dict[int, float] = {}
     for workers in workers_list:
         cfg = RelabelConfig(workers=workers, report=False, overwrite=True)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), cpu_s()
         _, _, eps = label_dataset(src, cfg)
-        label_s = time.perf_counter() - t
+        label_s, label_cpu = time.perf_counter() - t, cpu_s() - c
         label_times[workers] = label_s
         label_rate = total / label_s
-        t = time.perf_counter()
+        t, c = time.perf_counter(), cpu_s()
         res = relabel(src, out, cfg)
-        e2e_s = time.perf_counter() - t
+        e2e_s, e2e_cpu = time.perf_counter() - t, cpu_s() - c
         e2e_rate = total / e2e_s
         print(
             f"relabel workers={workers}, labeling only: {label_rate:,.0f} frames/s ({label_s:.2f} s) = "
-            f"{label_rate / read_rate:.1%} of (a), {label_rate / naive_rate:.0f}x (b)"
+            f"{label_rate / read_rate:.1%} of (a), {label_rate / naive_rate:.0f}x (b); {label_cpu:.2f} cpu-s = "
+            f"{read_cpu / label_cpu:.1%} of (a) in cpu time"
         )
         print(
             f"relabel workers={workers}, end to end incl. writing the new dataset: {e2e_rate:,.0f} frames/s "
-            f"({e2e_s:.2f} s) = {e2e_rate / read_rate:.1%} of (a), {e2e_rate / naive_rate:.0f}x (b)"
+            f"({e2e_s:.2f} s) = {e2e_rate / read_rate:.1%} of (a), {e2e_rate / naive_rate:.0f}x (b); "
+            f"{e2e_cpu:.2f} cpu-s = {read_cpu / e2e_cpu:.1%} of (a) in cpu time"
         )
         print("  phase timings (s): " + ", ".join(f"{k}={v:.2f}" for k, v in res.timings.items()))
     # the format's own floor: reading every source shard whole and writing the relabeled tables (built
