@@ -11,9 +11,10 @@ Printed, all measured in this process on this machine:
 * environment control steps/s of :class:`sim_scenes.quadruped.QuadrupedEnv` (25 physics steps, PD
   interpolation, observation, reward) beside raw ``mj_step`` calls/s on the same model (and the control-step
   rate that raw rate would give, /25);
-* learner critic updates/s of the batched 10-critic LayerNorm ensemble (RLPD's 2x256, batch 256: one
-  ``baddbmm`` per layer) beside the same update written as a loop over 10 ordinary ``nn.Sequential`` critics,
-  and full ``SAC.update`` calls/s (critic + actor + temperature).
+* learner critic updates/s of the batched 10-critic LayerNorm ensemble (one wide GEMM for the shared first
+  layer, one ``baddbmm`` per later layer) beside the same update written as a loop over 10 ordinary
+  ``nn.Sequential`` critics, and full ``SAC.update`` calls/s (critic + actor + temperature), at RLPD's size
+  (2x256, batch 256) and at the behaviors' CPU-budget width (2x128, batch 128).
 
 Networks are untrained (timing does not depend on the weights); the selection uses the shipped behaviors'
 architecture (2x128 actors, 2 critics each) unless ``--hidden``/``--critics`` say otherwise.
@@ -183,11 +184,13 @@ def main() -> None:
         f"steps/s; raw mj_step {raw:,.0f}/s (= {raw / n_sub:,.0f} control steps/s); env at "
         f"{ctrl * n_sub / raw:.0%} of raw"
     )
-    b, loop, full = bench_learner(args.updates)
-    print(
-        f"learner (10 LayerNorm critics 2x256, batch 256): batched ensemble {b:.1f} critic updates/s, "
-        f"per-critic loop {loop:.1f}/s ({b / loop:.2f}x); full SAC.update (critic+actor+temperature) {full:.1f}/s"
-    )
+    for width, batch in ((256, 256), (128, 128)):  # RLPD's size, then the CPU-budget size of the behaviors
+        b, loop, full = bench_learner(args.updates, 10, (width, width), batch)
+        print(
+            f"learner (10 LayerNorm critics 2x{width}, batch {batch}): batched ensemble {b:.1f} critic updates/s, "
+            f"per-critic loop {loop:.1f}/s ({b / loop:.2f}x); full SAC.update (critic+actor+temperature) "
+            f"{full:.1f}/s"
+        )
     print(f"machine after: {describe_machine()}")
 
 
