@@ -3,7 +3,7 @@
 #
 #   bash scripts/train_default_policies.sh [WORKDIR]      # default WORKDIR: data/default_policies
 #
-# 1. collect 96 scripted demonstrations (seed 1), 2. relabel them with STEER's primitives, 3. train the STEER
+# 1. collect 240 scripted demonstrations (seed 2), 2. relabel them with STEER's primitives, 3. train the STEER
 # policy (dense labels) and the RT-1-style baseline (the same frames with their original coarse tasks) side by
 # side, one torch thread each, 4. evaluate both on every suite. Each step is skipped when its output exists, so
 # an interrupted run continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints
@@ -15,13 +15,13 @@ STEER=${STEER:-.venv/bin/steer}
 export HF_HUB_OFFLINE=1
 mkdir -p "$WORK"
 
-[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 96 --workers 2 --out "$WORK/sim" --seed 1
+[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 240 --workers 2 --out "$WORK/sim" --seed 2
 [ -f "$WORK/sim_steer/meta/info.json" ] || "$STEER" relabel "$WORK/sim" "$WORK/sim_steer" --score "$WORK/sim/groundtruth.jsonl"
 
 train() {  # train OUT LABELS
   local resume=()
   [ -f "$WORK/$1/train_state.pt" ] && resume=(--resume)
-  "$STEER" train --dataset "$WORK/sim_steer" --out "$WORK/$1" --labels "$2" --steps 4000 --seed 0 --threads 1 \
+  "$STEER" train --dataset "$WORK/sim_steer" --out "$WORK/$1" --labels "$2" --steps 5000 --seed 0 --threads 1 \
     --no-progress "${resume[@]}"
 }
 train steer dense > "$WORK/train_steer.log" 2>&1 &
