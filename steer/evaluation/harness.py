@@ -50,6 +50,8 @@ LANGUAGES: tuple[str, ...] = ("dense", "original")
 
 #: Step caps per command (scripted grasps take 150-400 steps, the other primitives 30-150).
 GRASP_STEPS, LIFT_STEPS, REORIENT_STEPS, PLACE_STEPS, TASK_STEPS = 450, 120, 240, 200, 800
+#: Steps of holding still (arm at rest, last gripper command) after a program, before it is scored.
+SETTLE_STEPS = 10
 #: An object counts as undisturbed when it moved less than this (metres).
 UNDISTURBED_M = 0.02
 
@@ -63,7 +65,7 @@ class EpisodeLog:
     """What happened in one episode, beyond the final simulator state.
 
     Attributes:
-        steps: control steps in all.
+        steps: control steps in all (the program's, then :data:`SETTLE_STEPS` of holding still).
         commands: per command ``{"instruction", "steps", "finished"}``.
         close_approach: approach vector (gripper +z in the world) at the first frame the gripper was
             commanded closed, or None if it never closed.
@@ -129,6 +131,12 @@ def run_episode(env: Any, executor: Executor, trial: Trial, language: str) -> tu
     for command in trial.programs[language]:
         steps, finished = executor.execute(env, command, step)
         log.commands.append({"instruction": command.instruction, "steps": steps, "finished": finished})
+    # Hold still with the last gripper command before scoring: an executor that stops right after commanding
+    # the gripper closed has not yet closed the fingers (the scripted grasp holds for 10 steps itself).
+    hold = np.zeros(7)
+    hold[6] = last_grip[0]
+    for _ in range(SETTLE_STEPS):
+        step(hold)
     log.seconds = time.perf_counter() - t0
     return log, trial.scorer(env, log)
 

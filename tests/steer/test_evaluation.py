@@ -9,7 +9,7 @@ import pytest
 
 from steer.evaluation import EvalError, build_trials, run_trials
 from steer.evaluation.executors import Command, OracleExecutor
-from steer.evaluation.harness import Trial, pouring_program
+from steer.evaluation.harness import SETTLE_STEPS, Trial, pouring_program
 from steer.evaluation.report import format_table, summarize
 
 
@@ -73,7 +73,7 @@ def test_oracle_pours_with_the_dense_program():
     assert dense["success"], dense
     assert dense["balls_left"] == 0 and dense["cup_upright"]
     assert [c["finished"] for c in dense["commands"]] == [True] * 5
-    assert dense["steps"] == sum(c["steps"] for c in dense["commands"])
+    assert dense["steps"] == sum(c["steps"] for c in dense["commands"]) + SETTLE_STEPS
     table = format_table({"oracle": summarize([dense])})
     assert "pouring" in table and "100%" in table
     json.dumps(summarize([dense]))  # the --json figures are plain data
@@ -91,4 +91,4 @@ def test_executed_approach_is_none_without_a_close():
     trial = _pick(build_trials("steerability", 1, 0), "red can/top-down")
     row = next(run_trials(Idle(), "dense", trial))
     assert row["executed"] == "none" and not row["match"] and not row["grasped"]
-    assert row["steps"] == 3 and row["commands"][0]["finished"] is False
+    assert row["steps"] == 3 + SETTLE_STEPS and row["commands"][0]["finished"] is False
