@@ -29,6 +29,7 @@ from skills_api.backends import (
 from skills_api.errors import (
     BackendUnavailable,
     InvalidCall,
+    LocomotionError,
     PlannerError,
     ProgramBudgetExceeded,
     ProgramError,
@@ -40,6 +41,7 @@ from skills_api.errors import (
     UnknownObjectError,
     WorkspaceError,
 )
+from skills_api.locomotion import LOCOMOTION_SUITES, LocomotionSkill, WalkResult
 from skills_api.orchestrate import TaskOutcome, format_call, run_task
 from skills_api.planners import (
     PLANNER_NAMES,
@@ -60,6 +62,10 @@ from skills_api.tasks import TASK_KINDS, TaskSpec, parse_task
 
 __all__ = [
     "BACKEND_NAMES",
+    "LOCOMOTION_SUITES",
+    "LocomotionError",
+    "LocomotionSkill",
+    "WalkResult",
     "PLANNER_NAMES",
     "PROGRAM_API",
     "TASK_KINDS",

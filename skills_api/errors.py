@@ -53,3 +53,7 @@ class SessionBusy(SkillsApiError):
 
 class InvalidCall(SkillsApiError, ValueError):
     """A call is well-formed but cannot apply here (e.g. reorienting a bowl); the message says what can."""
+
+
+class LocomotionError(SkillsApiError, ValueError):
+    """A locomotion call with an unknown suite or an invalid distance or step limit."""
