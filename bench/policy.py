@@ -118,7 +118,7 @@ def bench_training(dataset: Path, steps: int) -> float:
 
 
 def main() -> int:
-    from steer.evaluation.runner import DEFAULT_POLICY
+    from steer import DEFAULT_POLICY
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument(

@@ -128,10 +128,12 @@ TRAIN_ADJECTIVES: tuple[str, ...] = ("small", "plastic", "round", "big")
 EVAL_ADJECTIVE = "shiny"
 
 
-def _split_name(name: str) -> tuple[str, str]:
-    """``"pink cup"`` -> ``("pink", "cup")``; a one-word name has no qualifier."""
+def _name_parts(name: str, kind: str | None) -> tuple[str, str, str]:
+    """``("pink ", "cup", "mug")`` for ``"pink cup"``: qualifier prefix, noun, synonym (by ``kind``, else noun)."""
     words = name.split()
-    return " ".join(words[:-1]), words[-1]
+    prefix = " ".join(words[:-1]) + " " if len(words) > 1 else ""
+    noun = words[-1]
+    return prefix, noun, KIND_SYNONYMS.get(kind or noun, noun)
 
 
 def name_variants(name: str, kind: str) -> dict[str, str]:
@@ -141,9 +143,7 @@ def name_variants(name: str, kind: str) -> dict[str, str]:
     extra adjective never used in training: "shiny pink cup") and ``generic`` ("pink object", the paper's
     "black and white object").
     """
-    qual, noun = _split_name(name)
-    synonym = KIND_SYNONYMS.get(kind, noun)
-    prefix = f"{qual} " if qual else ""
+    prefix, noun, synonym = _name_parts(name, kind)
     return {
         "short": noun,
         "synonym": f"{prefix}{synonym}",
@@ -159,14 +159,6 @@ def training_name_forms(name: str, kind: str | None = None) -> list[str]:
     ("small pink cup"), qualifier + "object" ("pink object"); duplicates and the name itself removed.
     ``kind`` picks the synonym (defaults to the noun, which is the kind for most scene objects).
     """
-    qual, noun = _split_name(name)
-    prefix = f"{qual} " if qual else ""
-    synonym = KIND_SYNONYMS.get(kind or noun, noun)
+    prefix, noun, synonym = _name_parts(name, kind)
     forms = [noun, f"{prefix}{synonym}", *(f"{adj} {name}" for adj in TRAIN_ADJECTIVES), f"{prefix}object"]
     return [f for f in dict.fromkeys(forms) if f != name]
-
-
-def augment_name(name: str, kind: str | None, rng) -> str:
-    """A random element of :func:`training_name_forms` (``rng``: a numpy Generator)."""
-    forms = training_name_forms(name, kind)
-    return forms[int(rng.integers(len(forms)))]

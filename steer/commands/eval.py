@@ -68,9 +68,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
+    from steer import DEFAULT_BASELINE, DEFAULT_POLICY
     from steer.evaluation.harness import EvalError, build_trials
     from steer.evaluation.report import format_table, summarize
-    from steer.evaluation.runner import DEFAULT_BASELINE, DEFAULT_POLICY, MethodSpec, evaluate
+    from steer.evaluation.runner import MethodSpec, evaluate
 
     methods = []
     policy = args.policy or str(DEFAULT_POLICY)

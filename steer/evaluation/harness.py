@@ -293,9 +293,11 @@ NAMING_TARGETS: tuple[tuple[str, str, str], ...] = (
 
 def naming_trials(episodes: int, seed: int) -> list[Trial]:
     """Grasp + lift with the scene name and each variant of :func:`relabel.templates.name_variants`."""
+    from sim_scenes.tabletop import scene_config
+
     trials = []
     for scene, obj, approach in NAMING_TARGETS:
-        kind = {"pink cup": "cup", "red can": "can", "white kettle": "kettle"}[obj]
+        kind = next(o.kind for o in scene_config(scene).objects if o.name == obj)
         variants = {"canonical": obj, **name_variants(obj, kind)}
         for form, said in variants.items():
             programs = {

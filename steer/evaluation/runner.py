@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from steer import DEFAULT_BASELINE, DEFAULT_POLICY  # noqa: F401  (re-exported for steer eval)
 from steer.evaluation.harness import EvalError, build_trials, run_trials
 
 

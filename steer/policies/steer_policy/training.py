@@ -499,8 +499,9 @@ def train(
         }
     )
     embedder = TextEmbedder()
-    texts, aug_table = name_augmentation_table(data.vocabulary, data.object_names)
-    if cfg.name_augment <= 0:
+    if cfg.name_augment > 0:
+        texts, aug_table = name_augmentation_table(data.vocabulary, data.object_names)
+    else:
         texts, aug_table = data.vocabulary, np.arange(len(data.vocabulary))[:, None]
     instr_emb = embedder.embed(texts)
     aug_table_t = torch.from_numpy(aug_table)
