@@ -25,7 +25,7 @@ LABEL_KINDS: tuple[str, ...] = ("dense", "original")
 
 
 #: Ways to read an arm action off its bin distribution (:attr:`SteerPolicyConfig.decode`).
-DECODE_MODES: tuple[str, ...] = ("argmax", "local_mean")
+DECODE_MODES: tuple[str, ...] = ("mean", "argmax", "local_mean")
 
 
 @dataclass
@@ -58,9 +58,13 @@ class SteerPolicyConfig:
         dataset: dataset root the policy was trained on, provenance only.
         seed: training seed, provenance only.
         steps: optimizer steps the weights have seen.
-        decode: how an arm action is read off its bin distribution: ``argmax`` (RT-1: the most likely bin's
-            centre) or ``local_mean`` (the probability-weighted mean of the bins within ``decode_window`` of the
-            most likely one: sub-bin resolution without averaging distant modes).
+        decode: how an arm action is read off its bin distribution: ``mean`` (the expected bin centre, per
+            dimension), ``argmax`` (RT-1: the most likely bin's centre) or ``local_mean`` (the
+            probability-weighted mean of the bins within ``decode_window`` of the most likely one). ``mean`` is
+            the default because it was measured best: with the mode-seeking decoders the arm stalls centimetres
+            short of the grasp, since "no motion" is the most common single bin of a dimension whose remaining
+            mass is spread over many small motions (10 grasp rollouts: 7 held with ``mean``, 1 with
+            ``local_mean``).
         decode_window: half-width in bins of the ``local_mean`` window.
         object_names: object names seen in training (names of unseen objects still work through MiniLM).
     """
@@ -83,7 +87,7 @@ class SteerPolicyConfig:
     gripper_threshold: float = 0.0
     done_threshold: float = 0.5
     done_window: int = 2
-    decode: str = "local_mean"
+    decode: str = "mean"
     decode_window: int = 3
     labels: str = "dense"
     dataset: str = ""

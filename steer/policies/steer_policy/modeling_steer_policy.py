@@ -183,6 +183,13 @@ def bins_to_actions(bins: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
     return low + (np.asarray(bins) + 0.5) * width
 
 
+def mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
+    """``(..., 6)`` actions: the expected bin centre of each dimension under ``probs`` (``(..., 6, n_bins)``)."""
+    low, width = bin_edges(config)
+    centres = low[:, None] + (np.arange(probs.shape[-1])[None, :] + 0.5) * width[:, None]  # (6, n_bins)
+    return (probs * centres).sum(-1) / probs.sum(-1)
+
+
 def local_mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
     """``(..., 6)`` actions: the mean bin centre weighted by ``probs`` within ``decode_window`` bins of the mode.
 
@@ -367,6 +374,8 @@ class SteerPolicy:
         if self.sample:
             bins = np.array([self._rng.choice(arm.shape[1], p=p / p.sum()) for p in arm])
             action[:6] = bins_to_actions(bins, self.config)
+        elif self.config.decode == "mean":
+            action[:6] = mean_actions(arm, self.config)
         elif self.config.decode == "local_mean":
             action[:6] = local_mean_actions(arm, self.config)
         else:
