@@ -1,7 +1,9 @@
 """Rendering of the planner system prompt, the in-context examples and the chat messages.
 
 The API description is a list of dicts ``{"name", "signature", "doc", "choices"}`` as produced by
-``skills_api.session.api_description()``; entries without a docstring describe result types.
+``skills_api.session.api_description()``; entries without a docstring describe result types. The quadruped's
+locomotion API (``skills_api.locomotion.locomotion_api_description()``, same format) is an optional second
+section of the system prompt.
 """
 
 from __future__ import annotations
@@ -19,6 +21,12 @@ ROBOT = (
     "You control a Franka Panda robot arm with a parallel gripper standing at a table. You steer it by "
     "writing a short Python program that calls the skill API below; each call runs one learned skill "
     "to completion and returns its result."
+)
+
+#: Opening of the system prompt's locomotion section: a second robot, whose skills tabletop programs cannot call.
+QUADRUPED = (
+    "A second robot, a quadruped on its own scene, walks with learned locomotion behaviors. Its skills below "
+    "run on the quadruped scene only; they are not defined in tabletop programs."
 )
 
 #: Rules for the code, stated in the system prompt (the sandbox enforces them).
@@ -71,9 +79,20 @@ def render_scene(objects: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
-def render_system_prompt(api: list[dict[str, Any]], examples: list[Example] | None = None) -> str:
-    """The full system prompt: robot, API (from the caller's description), rules and examples."""
-    parts = [ROBOT, "", "API:", render_api(api), "", "Rules:"]
+def render_system_prompt(
+    api: list[dict[str, Any]],
+    examples: list[Example] | None = None,
+    locomotion_api: list[dict[str, Any]] | None = None,
+) -> str:
+    """The full system prompt: robot, API (from the caller's description), rules and examples.
+
+    With ``locomotion_api`` (the quadruped's API, same format) a section ``Quadruped locomotion API:`` follows
+    the API; without it the prompt is exactly the tabletop one.
+    """
+    parts = [ROBOT, "", "API:", render_api(api)]
+    if locomotion_api:
+        parts += ["", "Quadruped locomotion API:", QUADRUPED, render_api(locomotion_api)]
+    parts += ["", "Rules:"]
     parts += [f"- {r}" for r in RULES]
     if examples:
         parts += ["", "Examples:"]

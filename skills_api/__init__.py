@@ -4,7 +4,8 @@ A :class:`Session` exposes ``grasp(obj, approach)``, ``lift(obj)``, ``reorient(o
 ``reset()``, ``objects()`` and ``image()``; each primitive call becomes the exact instruction the policy was
 trained on (:mod:`relabel.templates`) and returns a typed :class:`CallResult`. Planners (``stub``, ``human``,
 ``openai``) write programs, the sandbox (:mod:`skills_api.sandbox`) checks and runs them, and
-:mod:`skills_api.server` serves the same API over HTTP (``steer serve``).
+:mod:`skills_api.server` serves the same API over HTTP (``steer serve``). :class:`LocomotionSkill` walks the
+quadruped (``walk_forward``, ROAM behavior selection); its API is listed in the planner's system prompt too.
 
 Import is light: numpy and the standard library; robosuite loads when a session first builds its scene, and
 FastAPI only with :mod:`skills_api.server`.
@@ -41,7 +42,13 @@ from skills_api.errors import (
     UnknownObjectError,
     WorkspaceError,
 )
-from skills_api.locomotion import LOCOMOTION_SUITES, LocomotionSkill, WalkResult
+from skills_api.locomotion import (
+    LOCOMOTION_API,
+    LOCOMOTION_SUITES,
+    LocomotionSkill,
+    WalkResult,
+    locomotion_api_description,
+)
 from skills_api.orchestrate import TaskOutcome, format_call, run_task
 from skills_api.planners import (
     PLANNER_NAMES,
@@ -62,6 +69,7 @@ from skills_api.tasks import TASK_KINDS, TaskSpec, parse_task
 
 __all__ = [
     "BACKEND_NAMES",
+    "LOCOMOTION_API",
     "LOCOMOTION_SUITES",
     "LocomotionError",
     "LocomotionSkill",
@@ -105,6 +113,7 @@ __all__ = [
     "extract_code",
     "format_call",
     "load_rollout",
+    "locomotion_api_description",
     "make_backend",
     "make_planner",
     "parse_task",

@@ -6,6 +6,8 @@ single-life test schedule (joint stiffness or foot friction changing every K ste
 behavior at every step by a softmax over their values and fine-tuning the chosen one online
 (``steer.roam.deploy.run_life``). :meth:`LocomotionSkill.values` gives the behaviors' values of the current
 state: a planner's feasibility signal (all low: the robot is unlikely to make progress).
+:func:`locomotion_api_description` gives ``walk_forward`` and ``values`` as data for planner system prompts
+(generated from the signatures and docstrings below, like :func:`skills_api.session.api_description`).
 
 Example::
 
@@ -20,9 +22,13 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from skills_api.errors import LocomotionError
+from skills_api.session import describe_api
 
 #: The ROAM suites a locomotion skill can run on (``sim_scenes.quadruped.SUITES``).
 LOCOMOTION_SUITES: tuple[str, ...] = ("stiffness", "friction")
+
+#: The locomotion functions a planner is told about, in the order the system prompt lists them.
+LOCOMOTION_API: tuple[str, ...] = ("walk_forward", "values")
 
 
 @dataclass
@@ -98,7 +104,7 @@ class LocomotionSkill:
         return self._prepared
 
     def values(self, seed: int = 0) -> dict[str, float]:
-        """Each behavior's value (critic ensemble, 5 sampled actions) at the start of a walk from ``seed``."""
+        """Each behavior's value (name -> its critic ensemble's estimate over 5 sampled actions) at the start of a walk from scene seed `seed`: a feasibility signal, the higher the better; if all are low the robot is unlikely to make progress."""
         from sim_scenes.quadruped import get_suite
         from steer.roam.deploy import make_life_env
         from steer.roam.selection import BehaviorStack
@@ -110,10 +116,10 @@ class LocomotionSkill:
         return {name: round(float(x), 4) for name, x in zip(prepared.names, v.tolist(), strict=True)}
 
     def walk_forward(self, meters: float, seed: int = 0, max_steps: int = 2000) -> WalkResult:
-        """Walk ``meters`` forward from a fresh start (scene seed ``seed``), at most ``max_steps`` steps.
+        """Walk the quadruped `meters` forward from a fresh start (scene seed `seed`) in at most `max_steps` control steps (20 Hz): every step ROAM picks a behavior by a softmax over their values and (unless the skill was made with `online_finetune=False`) fine-tunes it online. Returns whether it got there, the steps, falls and distance, and the behavior probabilities over time.
 
         Raises:
-            LocomotionError: ``meters`` not positive or ``max_steps`` below 1.
+            LocomotionError: `meters` not positive or `max_steps` below 1.
         """
         if not meters > 0:
             raise LocomotionError(f"walk_forward: meters must be positive, got {meters}")
@@ -133,3 +139,13 @@ class LocomotionSkill:
             probabilities=res.probs,
             chosen=res.chosen,
         )
+
+
+def locomotion_api_description() -> list[dict[str, Any]]:
+    """The locomotion API generated from :class:`LocomotionSkill`'s own signatures and docstrings.
+
+    Returns ``{"name", "signature", "doc", "choices"}`` for ``walk_forward`` and ``values``
+    (:data:`LOCOMOTION_API`), then the fields of :class:`WalkResult` under a doc-less pseudo-entry; pass it to
+    :func:`planner_prompts.render_system_prompt` as ``locomotion_api``.
+    """
+    return describe_api(LocomotionSkill, LOCOMOTION_API, (WalkResult,))

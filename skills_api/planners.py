@@ -6,7 +6,8 @@
 - ``openai``: any OpenAI-compatible chat-completions endpoint, configured by the environment variables
   ``STEER_OPENAI_BASE_URL`` (e.g. ``http://127.0.0.1:8000/v1``), ``STEER_OPENAI_MODEL`` and
   ``STEER_OPENAI_API_KEY`` (optional for local servers). It sends the system prompt generated from the API,
-  the task, the scene and optionally the scene image, and extracts the code from the reply.
+  the task, the scene and optionally the scene image, and extracts the code from the reply. Its system prompt
+  also lists the quadruped's locomotion API (:func:`skills_api.locomotion.locomotion_api_description`).
 
 Example::
 
@@ -254,24 +255,33 @@ class OpenAIPlanner:
         config: the endpoint (default: from the environment).
         store: a :class:`planner_prompts.ProgramStore` whose successful programs are added as examples.
         examples: built-in examples (default: :func:`planner_prompts.load_examples`).
+        locomotion_api: the quadruped's locomotion API listed in the system prompt after the tabletop API
+            (default: :func:`skills_api.locomotion.locomotion_api_description`; ``[]`` leaves it out).
     """
 
     name = "openai"
 
     def __init__(
-        self, config: OpenAIConfig | None = None, store: Any = None, examples: list[Any] | None = None
+        self,
+        config: OpenAIConfig | None = None,
+        store: Any = None,
+        examples: list[Any] | None = None,
+        locomotion_api: list[dict[str, Any]] | None = None,
     ):
         from planner_prompts import load_examples
+        from skills_api.locomotion import locomotion_api_description
 
         self.config = config or OpenAIConfig.from_env()
         self.store = store
         self.examples = load_examples() if examples is None else examples
+        self.locomotion_api = locomotion_api_description() if locomotion_api is None else locomotion_api
         self.last_request: dict[str, Any] | None = None
 
     def system_prompt(self, api: list[dict[str, Any]]) -> str:
         from planner_prompts import render_system_prompt, select_examples
 
-        return render_system_prompt(api, select_examples(self.examples, self.store))
+        examples = select_examples(self.examples, self.store)
+        return render_system_prompt(api, examples, self.locomotion_api)
 
     def plan(self, context: PlanContext) -> Plan:
         from planner_prompts import build_messages, render_scene
@@ -324,7 +334,9 @@ class OpenAIPlanner:
 _FACTORIES: dict[str, Callable[..., Planner]] = {
     "stub": lambda **kw: StubPlanner(),
     "human": lambda **kw: HumanPlanner(kw.get("stdin"), kw.get("stdout")),
-    "openai": lambda **kw: OpenAIPlanner(kw.get("config"), kw.get("store"), kw.get("examples")),
+    "openai": lambda **kw: OpenAIPlanner(
+        kw.get("config"), kw.get("store"), kw.get("examples"), kw.get("locomotion_api")
+    ),
 }
 
 

@@ -8,11 +8,14 @@ Endpoints (JSON; the schema is at ``/openapi.json``, interactive docs at ``/docs
 - ``POST /validate`` check a program; ``POST /program`` run one through the sandbox; ``POST /task`` plan and
   run a task with the ``stub`` or ``openai`` planner
 - ``POST /recording/start`` and ``/recording/stop``: record rollouts under the server's record directory
+- ``POST /locomotion/walk_forward`` walk the quadruped with ROAM selection, answering a ``WalkResult``;
+  ``GET /locomotion/values`` the behaviors' values (a feasibility signal). The suite's
+  :class:`~skills_api.locomotion.LocomotionSkill` is built, and torch loaded, on the first locomotion call.
 
 Safety: binds 127.0.0.1 by default; binding anywhere else requires a token, which clients then send as
 ``Authorization: Bearer <token>`` (401 otherwise). One command at a time per robot: a command that arrives
-while another runs gets 409 with the running command's name. All simulation work happens on one worker
-thread (MuJoCo and its GL context stay on one thread).
+while another runs gets 409 with the running command's name (the quadruped shares the lock and the thread).
+All simulation work happens on one worker thread (MuJoCo and its GL context stay on one thread).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from skills_api.errors import (
     SessionBusy,
     SkillsApiError,
 )
+from skills_api.locomotion import LOCOMOTION_SUITES, LocomotionSkill
 from skills_api.session import Session
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -171,6 +175,29 @@ class StatusModel(BaseModel):
     last_error: str | None
 
 
+class WalkRequest(BaseModel):
+    meters: float = Field(examples=[1.0], description="distance to walk forward (positive)")
+    seed: int = Field(0, description="scene seed of the fresh start (same seed, same walk)")
+    max_steps: int = Field(2000, description="control steps (20 Hz) before giving up")
+    suite: str = Field("friction", description=f"ROAM suite: {' or '.join(LOCOMOTION_SUITES)}")
+
+
+class WalkResultModel(BaseModel):
+    reached: bool = Field(description="covered `meters` within `max_steps`")
+    steps: int
+    falls: int
+    distance: float = Field(description="metres covered along the walking direction")
+    behaviors: list[str] = Field(description="behavior names, the columns of `probabilities`")
+    probabilities: list[list[float]] = Field(description="per step, the selection softmax over the behaviors")
+    chosen: list[int] = Field(description="per step, the index of the behavior that acted")
+
+
+class LocomotionValuesModel(BaseModel):
+    suite: str
+    seed: int
+    values: dict[str, float] = Field(description="behavior name -> value at the start of a walk from `seed`")
+
+
 class ErrorModel(BaseModel):
     error: str
     detail: str
@@ -186,11 +213,20 @@ class RobotService:
     Args:
         session_factory: builds the :class:`Session` (called once, on the worker thread).
         record_dir: where ``/recording/start`` and ``/task`` with ``record`` write rollouts.
+        locomotion_factory: builds the quadruped's :class:`LocomotionSkill` of a suite (called once per suite,
+            on the worker thread; default ``LocomotionSkill(suite)``).
     """
 
-    def __init__(self, session_factory: Callable[[], Session], record_dir: str | Path = "rollouts"):
+    def __init__(
+        self,
+        session_factory: Callable[[], Session],
+        record_dir: str | Path = "rollouts",
+        locomotion_factory: Callable[[str], LocomotionSkill] | None = None,
+    ):
         self._factory = session_factory
         self._session: Session | None = None
+        self._locomotion_factory = locomotion_factory or LocomotionSkill
+        self._skills: dict[str, LocomotionSkill] = {}
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="robot")
         self._lock = threading.Lock()
         self.command: str | None = None
@@ -204,8 +240,19 @@ class RobotService:
             self._session = self._factory()
         return self._session
 
+    def locomotion(self, suite: str) -> LocomotionSkill:
+        """The suite's locomotion skill, built on first use (call it inside :meth:`exclusive`)."""
+        if suite not in self._skills:
+            self._skills[suite] = self._locomotion_factory(suite)
+        return self._skills[suite]
+
     def run(self, command: str, fn: Callable[[Session], Any]) -> Any:
         """Run ``fn(session)`` on the worker thread, or raise :class:`SessionBusy` if a command is running."""
+        return self.exclusive(command, lambda: fn(self.session))
+
+    def exclusive(self, command: str, fn: Callable[[], Any]) -> Any:
+        """Run ``fn()`` on the worker thread under the robot lock (:class:`SessionBusy` if a command is
+        running), without building the tabletop session: what :meth:`run` and the locomotion endpoints use."""
         if not self._lock.acquire(blocking=False):
             busy_for = time.monotonic() - (self.since or time.monotonic())
             raise SessionBusy(
@@ -214,7 +261,7 @@ class RobotService:
             )
         self.command, self.since = command, time.monotonic()
         try:
-            return self._executor.submit(lambda: fn(self.session)).result()
+            return self._executor.submit(fn).result()
         except Exception as err:
             self.last_error = f"{type(err).__name__}: {err}"
             raise
@@ -259,6 +306,7 @@ def create_app(
     token: str | None = None,
     record_dir: str | Path = "rollouts",
     planner_kwargs: dict[str, Any] | None = None,
+    locomotion_factory: Callable[[str], LocomotionSkill] | None = None,
 ) -> FastAPI:
     """The FastAPI app over one robot session.
 
@@ -267,13 +315,15 @@ def create_app(
         token: when set, every endpoint but ``/health`` and the docs requires ``Authorization: Bearer <token>``.
         record_dir: root of recorded rollouts.
         planner_kwargs: keyword arguments for planners made by ``/task`` (e.g. an OpenAI config).
+        locomotion_factory: builds the :class:`LocomotionSkill` of a suite for ``/locomotion/*`` (once per
+            suite, on first use; default ``LocomotionSkill(suite)``, the shipped behaviors).
     """
     if isinstance(session_factory, Session):
         existing = session_factory
         factory: Callable[[], Session] = lambda: existing  # noqa: E731
     else:
         factory = session_factory or Session
-    service = RobotService(factory, record_dir)
+    service = RobotService(factory, record_dir, locomotion_factory)
     planner_kwargs = planner_kwargs or {}
 
     def check_token(authorization: str | None = Header(None)) -> None:
@@ -294,7 +344,8 @@ def create_app(
         lifespan=lifespan,
         title="steer skill API",
         version="1",
-        description="Steer a robot through language-steerable skills: grasp, lift, reorient, place.",
+        description="Steer a robot through language-steerable skills: grasp, lift, reorient, place; and a "
+        "quadruped: walk_forward.",
         responses={400: {"model": ErrorModel}, 401: {"model": ErrorModel}, 409: {"model": ErrorModel}},
     )
     app.state.service = service
@@ -446,6 +497,28 @@ def create_app(
         """Write the rollout being recorded; answers its manifest path."""
         path = service.run("recording/stop", lambda s: s.stop_recording(success=req.success))
         return RecordingResponse(recording=False, manifest=str(path) if path else None)
+
+    walk_doc = (LocomotionSkill.walk_forward.__doc__ or "").split("\n\n")[0]
+    walk_doc += " Answers the walk's typed result (400 for a bad suite, distance or step limit)."
+
+    @app.post("/locomotion/walk_forward", dependencies=auth, description=walk_doc)
+    def walk_forward(req: WalkRequest) -> WalkResultModel:
+        result = service.exclusive(
+            f"walk_forward {req.meters} m ({req.suite})",
+            lambda: service.locomotion(req.suite).walk_forward(
+                req.meters, seed=req.seed, max_steps=req.max_steps
+            ),
+        )
+        return WalkResultModel.model_validate(result.to_dict())
+
+    @app.get("/locomotion/values", dependencies=auth)
+    def locomotion_values(suite: str = "friction", seed: int = 0) -> LocomotionValuesModel:
+        """Each behavior's value at the start of a walk from ``seed``: a feasibility signal (all low: the
+        quadruped is unlikely to make progress)."""
+        values = service.exclusive(
+            f"locomotion values ({suite})", lambda: service.locomotion(suite).values(seed=seed)
+        )
+        return LocomotionValuesModel(suite=suite, seed=seed, values=values)
 
     return app
 

@@ -474,17 +474,22 @@ def _signature(fn: Any) -> str:
     return f"{fn.__name__}({', '.join(parts)}){ret}"
 
 
-def api_description() -> list[dict[str, Any]]:
-    """The program API generated from :class:`Session`'s own signatures and docstrings.
+def describe_api(
+    cls: type,
+    names: tuple[str, ...],
+    result_types: tuple[type, ...] = (),
+    choices: dict[str, dict[str, list[str]]] | None = None,
+) -> list[dict[str, Any]]:
+    """API entries generated from ``cls``'s own methods: the format :mod:`planner_prompts` renders.
 
-    Returns a list of ``{"name", "signature", "doc", "choices"}`` (``choices``: valid string values per
-    parameter), plus the fields of the result types under the pseudo-entries ``CallResult`` and
-    ``SceneObject``. :mod:`planner_prompts` renders it into the system prompt.
+    Returns one ``{"name", "signature", "doc", "choices"}`` per method in ``names`` (signature without
+    ``self``, the docstring, ``choices[name]``: valid string values per parameter), then one doc-less entry
+    per dataclass in ``result_types`` whose signature lists its fields.
     """
-    choices = {"grasp": {"approach": list(APPROACH_PHRASES)}, "reorient": {"to": list(REORIENT_TARGETS)}}
+    choices = choices or {}
     out: list[dict[str, Any]] = []
-    for name in PROGRAM_API:
-        fn = getattr(Session, name)
+    for name in names:
+        fn = getattr(cls, name)
         out.append(
             {
                 "name": name,
@@ -493,17 +498,28 @@ def api_description() -> list[dict[str, Any]]:
                 "choices": choices.get(name, {}),
             }
         )
-    for cls in (CallResult, SceneObject):
-        fields = [f"{f.name}: {f.type}" for f in cls.__dataclass_fields__.values()]
+    for rt in result_types:
+        fields = [f"{f.name}: {f.type}" for f in rt.__dataclass_fields__.values()]
         out.append(
             {
-                "name": cls.__name__,
-                "signature": f"{cls.__name__}({', '.join(fields)})",
+                "name": rt.__name__,
+                "signature": f"{rt.__name__}({', '.join(fields)})",
                 "doc": "",
                 "choices": {},
             }
         )
     return out
+
+
+def api_description() -> list[dict[str, Any]]:
+    """The program API generated from :class:`Session`'s own signatures and docstrings.
+
+    Returns a list of ``{"name", "signature", "doc", "choices"}`` (``choices``: valid string values per
+    parameter), plus the fields of the result types under the pseudo-entries ``CallResult`` and
+    ``SceneObject``. :mod:`planner_prompts` renders it into the system prompt.
+    """
+    choices = {"grasp": {"approach": list(APPROACH_PHRASES)}, "reorient": {"to": list(REORIENT_TARGETS)}}
+    return describe_api(Session, PROGRAM_API, (CallResult, SceneObject), choices)
 
 
 #: Attributes programs may read on API results (everything else is refused by the sandbox).

@@ -6,6 +6,8 @@ Examples::
     steer serve --host 0.0.0.0 --token SECRET    # other hosts must send "Authorization: Bearer SECRET"
     curl -s -X POST localhost:8765/grasp -H 'content-type: application/json' \\
          -d '{"object": "pink cup", "approach": "side"}'
+    curl -s -X POST localhost:8765/locomotion/walk_forward -H 'content-type: application/json' \\
+         -d '{"meters": 1.0, "suite": "friction"}'   # the quadruped, ROAM selection (loads torch once)
 
 Binding an address other than loopback requires a token (--token or STEER_TOKEN). One command runs at a time;
 others get HTTP 409 until it finishes.

@@ -190,6 +190,9 @@ def test_openai_planner_against_local_double(chat_server: str, tmp_path) -> None
     system, user = body["messages"]
     assert system["role"] == "system"
     assert "reorient(obj: str, to: str) -> CallResult" in system["content"]
+    assert (
+        "walk_forward(meters: float, seed: int = 0, max_steps: int = 2000) -> WalkResult" in system["content"]
+    )
     assert "Task: pour the cup" in system["content"]  # the stored success is fed back
     assert user["content"][0]["text"].startswith("Task: pour the balls into the bowl")
     assert user["content"][1]["image_url"]["url"].startswith("data:image/png;base64,")
