@@ -303,7 +303,8 @@ def run_demo(
         for action in gen:
             if record:
                 observations.append(obs)
-            actions.append(action)
+            # Executed with the operator's noise, recorded as the clean action (see scripted.Style.last_label).
+            actions.append(scripted.take_label(style, action))
             obs, *_ = env.step(action)
             if len(actions) >= max_steps:
                 break

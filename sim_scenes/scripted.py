@@ -37,12 +37,17 @@ class Style:
         noise: standard deviation of Gaussian noise added to translation/rotation actions.
         correction_prob: chance that an approach first overshoots to a wrong spot and then corrects.
         rng: random generator for noise and corrections.
+        last_label: the noise-free action, towards the true target, behind the last action :func:`servo`
+            yielded (None after a :func:`hold` or once read). Demonstrations record it as the action (DART:
+            execute the perturbed action, label the clean one), so the data show how to recover from the
+            perturbations instead of the perturbations themselves; see :func:`take_label`.
     """
 
     speed: float = 0.8
     noise: float = 0.0
     correction_prob: float = 0.0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Style:
@@ -53,6 +58,12 @@ class Style:
             correction_prob=0.3,
             rng=rng,
         )
+
+
+def take_label(style: Style, executed: np.ndarray) -> np.ndarray:
+    """The action to record for ``executed``: the clean label :func:`servo` left in ``style``, or ``executed``."""
+    label, style.last_label = style.last_label, None
+    return executed if label is None else label
 
 
 def gripper_frame(approach: np.ndarray, finger: np.ndarray) -> np.ndarray:
@@ -131,29 +142,43 @@ def servo(
     rot_tol: float = 0.06,
     max_steps: int = 120,
     speed: float | None = None,
+    label_pos: np.ndarray | None = None,
 ) -> Iterator[np.ndarray]:
-    """Move the end effector to a pose with a proportional law until within tolerance."""
+    """Move the end effector to a pose with a proportional law until within tolerance.
+
+    The law is a function of the current observation only (no integral or other memory), so a policy that
+    sees the same observation can reproduce it exactly. Each yielded action is the clean action plus the
+    style's noise; the clean one, aimed at ``label_pos`` when given (the place a deliberate detour should
+    have gone), is left in ``style.last_label``.
+    """
     speed = style.speed if speed is None else speed
-    integral = np.zeros(3)
     for _ in range(max_steps):
         obs = env.last_obs
         dp = target_pos - obs["eef_pos"]
         dr = _rotation_error(obs["eef_quat"], target_rot)
         if np.linalg.norm(dp) < pos_tol and np.linalg.norm(dr) < rot_tol:
             return
-        # The integral term removes the OSC's steady-state offset (a few millimetres matter when grasping).
-        if np.linalg.norm(dp) < 0.03:
-            integral = np.clip(integral + dp, -0.05, 0.05)
-        a_pos = (dp * 1.5 + integral * 0.4) / POS_SCALE
-        n = np.linalg.norm(a_pos)
-        a_pos = a_pos * min(1.0, 0.6 * speed / n) if n > 0 else a_pos
-        a_rot = dr / ROT_SCALE * 0.8
-        nr = np.linalg.norm(a_rot)
-        a_rot = a_rot * min(1.0, 0.4 * speed / nr) if nr > 0 else a_rot
+        clean = _servo_action(dp, dr, gripper, speed)
+        if label_pos is not None:
+            clean = _servo_action(label_pos - obs["eef_pos"], dr, gripper, speed)
         noise = style.rng.normal(0, style.noise, 6) if style.noise > 0 else np.zeros(6)
-        # Noise fades near the goal so that demonstrations still converge.
-        fade = min(1.0, np.linalg.norm(dp) / 0.03)
-        yield np.concatenate([a_pos + noise[:3] * fade, a_rot + noise[3:] * fade, [gripper]])
+        # Noise shrinks near the goal (to a quarter) so that demonstrations still converge.
+        fade = float(np.clip(np.linalg.norm(dp) / 0.03, 0.25, 1.0))
+        action = _servo_action(dp, dr, gripper, speed)
+        action[:6] += noise * fade
+        style.last_label = clean
+        yield action
+
+
+def _servo_action(dp: np.ndarray, dr: np.ndarray, gripper: float, speed: float) -> np.ndarray:
+    """The proportional law: translation and rotation commands towards errors ``dp``/``dr``, speed-capped."""
+    a_pos = dp * 1.5 / POS_SCALE
+    n = np.linalg.norm(a_pos)
+    a_pos = a_pos * min(1.0, 0.6 * speed / n) if n > 0 else a_pos
+    a_rot = dr / ROT_SCALE * 0.8
+    nr = np.linalg.norm(a_rot)
+    a_rot = a_rot * min(1.0, 0.4 * speed / nr) if nr > 0 else a_rot
+    return np.concatenate([a_pos, a_rot, [gripper]])
 
 
 def move_linear(
@@ -272,7 +297,7 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
             yield from servo(env, high, mid, -1.0, style, pos_tol=0.02, rot_tol=0.15, max_steps=60)
     if style.correction_prob and style.rng.random() < style.correction_prob:
         wrong = pre + style.rng.uniform(-0.04, 0.04, 3) * np.array([1, 1, 0.5])
-        yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01)
+        yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01, label_pos=pre)
     yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006)
     # Look again before the final approach: the object may have been nudged or rolled meanwhile.
     point, _ = grasp_pose(env, name, approach)

@@ -66,3 +66,27 @@ def test_parse_task_rejects_unknown_objects_and_forms():
 def test_demonstrator_refuses_tasks_it_cannot_do(env):
     with pytest.raises(SceneError, match="valid tasks"):
         run_demo(env, Task("knock_over", "blue bowl"), seed=0)
+
+
+def test_noisy_servo_records_the_clean_action_as_its_label(env):
+    """DART labels: the executed action carries the operator's noise, the recorded one is the noise-free law."""
+    import numpy as np
+
+    from sim_scenes.scripted import Style, _current_rot, servo, take_label
+
+    env.reset(seed=0)
+    target = env.last_obs["eef_pos"] + np.array([0.06, -0.03, 0.02])
+    rot = _current_rot(env)
+    noisy = Style(noise=0.1, rng=np.random.default_rng(1))
+    executed = next(servo(env, target, rot, -1.0, noisy))
+    label = take_label(noisy, executed)
+    clean = next(servo(env, target, rot, -1.0, Style()))  # same observation, no noise
+    np.testing.assert_allclose(label, clean)
+    assert np.abs(executed[:6] - label[:6]).max() > 0.01
+    assert take_label(noisy, executed) is executed  # read once; a hold() step records itself
+
+    # A deliberate detour is labeled with the way to the real target.
+    style = Style()
+    detour = next(servo(env, target + 0.05, rot, -1.0, style, label_pos=target))
+    assert not np.allclose(detour, clean)
+    np.testing.assert_allclose(take_label(style, detour), clean)
