@@ -395,24 +395,25 @@ def create_app(
 
         return service.run("reset", fn)
 
-    @app.post("/grasp", dependencies=auth)
+    def primitive_doc(name: str) -> str:
+        # Passed to the decorator: FastAPI reads an endpoint's description when it registers it.
+        return (getattr(Session, name).__doc__ or "") + " Answers the call's typed result."
+
+    @app.post("/grasp", dependencies=auth, description=primitive_doc("grasp"))
     def grasp(req: GraspRequest) -> CallResultModel:
         return _call_model(service.run(f"grasp {req.object}", lambda s: s.grasp(req.object, req.approach)))
 
-    @app.post("/lift", dependencies=auth)
+    @app.post("/lift", dependencies=auth, description=primitive_doc("lift"))
     def lift(req: ObjectRequest) -> CallResultModel:
         return _call_model(service.run(f"lift {req.object}", lambda s: s.lift(req.object)))
 
-    @app.post("/reorient", dependencies=auth)
+    @app.post("/reorient", dependencies=auth, description=primitive_doc("reorient"))
     def reorient(req: ReorientRequest) -> CallResultModel:
         return _call_model(service.run(f"reorient {req.object}", lambda s: s.reorient(req.object, req.to)))
 
-    @app.post("/place", dependencies=auth)
+    @app.post("/place", dependencies=auth, description=primitive_doc("place"))
     def place(req: PlaceRequest) -> CallResultModel:
         return _call_model(service.run(f"place {req.object}", lambda s: s.place(req.object, req.near)))
-
-    for fn, primitive in ((grasp, "grasp"), (lift, "lift"), (reorient, "reorient"), (place, "place")):
-        fn.__doc__ = (getattr(Session, primitive).__doc__ or "") + " Answers the call's typed result."
 
     @app.post("/validate", dependencies=auth)
     def validate_program(req: ProgramRequest) -> ValidateResponse:

@@ -53,6 +53,9 @@ def test_openapi_schema_and_auth(server: httpx.Client) -> None:
     ):
         assert path in schema["paths"], path
     assert "GraspRequest" in schema["components"]["schemas"]
+    # Each primitive endpoint documents itself with the Session method's docstring.
+    assert "approach" in schema["paths"]["/grasp"]["post"]["description"]
+    assert "typed result" in schema["paths"]["/place"]["post"]["description"]
     assert server.get("/health").json() == {"ok": True}
     anon = httpx.get(f"{server.base_url}/scene")
     assert anon.status_code == 401 and "Bearer" in anon.json()["detail"]
