@@ -297,24 +297,30 @@ def run_demo(
         approach_vector=list(scripted.grasp_pose(env, task.obj, approach)[1][:, 2]),
     )
     observations, actions = [], []
+    aborted = False
     for label, extra, factory in plan(task, env, approach, style, rng):
         start = len(actions)
         gen: Iterator[np.ndarray] = factory()
-        for action in gen:
-            if record:
-                observations.append(obs)
-            # Executed with the operator's noise, recorded as the clean action (see scripted.Style.last_label).
-            actions.append(scripted.take_label(style, action))
-            obs, *_ = env.step(action)
-            if len(actions) >= max_steps:
-                break
+        try:
+            for action in gen:
+                if record:
+                    observations.append(obs)
+                # Executed with the operator's noise, recorded as the clean action (scripted.Style.last_label).
+                actions.append(scripted.take_label(style, action))
+                obs, *_ = env.step(action)
+                if len(actions) >= max_steps:
+                    break
+        except (SceneError, DemonstrationFailed):
+            # The script refused the situation it got into (e.g. the object was knocked over on the way):
+            # a failed attempt, not an error of the caller's; the collector retries with another seed.
+            aborted = True
         truth.segments.append(Segment(label, start, len(actions), **extra))
-        if label == "grasp" and not env.is_grasped(task.obj):
+        if aborted or (label == "grasp" and not env.is_grasped(task.obj)):
             break
     truth.length = len(actions)
     # Grasp and release frames: the first frame of each close / open command, as the relabeler defines them.
     grip = np.array([a[6] for a in actions]) if actions else np.zeros(0)
     truth.grasp_frames = [int(f) for f in np.nonzero((grip[1:] > 0) & (grip[:-1] < 0))[0] + 1]
     truth.release_frames = [int(f) for f in np.nonzero((grip[1:] < 0) & (grip[:-1] > 0))[0] + 1]
-    truth.success = checkers.task_success(env, task.kind, task.obj, task.obj2)
+    truth.success = not aborted and checkers.task_success(env, task.kind, task.obj, task.obj2)
     return Demo(observations, actions, truth)

@@ -34,7 +34,10 @@ class Style:
 
     Attributes:
         speed: fraction of the maximum end-effector speed used while moving.
-        noise: standard deviation of Gaussian noise added to translation/rotation actions.
+        noise: standard deviation of the Gaussian innovations of the action noise (translation/rotation).
+        drift: persistence of the action noise from step to step (AR(1) coefficient): 0 is white noise, which
+            the proportional law cancels within a step; near 1 the hand drifts off its path for several
+            steps and the (clean) labels show the way back, which is the state coverage DART is after.
         correction_prob: chance that an approach first overshoots to a wrong spot and then corrects.
         rng: random generator for noise and corrections.
         last_label: the noise-free action, towards the true target, behind the last action :func:`servo`
@@ -45,17 +48,20 @@ class Style:
 
     speed: float = 0.8
     noise: float = 0.0
+    drift: float = 0.0
     correction_prob: float = 0.0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _noise_state: np.ndarray = field(default_factory=lambda: np.zeros(6), repr=False, compare=False)
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Style:
-        """A random operator: speed 0.5-1.0, noise 0.02-0.08, corrections in 30% of approaches."""
+        """A random operator: speed 0.5-1.0, noise 0.02-0.08 drifting (0.8), corrections in 50% of approaches."""
         return cls(
             speed=float(rng.uniform(0.5, 1.0)),
             noise=float(rng.uniform(0.02, 0.08)),
-            correction_prob=0.3,
+            drift=0.8,
+            correction_prob=0.5,
             rng=rng,
         )
 
@@ -161,7 +167,9 @@ def servo(
         clean = _servo_action(dp, dr, gripper, speed)
         if label_pos is not None:
             clean = _servo_action(label_pos - obs["eef_pos"], dr, gripper, speed)
-        noise = style.rng.normal(0, style.noise, 6) if style.noise > 0 else np.zeros(6)
+        if style.noise > 0:
+            style._noise_state = style.drift * style._noise_state + style.rng.normal(0, style.noise, 6)
+        noise = style._noise_state
         # Noise shrinks near the goal (to a quarter) so that demonstrations still converge.
         fade = float(np.clip(np.linalg.norm(dp) / 0.03, 0.25, 1.0))
         action = _servo_action(dp, dr, gripper, speed)

@@ -63,6 +63,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="probability of naming the object by a paraphrase ('mug', 'pink object') in a training "
         "instruction: entity-level augmentation (default 0.3; 0 turns it off)",
     )
+    p.add_argument(
+        "--midline-y",
+        default="0.0",
+        metavar="Y|none",
+        help="world y of the robot's midline, for the object side feature (which way a side grasp comes "
+        "from depends on it); default 0.0, the base of our tabletop scenes; 'none' leaves the feature out",
+    )
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -72,8 +79,22 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
+    from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
     from steer.policies.steer_policy.errors import PolicyError
+    from steer.policies.steer_policy.features import object_feature_dim
     from steer.policies.steer_policy.training import TrainConfig, train
+
+    if args.midline_y.lower() == "none":
+        midline_y = None
+    else:
+        try:
+            midline_y = float(args.midline_y)
+        except ValueError:
+            print(
+                f"steer train: --midline-y must be a number or 'none', got {args.midline_y!r}",
+                file=sys.stderr,
+            )
+            return 2
 
     if args.threads:
         import torch
@@ -92,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         save_every=args.save_every,
         resume=args.resume,
         name_augment=args.name_augment,
+        policy=SteerPolicyConfig(midline_y=midline_y, object_feature_dim=object_feature_dim(midline_y)),
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))

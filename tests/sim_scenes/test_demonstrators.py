@@ -90,3 +90,21 @@ def test_noisy_servo_records_the_clean_action_as_its_label(env):
     detour = next(servo(env, target + 0.05, rot, -1.0, style, label_pos=target))
     assert not np.allclose(detour, clean)
     np.testing.assert_allclose(take_label(style, detour), clean)
+
+
+def test_a_demo_the_script_gives_up_on_is_a_failed_attempt_not_an_error(env, monkeypatch):
+    """The collector retries failed attempts; a script refusing its situation mid-way must not crash it."""
+    from sim_scenes import scripted
+
+    real_grasp = scripted.grasp
+
+    def grasp_that_gives_up(env, name, approach, style):
+        for i, action in enumerate(real_grasp(env, name, approach, style)):
+            if i == 20:
+                raise SceneError(f"{name} is lying down: only a top-down grasp is scripted for it")
+            yield action
+
+    monkeypatch.setattr(scripted, "grasp", grasp_that_gives_up)
+    demo = run_demo(env, Task("pick", "red can"), seed=0)
+    assert not demo.truth.success
+    assert len(demo.actions) == 20 and [s.label for s in demo.truth.segments] == ["grasp"]

@@ -364,3 +364,22 @@ def test_local_mean_decoding_stays_inside_the_winning_mode():
     np.testing.assert_allclose(a, lo + 0.25 * (hi - lo))
     with pytest.raises(Exception, match="decode"):
         SteerPolicyConfig(decode="mean")
+
+
+def test_midline_side_feature_says_which_side_and_must_fit_the_config():
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.errors import CheckpointError
+    from steer.policies.steer_policy.features import object_feature_dim, object_features
+
+    state = np.array([[0.0, 0.0, 1.0, 0, 0, 0, 1, 0.02, -0.02]] * 2)
+    objs = np.zeros((2, 2, 7))
+    objs[..., 6] = 1.0
+    objs[:, 0, 1], objs[:, 1, 1] = 0.2, -0.2  # left and right of the midline
+    objs[1, :, 1] -= 0.4  # everything moved right: the left object now stands on the right too
+    feats = object_features(state, objs, midline_y=0.0)
+    assert feats.shape == (2, 2, object_feature_dim(0.0)) == (2, 2, 18)
+    assert feats[0, 0, -1] > 0.99 and feats[0, 1, -1] < -0.99 and feats[1, 0, -1] < -0.99
+    np.testing.assert_allclose(feats[..., :17], object_features(state, objs))  # the other features unchanged
+    with pytest.raises(CheckpointError, match="midline"):
+        SteerPolicyConfig(midline_y=0.0)  # 17 object features do not fit a midline config
+    assert SteerPolicyConfig(midline_y=0.0, object_feature_dim=18).midline_y == 0.0

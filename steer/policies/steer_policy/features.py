@@ -10,6 +10,12 @@ effector expressed in the end-effector frame (3) and in the world frame (3), its
 orientation relative to the end effector as a 6D rotation (6), its world up axis (3; upright vs lying), and
 its distance to the end effector (1).
 
+Optionally (:attr:`SteerPolicyConfig.midline_y`), one more object feature (18): which side of the robot's
+midline the object stands on, ``tanh((y - midline_y) / 0.05)``. Which way a side grasp comes from depends on
+it (the scripted operator approaches from the midline outwards), and nothing relative to the gripper tells
+it reliably once the gripper has moved; saturating at +-1 a few centimetres off the midline, it says the side
+without giving the network a position to memorize.
+
 No feature holds a horizontal *world* position: what the demonstrator does depends on where things are
 relative to the gripper, and absolute x/y let the network memorize training trajectories instead (measured:
 validation loss rose while training loss fell, and rollouts drifted to where training objects had been). The object's *name* is not a feature here: the model adds the MiniLM
@@ -27,6 +33,13 @@ from steer_common.rotations import quat_to_matrix
 
 ROBOT_FEATURE_DIM = 10
 OBJECT_FEATURE_DIM = 17
+#: Width (metres) over which the midline side feature turns from -1 to +1.
+MIDLINE_WIDTH = 0.05
+
+
+def object_feature_dim(midline_y: float | None) -> int:
+    """Object feature width: 17, or 18 with the midline side feature."""
+    return OBJECT_FEATURE_DIM + (midline_y is not None)
 
 
 def _rot6d(m: np.ndarray) -> np.ndarray:
@@ -46,15 +59,16 @@ def robot_features(state: np.ndarray) -> np.ndarray:
     return np.concatenate([state[:, 2:3], _rot6d(rot), state[:, 7:9], width], axis=1).astype(np.float32)
 
 
-def object_features(state: np.ndarray, objects: np.ndarray) -> np.ndarray:
+def object_features(state: np.ndarray, objects: np.ndarray, midline_y: float | None = None) -> np.ndarray:
     """Per-object features relative to the end effector.
 
     Args:
         state: ``(N, 9)`` robot state (see :func:`robot_features`).
         objects: ``(N, K, 7)`` each object's world position and xyzw quaternion.
+        midline_y: world y of the robot's midline, for the side feature; None leaves it out.
 
     Returns:
-        ``(N, K, 17)`` float32 features (see the module docstring).
+        ``(N, K, 17)`` float32 features, ``(N, K, 18)`` with ``midline_y`` (see the module docstring).
     """
     state = np.asarray(state, dtype=np.float64)
     objects = np.asarray(objects, dtype=np.float64)
@@ -68,8 +82,10 @@ def object_features(state: np.ndarray, objects: np.ndarray) -> np.ndarray:
     r_rel = np.einsum("nji,nkjl->nkil", r_eef, r_obj)  # R_eef^T R_obj
     up = r_obj[..., :, 2]
     dist = np.linalg.norm(rel_world, axis=-1, keepdims=True)
-    feats = np.concatenate([rel_eef, rel_world, objects[..., 2:3], _rot6d(r_rel), up, dist], axis=-1)
-    return feats.astype(np.float32)
+    parts = [rel_eef, rel_world, objects[..., 2:3], _rot6d(r_rel), up, dist]
+    if midline_y is not None:
+        parts.append(np.tanh((objects[..., 1:2] - midline_y) / MIDLINE_WIDTH))
+    return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
 def split_environment_state(env_state: np.ndarray, n_objects: int) -> np.ndarray:

@@ -364,7 +364,7 @@ class SteerPolicy:
             return self._last[2]
         state, objects, names = observation_arrays(obs)
         robot = torch.from_numpy(robot_features(state))
-        objs = torch.from_numpy(object_features(state, objects))
+        objs = torch.from_numpy(object_features(state, objects, self.config.midline_y))
         instr = torch.from_numpy(self.embedder.embed([instruction]))
         out = self.model(robot, objs, self._names(names), instr)
         arm = torch.softmax(out["arm"][0], dim=-1).numpy()

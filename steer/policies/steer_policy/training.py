@@ -147,7 +147,9 @@ def _original_tasks(root: Path) -> dict[int, str] | None:
     return out
 
 
-def load_training_data(dataset: str | Path, labels: str, done_window: int = 2) -> TrainingData:
+def load_training_data(
+    dataset: str | Path, labels: str, done_window: int = 2, midline_y: float | None = None
+) -> TrainingData:
     """Read a dataset's columns and build the samples for ``labels`` (module docstring).
 
     Raises:
@@ -212,7 +214,7 @@ def load_training_data(dataset: str | Path, labels: str, done_window: int = 2) -
     state = arr["observation.state"].astype(np.float64)
     objects = split_environment_state(arr["observation.environment_state"], len(names))
     robot = robot_features(state)
-    objs = object_features(state, objects)
+    objs = object_features(state, objects, midline_y)
 
     s_frame, s_instr, s_done, s_act = [], [], [], []
     _, starts, stops = episode_bounds(episode)
@@ -480,7 +482,7 @@ def train(
     log = log or (lambda s: None)
     out = Path(cfg.out)
     t_start = time.perf_counter()
-    data = load_training_data(cfg.dataset, cfg.labels, cfg.policy.done_window)
+    data = load_training_data(cfg.dataset, cfg.labels, cfg.policy.done_window, cfg.policy.midline_y)
     train_eps, val_eps = split_episodes(data.episode, cfg.val_fraction, cfg.seed)
     frame_is_train = np.isin(data.episode, train_eps)
     sample_train = frame_is_train[data.sample_frame]
