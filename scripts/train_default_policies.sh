@@ -3,7 +3,7 @@
 #
 #   bash scripts/train_default_policies.sh [WORKDIR]      # default WORKDIR: data/default_policies
 #
-# 1. collect 240 scripted demonstrations (seed 2), 2. relabel them with STEER's primitives, 3. train the STEER
+# 1. collect 480 scripted demonstrations (seed 3), 2. relabel them with STEER's primitives, 3. train the STEER
 # policy (dense labels) and the RT-1-style baseline (the same frames with their original coarse tasks) side by
 # side, one torch thread each, 4. evaluate both on every suite. Each step is skipped when its output exists, so
 # an interrupted run continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints
@@ -15,7 +15,7 @@ STEER=${STEER:-.venv/bin/steer}
 export HF_HUB_OFFLINE=1
 mkdir -p "$WORK"
 
-[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 240 --workers 2 --out "$WORK/sim" --seed 2
+[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 480 --workers 2 --out "$WORK/sim" --seed 3
 [ -f "$WORK/sim_steer/meta/info.json" ] || "$STEER" relabel "$WORK/sim" "$WORK/sim_steer" --score "$WORK/sim/groundtruth.jsonl"
 
 train() {  # train OUT LABELS

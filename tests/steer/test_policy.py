@@ -363,7 +363,23 @@ def test_local_mean_decoding_stays_inside_the_winning_mode():
     assert np.all(a > lo) and np.all(a < hi)
     np.testing.assert_allclose(a, lo + 0.25 * (hi - lo))
     with pytest.raises(Exception, match="decode"):
-        SteerPolicyConfig(decode="mean")
+        SteerPolicyConfig(decode="median")
+
+
+def test_mean_decoding_is_the_expected_bin_centre():
+    """The default decoder: a mode of "no motion" does not stall a dimension whose mass is mostly moving."""
+    from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.modeling_steer_policy import bins_to_actions, mean_actions
+
+    cfg = SteerPolicyConfig(n_bins=21, action_low=[-1.0] * 6, action_high=[1.0] * 6)
+    assert cfg.decode == "mean"
+    p = np.zeros((6, 21))
+    p[:, 10] = 0.4  # zero motion: the single most likely bin
+    p[:, 14:18] = 0.15  # but 60% of the mass moves forwards
+    centres = bins_to_actions(np.repeat(np.arange(21)[:, None], 6, axis=1), cfg).T  # (6, 21)
+    expected = (p * centres).sum(-1)
+    np.testing.assert_allclose(mean_actions(p, cfg), expected)
+    assert np.all(mean_actions(p, cfg) > 0.3) and np.all(bins_to_actions(p.argmax(-1), cfg) == 0)
 
 
 def test_midline_side_feature_says_which_side_and_must_fit_the_config():
