@@ -178,7 +178,10 @@ class StatusModel(BaseModel):
 class WalkRequest(BaseModel):
     meters: float = Field(examples=[1.0], description="distance to walk forward (positive)")
     seed: int = Field(0, description="scene seed of the fresh start (same seed, same walk)")
-    max_steps: int = Field(2000, description="control steps (20 Hz) before giving up")
+    # Capped so that one request cannot hold the robot lock indefinitely (10,000 steps is ROAM's single life).
+    max_steps: int = Field(
+        2000, le=10_000, description="control steps (20 Hz) before giving up, at most 10000"
+    )
     suite: str = Field("friction", description=f"ROAM suite: {' or '.join(LOCOMOTION_SUITES)}")
 
 

@@ -130,6 +130,8 @@ def test_walk_forward_over_http_matches_the_direct_call():
         assert bad.status_code == 400 and "valid: stiffness, friction" in bad.json()["detail"]
         bad = client.post("/locomotion/walk_forward", json={"meters": 0})
         assert bad.status_code == 400 and bad.json()["error"] == "LocomotionError"
+        too_long = client.post("/locomotion/walk_forward", json={"meters": 1.0, "max_steps": 10_001})
+        assert too_long.status_code == 422 and "max_steps" in too_long.text  # cannot hold the lock for long
         # the quadruped shares the robot lock: a walk while another command runs is refused with 409
         release = threading.Event()
         holder = threading.Thread(target=lambda: service.exclusive("hold", lambda: release.wait(30)))
