@@ -164,17 +164,16 @@ def servo(
         dr = _rotation_error(obs["eef_quat"], target_rot)
         if np.linalg.norm(dp) < pos_tol and np.linalg.norm(dr) < rot_tol:
             return
-        clean = _servo_action(dp, dr, gripper, speed)
-        if label_pos is not None:
-            clean = _servo_action(label_pos - obs["eef_pos"], dr, gripper, speed)
+        action = _servo_action(dp, dr, gripper, speed)
+        if label_pos is None:
+            style.last_label = action.copy()
+        else:
+            style.last_label = _servo_action(label_pos - obs["eef_pos"], dr, gripper, speed)
         if style.noise > 0:
             style._noise_state = style.drift * style._noise_state + style.rng.normal(0, style.noise, 6)
-        noise = style._noise_state
         # Noise shrinks near the goal (to a quarter) so that demonstrations still converge.
         fade = float(np.clip(np.linalg.norm(dp) / 0.03, 0.25, 1.0))
-        action = _servo_action(dp, dr, gripper, speed)
-        action[:6] += noise * fade
-        style.last_label = clean
+        action[:6] += style._noise_state * fade
         yield action
 
 

@@ -183,11 +183,15 @@ def bins_to_actions(bins: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
     return low + (np.asarray(bins) + 0.5) * width
 
 
+def _bin_centres(config: SteerPolicyConfig) -> np.ndarray:
+    """``(6, n_bins)`` the arm action at the centre of every bin."""
+    low, width = bin_edges(config)
+    return low[:, None] + (np.arange(config.n_bins)[None, :] + 0.5) * width[:, None]
+
+
 def mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
     """``(..., 6)`` actions: the expected bin centre of each dimension under ``probs`` (``(..., 6, n_bins)``)."""
-    low, width = bin_edges(config)
-    centres = low[:, None] + (np.arange(probs.shape[-1])[None, :] + 0.5) * width[:, None]  # (6, n_bins)
-    return (probs * centres).sum(-1) / probs.sum(-1)
+    return (probs * _bin_centres(config)).sum(-1) / probs.sum(-1)
 
 
 def local_mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
@@ -196,12 +200,9 @@ def local_mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarr
     ``probs``: ``(..., 6, n_bins)`` bin probabilities. Only the neighbourhood of the most likely bin counts, so
     two separated modes are never averaged into a motion neither demonstrated.
     """
-    low, width = bin_edges(config)
-    n = probs.shape[-1]
-    centres = low[:, None] + (np.arange(n)[None, :] + 0.5) * width[:, None]  # (6, n_bins)
-    near = np.abs(np.arange(n) - probs.argmax(-1)[..., None]) <= config.decode_window
+    near = np.abs(np.arange(probs.shape[-1]) - probs.argmax(-1)[..., None]) <= config.decode_window
     w = probs * near
-    return (w * centres).sum(-1) / w.sum(-1)
+    return (w * _bin_centres(config)).sum(-1) / w.sum(-1)
 
 
 # ---------------------------------------------------------------------------------------------------------
