@@ -1,4 +1,4 @@
-"""Benchmark: `steer view` load time of a >=1000-step rollout (cold and warm), scrubbing cost, message sizes.
+"""Benchmark: `steer view` load time of a >=1000-step rollout (own geometry, cold, warm), scrubbing, message sizes.
 
     python bench/viewer.py [--rollout DIR] [--steps 1000] [--port 8190] [--repeats 3]
 
@@ -12,7 +12,10 @@ Measured (all on a real viser server, no browser needed), and printed with the m
 - baseline (same run): a fresh process that imports viser + the viewer, reads the rollout and starts a bare
   viser server: the floor any `steer view` pays; the loads are reported as ratios to it;
 - load, fresh process: ``steer view DIR --for 0`` from start to the printed URL (a ready scene + GUI):
-  *cold* = empty geometry cache (builds the robosuite scene, then fills the cache), *warm* = cache filled;
+  *rollout's own geometry* = the recording as written (it carries ``scene_geometry.npz``), empty geometry
+  cache: what a shared rollout gets on another machine; and the same rollout without that file (as older
+  recordings are): *cold* = empty cache (builds the robosuite scene, then fills the cache), *warm* = cache
+  filled;
 - load, in process: ``open_viewer`` (read + geometry + server + per-frame poses + scene push), warm;
 - scrub: wall time of ``ReplayViewer.show(frame)`` for random frames (what dragging the scrubber does);
 - message sizes: the initial scene a client receives (raw and zstd), bytes per frame update, the export.
@@ -164,13 +167,27 @@ def main() -> int:
         floors.append(time.perf_counter() - t0)
         ready = next((ln for ln in out.stdout.splitlines() if ln.startswith("ready")), out.stderr[-200:])
         print(f"  baseline #{i + 1}: {floors[-1]:.2f} s wall ({ready} s in the script, rc {out.returncode})")
-    cold = run_case("cold (empty cache)", view, clear=True)
-    warm = run_case("warm (cache filled)", view, clear=False)
+    from steer.viewer.geometry import ROLLOUT_GEOMETRY_FILE
+
+    # The same rollout without the geometry copy it carries: what older recordings (and datasets) get.
+    bare = tmp / "rollout_without_geometry"
+    shutil.copytree(rollout, bare, ignore=shutil.ignore_patterns(ROLLOUT_GEOMETRY_FILE))
+    bare_view = [*view[:4], str(bare), *view[5:]]
+    carried = (rollout / ROLLOUT_GEOMETRY_FILE).is_file()
+    if carried:
+        size = (rollout / ROLLOUT_GEOMETRY_FILE).stat().st_size
+        print(f"the rollout carries its scene geometry ({ROLLOUT_GEOMETRY_FILE}, {size / 1e6:.2f} MB)")
+    else:
+        print(f"note: {rollout} has no {ROLLOUT_GEOMETRY_FILE} (recorded before it existed)")
+    own = run_case("rollout's own geometry (empty cache)", view, clear=True) if carried else []
+    cold = run_case("cold (no geometry copy, empty cache: builds robosuite)", bare_view, clear=True)
+    warm = run_case("warm (no geometry copy, cache filled)", bare_view, clear=False)
     floor, c, w = statistics.median(floors), statistics.median(cold), statistics.median(warm)
+    o = statistics.median(own) if own else float("nan")
     print(
         f"fresh process, median: baseline (python + viser + read + bare server) {floor:.2f} s; "
-        f"cold {c:.2f} s ({c / floor:.1f}x baseline); warm {w:.2f} s ({w / floor:.1f}x baseline); "
-        f"cold/warm {c / w:.1f}x"
+        f"rollout's own geometry {o:.2f} s ({o / floor:.1f}x baseline); "
+        f"cold {c:.2f} s ({c / floor:.1f}x baseline); warm {w:.2f} s ({w / floor:.1f}x baseline)"
     )
 
     server, viewer, warm_in = open_viewer(rollout, port=args.port)
@@ -220,7 +237,7 @@ def main() -> int:
     print(f"export at 5 fps: {thin.bytes / 1e6:.2f} MB for {thin.frames} frames, {thin.seconds:.2f} s")
     viewer.close()
     server.stop()
-    for label, t in (("warm", w), ("cold", c)):
+    for label, t in (("rollout's own geometry", o), ("warm cache", w), ("cold, no copy", c)):
         verdict = "OK" if t < 2.0 else "OVER"
         print(
             f"target: {ep.n_frames}-step rollout ready in < 2 s, fresh process, {label}: {t:.2f} s {verdict}"

@@ -4,6 +4,7 @@ Format (``format: "steer-rollout"``, ``version: 1``), one directory per rollout:
 
     <dir>/manifest.json   # everything but the per-step arrays
     <dir>/steps.npz       # per-step arrays, T = number of control steps recorded
+    <dir>/scene_geometry.npz   # optional: the scene's visual geoms for the viewer (written by Session)
 
 ``manifest.json`` keys: ``format``, ``version``, ``created`` (ISO time), ``task``, ``planner``, ``backend``,
 ``scene``, ``seed``, ``control_freq``, ``objects`` (``[{"name", "kind"}]``, the order of ``object_poses``),
@@ -21,6 +22,11 @@ angles, ``robot0_joint1`` ... ``robot0_joint7``, radians), ``object_poses`` (T, 
 
 ``joint_pos`` and ``initial_joint_pos`` were added within version 1 (readers treat them as optional: older
 recordings lack them, and the viewer then draws the gripper without the arm links).
+
+``scene_geometry.npz`` (also within version 1, optional) is the viewer's geometry of the scene the rollout
+was recorded in (``steer.viewer.geometry.SceneGeometry.save``, zlib-compressed, ~2 MB for ``tabletop``),
+written by ``Session.stop_recording``: ``steer view`` reads it first, so a rollout opens on any machine
+without building robosuite. Readers that do not draw the scene ignore it.
 """
 
 from __future__ import annotations

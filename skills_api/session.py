@@ -281,16 +281,19 @@ class Session:
     def stop_recording(self, success: bool | None = None, **meta: Any) -> Path | None:
         """Write the rollout being recorded; returns its manifest path (None if nothing was recorded).
 
-        Also fills the viewer's scene-geometry cache from this session's environment when it lacks the scene
-        (:func:`steer.viewer.geometry.warm_cache`, ~20 ms), so ``steer view`` of the rollout never builds
-        robosuite; a cache failure never fails the recording.
+        Also writes the scene's viewer geometry into the rollout directory from this session's environment
+        (:func:`steer.viewer.geometry.save_rollout_geometry`, ~2 MB, ~0.5 s) and fills the local geometry
+        cache when it lacks the scene (:func:`~steer.viewer.geometry.warm_cache`), so ``steer view`` of the
+        rollout never builds robosuite, here or on another machine; a geometry failure never fails the
+        recording.
         """
         rec, self._recorder = self._recorder, None
         if rec is None:
             return None
         out = rec.save(success=success, **meta)
-        from steer.viewer.geometry import warm_cache
+        from steer.viewer.geometry import save_rollout_geometry, warm_cache
 
+        save_rollout_geometry(rec.path, self.config.scene, self.env)
         warm_cache(self.config.scene, self.env)
         return out
 

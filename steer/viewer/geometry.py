@@ -22,7 +22,9 @@ Building robosuite costs seconds (importing it ~1.5 s plus ``TabletopEnv`` ~1.9 
 more under load), so the result is cached as an ``.npz`` under ``$STEER_CACHE_DIR/viewer`` (default
 ``~/.cache/steer/viewer``), keyed by the scene name, the installed robosuite/mujoco versions and the source of
 the scene modules and of this module: a changed scene (or extractor) rebuilds. A warm cache never imports
-robosuite. Recording a rollout (``skills_api``) fills the cache from the recording's own environment.
+robosuite. Recording a rollout (``skills_api``) also writes the geometry into the rollout directory
+(:func:`save_rollout_geometry`, ~2 MB compressed), which the viewer reads first: a rollout opens without
+robosuite on any machine, cache or not, and shows the scene it was recorded in.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import contextlib
 import hashlib
 import json
 import os
+import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +42,11 @@ import numpy as np
 
 from steer.viewer.errors import SceneGeometryError
 
+#: File a recorded rollout carries its scene's geometry in (next to ``manifest.json``), so that viewing it
+#: anywhere needs neither robosuite nor a warm cache, and shows the scene as it was recorded.
+ROLLOUT_GEOMETRY_FILE = "scene_geometry.npz"
+#: What reading a stale, truncated or foreign ``.npz`` raises (callers then rebuild or fall back).
+_UNREADABLE = (SceneGeometryError, OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
 #: Bumped when the extracted layout changes (invalidates caches).
 GEOMETRY_VERSION = 2
 #: MuJoCo geom types (``mjtGeom``) the viewer draws.
@@ -107,7 +115,8 @@ class SceneGeometry:
         finger_axes: ``(2, 3)`` slide axis of each finger in the end-effector frame.
         finger_q0: ``(2,)`` finger joint positions the ``finger`` geoms are posed at.
         arm: the arm's kinematic chain, or ``None`` (a scene whose robot is not the Panda layout).
-        from_cache: whether this came from the cache (not measured from a fresh build).
+        source: where it came from: ``built`` (extracted from a robosuite build just now), ``cache`` (the
+            on-disk cache) or ``rollout`` (the copy a recording carries, :data:`ROLLOUT_GEOMETRY_FILE`).
     """
 
     scene: str
@@ -118,7 +127,12 @@ class SceneGeometry:
     finger_axes: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     finger_q0: np.ndarray = field(default_factory=lambda: np.zeros(2))
     arm: ArmChain | None = None
-    from_cache: bool = False
+    source: str = "built"
+
+    @property
+    def from_cache(self) -> bool:
+        """Whether this was read from disk (cache or rollout) rather than extracted from a fresh build."""
+        return self.source != "built"
 
     def owned(self, owner: str, key: str | None = None) -> list[GeomSpec]:
         """Geoms of ``owner`` (and ``key`` when given)."""
@@ -130,8 +144,12 @@ class SceneGeometry:
         return int(sum(self.meshes[g.mesh][1].shape[0] for g in self.geoms if g.mesh >= 0))
 
     # ---- cache -------------------------------------------------------------------------------------------
-    def save(self, path: Path) -> None:
-        """Write this geometry as one ``.npz`` (atomically: a temp file, then renamed)."""
+    def save(self, path: Path, compress: bool = False) -> None:
+        """Write this geometry as one ``.npz`` (atomically: a temp file, then renamed).
+
+        ``compress`` (zlib) makes the file ~3x smaller (6.3 MB -> 2.0 MB for ``tabletop``) for ~0.5 s more
+        writing and ~0.05 s more reading: used for the copy a rollout carries, not for the local cache.
+        """
         path.parent.mkdir(parents=True, exist_ok=True)
         header = {
             "scene": self.scene,
@@ -150,12 +168,12 @@ class SceneGeometry:
             arrays[f"mesh{i}_v"] = v
             arrays[f"mesh{i}_f"] = f
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, **arrays)
+        (np.savez_compressed if compress else np.savez)(tmp, **arrays)
         os.replace(tmp, path)
 
     @classmethod
-    def load(cls, path: Path) -> SceneGeometry:
-        """Read a geometry written by :meth:`save`."""
+    def load(cls, path: Path, source: str = "cache") -> SceneGeometry:
+        """Read a geometry written by :meth:`save` (``source``: recorded in :attr:`source`)."""
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data["header"]))
             if header.get("version") != GEOMETRY_VERSION:
@@ -173,7 +191,7 @@ class SceneGeometry:
                 finger_axes=data["finger_axes"],
                 finger_q0=data["finger_q0"],
                 arm=ArmChain(**header["arm"]) if header.get("arm") else None,
-                from_cache=True,
+                source=source,
             )
 
 
@@ -476,7 +494,7 @@ def scene_geometry(scene: str, use_cache: bool = True, env: Any = None) -> Scene
     if use_cache and path.is_file():
         try:
             return SceneGeometry.load(path)
-        except (SceneGeometryError, OSError, ValueError, KeyError):
+        except _UNREADABLE:
             pass  # stale or corrupt: rebuild below
     geometry = extract_geometry(scene, env=env)
     if use_cache:
@@ -492,6 +510,33 @@ def _save_evicting(geometry: SceneGeometry, path: Path) -> None:
         if old != path and len(old.stem) == len(path.stem):
             with contextlib.suppress(OSError):
                 old.unlink()
+
+
+def save_rollout_geometry(rollout_dir: str | Path, scene: str, env: Any) -> Path | None:
+    """Write the geometry of ``env`` (a built ``TabletopEnv``) into a rollout directory, compressed (~2 MB).
+
+    Read from the environment the rollout was recorded in, so it is right for customised scenes too; takes
+    ~0.5 s (mostly compression). Returns the file written, or ``None`` on any failure (a recording must not
+    fail on its viewer geometry: the viewer then falls back to the cache or a build).
+    """
+    try:
+        path = Path(rollout_dir) / ROLLOUT_GEOMETRY_FILE
+        extract_geometry(scene, env=env).save(path, compress=True)
+        return path
+    except Exception:  # noqa: BLE001 - an optimisation of viewing, never a reason to lose the recording
+        return None
+
+
+def rollout_geometry(rollout_dir: str | Path) -> SceneGeometry | None:
+    """The geometry a rollout directory carries (:data:`ROLLOUT_GEOMETRY_FILE`), or ``None`` when it has none
+    or an unreadable one (another geometry version, a truncated file)."""
+    path = Path(rollout_dir) / ROLLOUT_GEOMETRY_FILE
+    if not path.is_file():
+        return None
+    try:
+        return SceneGeometry.load(path, source="rollout")
+    except _UNREADABLE:
+        return None
 
 
 def warm_cache(scene: str, env: Any) -> bool:

@@ -14,7 +14,7 @@ from typing import Any
 
 from steer.viewer.episode import Episode, load_episode
 from steer.viewer.errors import SceneGeometryError
-from steer.viewer.geometry import SceneGeometry, guess_scene, known_scenes, scene_geometry
+from steer.viewer.geometry import SceneGeometry, guess_scene, known_scenes, rollout_geometry, scene_geometry
 
 
 @dataclass
@@ -23,12 +23,13 @@ class LoadTimings:
 
     Attributes:
         read: reading the rollout or dataset episode.
-        geometry: getting the scene geometry (``geometry_cached`` says whether from the cache).
+        geometry: getting the scene geometry (``geometry_source`` says from where).
         server: starting the viser server.
         poses: precomputing every frame's poses (arm forward kinematics included); part of ``scene``.
         scene: precomputing the poses, pushing scene nodes and GUI and showing frame 0.
         total: everything.
-        geometry_cached: the geometry came from the on-disk cache.
+        geometry_source: ``rollout`` (the copy the recording carries), ``cache``, ``built`` (robosuite was
+            built: the slow path) or ``none`` (no scene: frames and trail only).
     """
 
     read: float = 0.0
@@ -37,12 +38,17 @@ class LoadTimings:
     poses: float = 0.0
     scene: float = 0.0
     total: float = 0.0
-    geometry_cached: bool = False
+    geometry_source: str = "none"
+
+    @property
+    def geometry_cached(self) -> bool:
+        """Whether the geometry was read from disk (the rollout's copy or the cache) instead of built."""
+        return self.geometry_source in ("rollout", "cache")
 
     def format(self) -> str:
-        src = "cache" if self.geometry_cached else "built"
         return (
-            f"loaded in {self.total:.2f} s (read {self.read:.2f} s, scene geometry {self.geometry:.2f} s [{src}], "
+            f"loaded in {self.total:.2f} s (read {self.read:.2f} s, "
+            f"scene geometry {self.geometry:.2f} s [{self.geometry_source}], "
             f"server {self.server:.2f} s, poses {self.poses:.3f} s + push {self.scene - self.poses:.2f} s)"
         )
 
@@ -57,7 +63,15 @@ def resolve_scene(episode: Episode) -> str | None:
 def episode_geometry(
     episode: Episode, use_cache: bool = True, env: Any = None, warn: bool = True
 ) -> SceneGeometry | None:
-    """Scene geometry for ``episode``, or ``None`` (unknown scene or build failure: a warning is printed)."""
+    """Scene geometry for ``episode``, or ``None`` (unknown scene or build failure: a warning is printed).
+
+    In order: the copy a recorded rollout carries (:func:`~steer.viewer.geometry.rollout_geometry`), the
+    on-disk cache, a robosuite build (seconds); ``use_cache=False`` skips both stored copies and builds.
+    """
+    if use_cache and env is None and episode.source == "rollout":
+        embedded = rollout_geometry(episode.path)
+        if embedded is not None:
+            return embedded
     scene = resolve_scene(episode)
     if scene is None:
         if warn:
@@ -94,7 +108,7 @@ def open_viewer(
         episode: which episode of a dataset or demo directory.
         host: interface to listen on (``127.0.0.1`` keeps it local).
         port: port; viser moves to the next free port when it is taken (see ``server.get_port()``).
-        use_cache: use the scene-geometry cache.
+        use_cache: read stored geometry (the rollout's own copy, then the on-disk cache); ``False`` builds it.
         gui: build the GUI panel.
         geometry: ``True`` to look it up, ``False``/``None`` to draw without the scene, or a geometry to use.
         verbose: let viser print its banner.
@@ -118,7 +132,7 @@ def open_viewer(
     geo = episode_geometry(ep, use_cache=use_cache) if geometry is True else (geometry or None)
     t2 = time.perf_counter()
     timings.geometry = t2 - t1
-    timings.geometry_cached = bool(geo is not None and geo.from_cache)
+    timings.geometry_source = geo.source if geo is not None else "none"
     server = viser.ViserServer(host=host, port=port, verbose=verbose)
     t3 = time.perf_counter()
     timings.server = t3 - t2

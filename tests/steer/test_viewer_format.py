@@ -311,3 +311,36 @@ def test_warm_cache_skips_customised_scenes(tmp_path: Path, monkeypatch):
     assert warm_cache("tabletop", custom) is False
     assert warm_cache("kitchen", custom) is False
     assert not cache_dir().exists() or not any(cache_dir().iterdir())
+
+
+def test_rollout_geometry_copy_round_trips_and_bad_copies_are_ignored(recorded, tmp_path: Path):
+    """The rollout's compressed geometry copy loads as the cache's does; a truncated or other-version copy is
+    ignored (``None``: the viewer falls back to the cache), never an error."""
+    import json
+    import shutil
+
+    from steer.viewer.geometry import GEOMETRY_VERSION, ROLLOUT_GEOMETRY_FILE, rollout_geometry
+
+    path, _, geometry = recorded
+    copy = rollout_geometry(path)
+    assert copy is not None and copy.source == "rollout" and copy.from_cache
+    assert [g.name for g in copy.geoms] == [g.name for g in geometry.geoms]
+    assert copy.n_triangles == geometry.n_triangles and copy.arm == geometry.arm
+    assert (path / ROLLOUT_GEOMETRY_FILE).stat().st_size < 0.5 * sum(
+        v.nbytes + f.nbytes for v, f in geometry.meshes.values()
+    )  # compressed
+    bad = tmp_path / "bad"
+    shutil.copytree(path, bad)
+    blob = (bad / ROLLOUT_GEOMETRY_FILE).read_bytes()
+    (bad / ROLLOUT_GEOMETRY_FILE).write_bytes(blob[: len(blob) // 2])
+    assert rollout_geometry(bad) is None
+    other = tmp_path / "other"
+    other.mkdir()
+    copy.save(other / ROLLOUT_GEOMETRY_FILE)
+    with np.load(other / ROLLOUT_GEOMETRY_FILE) as data:
+        arrays = dict(data)
+    header = json.loads(str(arrays["header"]))
+    arrays["header"] = np.array(json.dumps({**header, "version": GEOMETRY_VERSION + 1}))
+    np.savez(other / ROLLOUT_GEOMETRY_FILE, **arrays)
+    assert rollout_geometry(other) is None
+    assert rollout_geometry(tmp_path / "missing") is None

@@ -158,33 +158,61 @@ ready = time.perf_counter() - t0
 links = sum(n.startswith("/robot/links/") for n in viewer.node_names)
 viewer.close()
 server.stop()
-print(json.dumps({"total": timings.total, "ready": ready, "cached": timings.geometry_cached,
+print(json.dumps({"total": timings.total, "ready": ready, "source": timings.geometry_source,
                   "robosuite": "robosuite" in sys.modules, "links": links}))
 """
 
 
-def test_warm_load_in_a_fresh_process_skips_robosuite(recorded, free_port):
-    """With the cache filled, a fresh process opens the rollout without importing robosuite, well under 2 s.
+def _load_in_fresh_process(path, port: int, cache_dir) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "STEER_CACHE_DIR": str(cache_dir)}
+    proc = subprocess.run(
+        [sys.executable, "-c", LOAD_SCRIPT, str(path), str(port)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_recorded_rollout_opens_without_cache_or_robosuite(recorded, free_port, tmp_path):
+    """A rollout carries its scene geometry: a fresh process with an EMPTY cache (another machine, say) opens
+    it without importing robosuite, well under 2 s, from the rollout's own copy.
 
     Measured on a loaded 2-core machine: ~0.5 s (docs/viewer.md); building robosuite instead costs 3.5-5 s,
     and the old first load was ~7 s, so the bound catches a regression while leaving CI slack.
     """
-    import json
-    import subprocess
-    import sys
+    from steer.viewer.geometry import ROLLOUT_GEOMETRY_FILE
 
     path, _, _ = recorded
-    proc = subprocess.run(
-        [sys.executable, "-c", LOAD_SCRIPT, str(path), str(free_port)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    got = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert got["cached"] and not got["robosuite"], got
+    assert (path / ROLLOUT_GEOMETRY_FILE).is_file()
+    empty = tmp_path / "empty_cache"
+    got = _load_in_fresh_process(path, free_port, empty)
+    assert got["source"] == "rollout" and not got["robosuite"], got
     assert got["links"] > 7, got  # the arm is drawn (link frames + their geoms)
     assert got["total"] < 2.0, got
+    assert not empty.exists()  # reading the rollout's copy does not touch the cache
+
+
+def test_rollout_without_its_geometry_uses_the_warm_cache(recorded, viewer_cache, free_port, tmp_path):
+    """An older rollout (no geometry file) on a machine whose cache holds the scene: cache, no robosuite."""
+    import shutil
+
+    from steer.viewer.geometry import ROLLOUT_GEOMETRY_FILE
+
+    path, _, _ = recorded
+    old = tmp_path / "old_rollout"
+    shutil.copytree(path, old)
+    (old / ROLLOUT_GEOMETRY_FILE).unlink()
+    got = _load_in_fresh_process(old, free_port, viewer_cache)
+    assert got["source"] == "cache" and not got["robosuite"], got
+    assert got["links"] > 7 and got["total"] < 2.0, got
 
 
 def test_chromium_screenshot_shows_the_scene(live):
@@ -246,7 +274,7 @@ def test_cli_view_export(recorded, free_port, tmp_path: Path, capsys):
     out = tmp_path / "cli.viser"
     assert main(["view", str(path), "--port", str(free_port), "--export", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "[cache]" in text and f"exported {out}" in text
+    assert "[rollout]" in text and f"exported {out}" in text  # the geometry the recording carries
     assert read_viser_file(out)["durationSeconds"] > 1.0
     assert main(["view", str(tmp_path / "nothing"), "--port", str(free_port)]) == 2
     assert "does not exist" in capsys.readouterr().err
