@@ -13,7 +13,13 @@ def _rate(rows: list[dict], key: str) -> float:
 
 
 def summarize_steerability(rows: list[dict]) -> dict[str, Any]:
-    """Match rate, grasp rate, per-case match and the commanded x executed confusion matrix."""
+    """Match rate, grasp rate, their conjunction, per-case match and the commanded x executed confusion.
+
+    ``match_rate`` is the issue's measure: the approach the wrist had when the gripper was first commanded
+    closed, whether or not the object ended up between the fingers. ``held_match_rate`` also requires the
+    object held at the end (the physics checker: both finger pads in contact); it is the stricter figure,
+    though the checker misses the bowl's rim grasp (the scripted oracle scores 0/3 on it).
+    """
     confusion: dict[str, Counter] = defaultdict(Counter)
     cases: dict[str, list[dict]] = defaultdict(list)
     for r in rows:
@@ -23,6 +29,7 @@ def summarize_steerability(rows: list[dict]) -> dict[str, Any]:
         "episodes": len(rows),
         "match_rate": _rate(rows, "match"),
         "grasp_rate": _rate(rows, "grasped"),
+        "held_match_rate": _rate([{"k": r["match"] and r["grasped"]} for r in rows], "k"),
         "per_case": {c: _rate(rs, "match") for c, rs in cases.items()},
         "confusion": {k: dict(v) for k, v in confusion.items()},
     }
@@ -95,6 +102,7 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
         if suite == "steerability":
             row("approach matches command", [pct(d, "match_rate") for d in get])
             row("object grasped", [pct(d, "grasp_rate") for d in get])
+            row("approach matches and object held", [pct(d, "held_match_rate") for d in get])
             cases = sorted({c for d in get for c in d.get("per_case", {})})
             for c in cases:
                 row(

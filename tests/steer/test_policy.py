@@ -399,3 +399,29 @@ def test_midline_side_feature_says_which_side_and_must_fit_the_config():
     with pytest.raises(CheckpointError, match="midline"):
         SteerPolicyConfig(midline_y=0.0)  # 17 object features do not fit a midline config
     assert SteerPolicyConfig(midline_y=0.0, object_feature_dim=18).midline_y == 0.0
+
+
+def test_gripper_closes_on_a_weak_close_signal_and_holds_with_hysteresis():
+    """An open gripper closes once p(close) passes ``close_threshold`` (the network says ~0.35 at the grasp
+    point, where 0.5 never closed); a closed one opens only below ``open_threshold``; the state at a
+    primitive's start comes from the fingers."""
+    from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicy, SteerPolicyModel
+
+    cfg = SteerPolicyConfig()
+    assert cfg.close_threshold < 0.35 < cfg.open_threshold
+    policy = SteerPolicy(SteerPolicyModel(cfg), embedder=None)  # _gripper needs neither weights nor text
+    open_fingers = np.array([[0, 0, 0, 0, 0, 0, 1, 0.0335, -0.0335]])
+    holding = np.array([[0, 0, 0, 0, 0, 0, 1, 0.0309, -0.0308]])  # the pink cup held top-down
+    policy.reset()
+    hold = cfg.close_hold_steps
+    probs = [0.0, 0.01, 0.35] + [0.2] * (hold - 1) + [0.9, 0.49, 0.01, 0.2]
+    seq = [policy._gripper(p, open_fingers) for p in probs]
+    # closes at 0.35, holds through the uncertain closing steps, then follows p(close) against 0.5
+    assert seq == [-1, -1] + [1] * hold + [1, -1, -1, 1], seq  # and, reopened, closes again at 0.2
+    policy.reset()
+    assert policy._gripper(0.3, holding) == -1  # lift after a grasp: fingers around the cup = closed ...
+    policy.reset()
+    assert policy._gripper(0.9, holding) == 1  # ... and kept closed while the network says so
+    policy.reset()
+    assert policy._gripper(0.04, open_fingers) == -1

@@ -54,6 +54,22 @@ class SteerPolicyConfig:
         action_low: lower edge of the bin range of each of the 6 arm action dimensions.
         action_high: upper edge of the bin range of each of the 6 arm action dimensions.
         gripper_threshold: gripper commands above it are the "close" class.
+        close_threshold: gripper-close probability above which an OPEN gripper closes. Far below 0.5 because
+            closing is rare in the data and its onset is ambiguous: the demonstrator closes once within a few
+            millimetres *and* with its wrist within tolerance of a target the policy cannot see (the yaw it
+            chose at the start), so at the grasp point the network says ~0.35, holds still there and, at
+            0.5, never closes (traced on the shipped checkpoint, pink cup top-down). Far from an object it
+            says ~0.000, so a low threshold does not close early there. Chosen on steerability seeds
+            1000-1002 of the shipped checkpoint (approach match 0.5: 33%, 0.3: 54%, 0.2: 67%, 0.1: 75%,
+            0.05: 83%, 0.02: 83%).
+        open_threshold: gripper-close probability below which a CLOSED gripper opens, once it has been
+            closed for ``close_hold_steps`` steps.
+        close_hold_steps: steps a close command is kept regardless of the network (the fingers take ~8 to
+            close; the demonstrator holds 10). Without it, closing at p = 0.35 would reopen on the next step
+            (0.35 < ``open_threshold``) and chatter; after it, fingers around an object make the network say
+            "closed" (~1), and fingers closed on air let it reopen and try again.
+        open_width: finger opening (sum of both finger positions, metres) at or above which the gripper
+            counts as open when a primitive starts; the policy tracks its own commands after that.
         done_threshold: termination probability above which ``done()`` says the primitive finished.
         done_window: frames at the end of each instruction run labeled "done" (and frames after it, paired
             with the finished instruction, as extra positives).
@@ -89,6 +105,10 @@ class SteerPolicyConfig:
     action_low: list[float] = field(default_factory=lambda: [-1.0] * 6)
     action_high: list[float] = field(default_factory=lambda: [1.0] * 6)
     gripper_threshold: float = 0.0
+    close_threshold: float = 0.05
+    open_threshold: float = 0.5
+    close_hold_steps: int = 10
+    open_width: float = 0.064
     done_threshold: float = 0.5
     done_window: int = 2
     decode: str = "mean"

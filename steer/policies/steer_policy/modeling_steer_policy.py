@@ -337,6 +337,8 @@ class SteerPolicy:
         self.sample = sample
         self._rng = np.random.default_rng(seed)
         self._last: tuple[Any, str, PolicyOutput] | None = None
+        self._closed: bool | None = None  # gripper state this policy commanded; None: read it off the fingers
+        self._closed_for = 0  # steps since this policy commanded the gripper closed
         self._names_key: tuple[str, ...] | None = None
         self._names_emb: torch.Tensor | None = None
 
@@ -347,8 +349,28 @@ class SteerPolicy:
         return cls(model, TextEmbedder(vocab), **kwargs)
 
     def reset(self) -> None:
-        """Forget the cached step (call at the start of each primitive)."""
+        """Forget the cached step and the gripper state (call at the start of each primitive).
+
+        The next step reads the gripper state off the fingers (open at or above ``config.open_width``).
+        """
         self._last = None
+        self._closed = None
+        self._closed_for = 0
+
+    def _gripper(self, close_prob: float, state: np.ndarray) -> float:
+        """The gripper command (+1 close / -1 open) for one step: an open gripper closes above
+        ``close_threshold``; a closed one keeps closed for ``close_hold_steps``, then opens below
+        ``open_threshold`` (see :class:`SteerPolicyConfig`)."""
+        c = self.config
+        if self._closed is None:  # a primitive's first step: the fingers say (no hold: it closed earlier)
+            self._closed = bool(abs(state[0, 7]) + abs(state[0, 8]) < c.open_width)
+            self._closed_for = c.close_hold_steps
+        if not self._closed:
+            self._closed, self._closed_for = close_prob > c.close_threshold, 0
+        elif self._closed_for >= c.close_hold_steps and close_prob < c.open_threshold:
+            self._closed = False
+        self._closed_for += 1
+        return 1.0 if self._closed else -1.0
 
     def _names(self, names: list[str]) -> torch.Tensor:
         key = tuple(names)
@@ -381,7 +403,7 @@ class SteerPolicy:
             action[:6] = local_mean_actions(arm, self.config)
         else:
             action[:6] = bins_to_actions(arm.argmax(axis=1), self.config)
-        action[6] = 1.0 if grip > 0.5 else -1.0
+        action[6] = self._gripper(grip, state)
         result = PolicyOutput(action=action, arm_probs=arm, gripper_close=grip, done=done)
         self._last = (obs, instruction, result)
         return result
