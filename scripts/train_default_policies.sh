@@ -3,7 +3,8 @@
 #
 #   bash scripts/train_default_policies.sh [WORKDIR]      # default WORKDIR: data/default_policies
 #
-# 1. collect 480 scripted demonstrations (seed 3), 2. relabel them with STEER's primitives, 3. train the STEER
+# 1. collect 540 scripted demonstrations (seed 3; the 9 default tasks x 60), 2. relabel them with STEER's
+# primitives, 3. train the STEER
 # policy (dense labels) and the RT-1-style baseline (the same frames with their original coarse tasks) side by
 # side, one torch thread each, 4. evaluate both on every suite. Each step is skipped when its output exists, so
 # an interrupted run continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints
@@ -15,7 +16,7 @@ STEER=${STEER:-.venv/bin/steer}
 export HF_HUB_OFFLINE=1
 mkdir -p "$WORK"
 
-[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 480 --workers 2 --out "$WORK/sim" --seed 3
+[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 540 --workers 2 --out "$WORK/sim" --seed 3
 [ -f "$WORK/sim_steer/meta/info.json" ] || "$STEER" relabel "$WORK/sim" "$WORK/sim_steer" --score "$WORK/sim/groundtruth.jsonl"
 
 train() {  # train OUT LABELS
@@ -29,6 +30,8 @@ train rt1_baseline original > "$WORK/train_rt1.log" 2>&1 &
 wait
 tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
 
+"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 2000 \
+  --workers 2 --no-progress --json "$WORK/eval_steerability_2000.json"
 for suite in steerability new_objects naming; do
   "$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite "$suite" --episodes 3 --seed 1000 \
     --workers 2 --no-progress --json "$WORK/eval_$suite.json"

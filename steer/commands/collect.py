@@ -19,6 +19,7 @@ import argparse
 DEFAULT_TASKS = [
     "pick pink cup",
     "pick red can",
+    "pick green block",
     "knock pink cup over",
     "knock red can over",
     "place pink cup upright",
