@@ -3,10 +3,10 @@
 #
 #   bash scripts/train_default_policies.sh [WORKDIR]      # default WORKDIR: data/default_policies
 #
-# 1. collect 540 scripted demonstrations (seed 3; the 9 default tasks x 60), 2. relabel them with STEER's
-# primitives, 3. train the STEER
-# policy (dense labels) and the RT-1-style baseline (the same frames with their original coarse tasks) side by
-# side, one torch thread each, 4. evaluate both on every suite. Each step is skipped when its output exists, so
+# 1. collect 480 scripted demonstrations (seed 3; the 8 default tasks x 60), 2. relabel them with STEER's
+# primitives, 3. train the STEER policy (dense labels) and the RT-1-style baseline (the same frames with their
+# original coarse tasks) side by side, one torch thread each, 4. evaluate both on every suite (steerability
+# also on the held-out seeds from 2000). Each step is skipped when its output exists, so
 # an interrupted run continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints
 # (without train_state.pt) into steer/assets/policies/ to ship them.
 set -euo pipefail
@@ -16,7 +16,7 @@ STEER=${STEER:-.venv/bin/steer}
 export HF_HUB_OFFLINE=1
 mkdir -p "$WORK"
 
-[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 540 --workers 2 --out "$WORK/sim" --seed 3
+[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 480 --workers 2 --out "$WORK/sim" --seed 3
 [ -f "$WORK/sim_steer/meta/info.json" ] || "$STEER" relabel "$WORK/sim" "$WORK/sim_steer" --score "$WORK/sim/groundtruth.jsonl"
 
 train() {  # train OUT LABELS

@@ -19,7 +19,6 @@ import argparse
 DEFAULT_TASKS = [
     "pick pink cup",
     "pick red can",
-    "pick green block",
     "knock pink cup over",
     "knock red can over",
     "place pink cup upright",
