@@ -15,6 +15,8 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 DEFAULT_TASKS = [
     "pick pink cup",
@@ -50,9 +52,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
-    from pathlib import Path
-
     from tqdm import tqdm
 
     from sim_scenes import SceneError
@@ -78,4 +77,25 @@ def run(args: argparse.Namespace) -> int:
         print(f"steer collect: error: {e}", file=sys.stderr)
         return 2
     print(summary.format())
+    _save_viewer_geometry(cfg.out, cfg.scene)
     return 0
+
+
+def _save_viewer_geometry(out: Path, scene: str) -> None:
+    """Store the scene's viewer geometry in ``out/meta/`` so ``steer view`` of the dataset (or of its relabeled
+    copies, which keep the file) never builds robosuite; ~4 s. A failure only costs that speed-up."""
+    try:
+        from sim_scenes.tabletop import TabletopEnv, scene_config
+        from steer.viewer.geometry import save_rollout_geometry, warm_cache
+
+        env = TabletopEnv(scene_config(scene, cameras=()))
+        try:
+            if save_rollout_geometry(out / "meta", scene, env) is not None:
+                print(f"viewer geometry: {out / 'meta'}/scene_geometry.npz")
+            warm_cache(scene, env)
+        finally:
+            env.close()
+    except Exception as exc:  # noqa: BLE001 - the dataset is complete without it
+        print(
+            f"steer collect: note: viewer geometry not stored ({type(exc).__name__}: {exc})", file=sys.stderr
+        )

@@ -116,7 +116,8 @@ class SceneGeometry:
         finger_q0: ``(2,)`` finger joint positions the ``finger`` geoms are posed at.
         arm: the arm's kinematic chain, or ``None`` (a scene whose robot is not the Panda layout).
         source: where it came from: ``built`` (extracted from a robosuite build just now), ``cache`` (the
-            on-disk cache) or ``rollout`` (the copy a recording carries, :data:`ROLLOUT_GEOMETRY_FILE`).
+            on-disk cache), ``rollout`` (the copy a recording carries, :data:`ROLLOUT_GEOMETRY_FILE`) or
+            ``dataset`` (the copy ``steer collect`` stores in a dataset's ``meta/``).
     """
 
     scene: str
@@ -527,14 +528,15 @@ def save_rollout_geometry(rollout_dir: str | Path, scene: str, env: Any) -> Path
         return None
 
 
-def rollout_geometry(rollout_dir: str | Path) -> SceneGeometry | None:
-    """The geometry a rollout directory carries (:data:`ROLLOUT_GEOMETRY_FILE`), or ``None`` when it has none
-    or an unreadable one (another geometry version, a truncated file)."""
+def rollout_geometry(rollout_dir: str | Path, source: str = "rollout") -> SceneGeometry | None:
+    """The geometry a rollout directory (or a dataset's ``meta/``) carries (:data:`ROLLOUT_GEOMETRY_FILE`), or
+    ``None`` when it has none or an unreadable one (another geometry version, a truncated file). ``source``
+    labels the result (:attr:`SceneGeometry.source`)."""
     path = Path(rollout_dir) / ROLLOUT_GEOMETRY_FILE
     if not path.is_file():
         return None
     try:
-        return SceneGeometry.load(path, source="rollout")
+        return SceneGeometry.load(path, source=source)
     except _UNREADABLE:
         return None
 

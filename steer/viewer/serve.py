@@ -28,8 +28,9 @@ class LoadTimings:
         poses: precomputing every frame's poses (arm forward kinematics included); part of ``scene``.
         scene: precomputing the poses, pushing scene nodes and GUI and showing frame 0.
         total: everything.
-        geometry_source: ``rollout`` (the copy the recording carries), ``cache``, ``built`` (robosuite was
-            built: the slow path) or ``none`` (no scene: frames and trail only).
+        geometry_source: ``rollout`` (the copy the recording carries), ``dataset`` (the copy in a
+            ``steer collect`` dataset's ``meta/``), ``cache``, ``built`` (robosuite was built: the slow path)
+            or ``none`` (no scene: frames and trail only).
     """
 
     read: float = 0.0
@@ -43,7 +44,7 @@ class LoadTimings:
     @property
     def geometry_cached(self) -> bool:
         """Whether the geometry was read from disk (the rollout's copy or the cache) instead of built."""
-        return self.geometry_source in ("rollout", "cache")
+        return self.geometry_source in ("rollout", "dataset", "cache")
 
     def format(self) -> str:
         return (
@@ -65,11 +66,15 @@ def episode_geometry(
 ) -> SceneGeometry | None:
     """Scene geometry for ``episode``, or ``None`` (unknown scene or build failure: a warning is printed).
 
-    In order: the copy a recorded rollout carries (:func:`~steer.viewer.geometry.rollout_geometry`), the
-    on-disk cache, a robosuite build (seconds); ``use_cache=False`` skips both stored copies and builds.
+    In order: the copy a recorded rollout (or a ``steer collect`` dataset, under ``meta/``) carries
+    (:func:`~steer.viewer.geometry.rollout_geometry`), the on-disk cache, a robosuite build (seconds); ``use_cache=False`` skips both stored copies and builds.
     """
-    if use_cache and env is None and episode.source == "rollout":
-        embedded = rollout_geometry(episode.path)
+    if use_cache and env is None:
+        # a rollout carries it beside its manifest; a `steer collect` dataset (and its relabeled copies) in meta/
+        if episode.source == "rollout":
+            embedded = rollout_geometry(episode.path)
+        else:
+            embedded = rollout_geometry(episode.path / "meta", source="dataset")
         if embedded is not None:
             return embedded
     scene = resolve_scene(episode)

@@ -344,3 +344,31 @@ def test_rollout_geometry_copy_round_trips_and_bad_copies_are_ignored(recorded, 
     np.savez(other / ROLLOUT_GEOMETRY_FILE, **arrays)
     assert rollout_geometry(other) is None
     assert rollout_geometry(tmp_path / "missing") is None
+
+
+def test_collected_dataset_carries_its_viewer_geometry(tmp_path: Path, monkeypatch, free_port):
+    """`steer collect` stores the scene geometry in meta/ (a real robosuite build); the viewer reads it from
+    there with an empty cache, without touching the cache."""
+    from steer.commands.collect import _save_viewer_geometry
+    from steer.viewer.geometry import ROLLOUT_GEOMETRY_FILE
+    from steer.viewer.serve import open_viewer
+
+    objects = ["pink cup", "blue bowl", "red can", "green block"]
+    rng = np.random.default_rng(1)
+    state = rng.normal(size=(20, 9)).astype(np.float32)
+    state[:, 3:7] = [0, 0, 0, 1]
+    env = np.tile(np.array([0.1, 0.0, 0.85, 0, 0, 0, 1], dtype=np.float32), (20, 4))
+    root = tmp_path / "sim"
+    _write_lerobot(root, [(state, env, ["pick pink cup"] * 20)], objects)
+    monkeypatch.setenv("STEER_CACHE_DIR", str(tmp_path / "cache_of_collect"))
+    _save_viewer_geometry(root, "tabletop")
+    assert (root / "meta" / ROLLOUT_GEOMETRY_FILE).is_file()
+    monkeypatch.setenv("STEER_CACHE_DIR", str(tmp_path / "empty_cache"))
+    server, viewer, timings = open_viewer(root, port=free_port, gui=False)
+    try:
+        assert timings.geometry_source == "dataset", timings.format()
+        assert any(n.startswith("/static/") for n in viewer.node_names)
+    finally:
+        viewer.close()
+        server.stop()
+    assert not (tmp_path / "empty_cache").exists()
