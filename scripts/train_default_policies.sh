@@ -22,7 +22,7 @@ mkdir -p "$WORK"
 train() {  # train OUT LABELS
   local resume=()
   [ -f "$WORK/$1/train_state.pt" ] && resume=(--resume)
-  "$STEER" train --dataset "$WORK/sim_steer" --out "$WORK/$1" --labels "$2" --steps 5000 --seed 0 --threads 1 \
+  "$STEER" train --dataset "$WORK/sim_steer" --out "$WORK/$1" --labels "$2" --steps 5000 --seed 1 --threads 1 \
     --no-progress "${resume[@]}"
 }
 train steer dense > "$WORK/train_steer.log" 2>&1 &
