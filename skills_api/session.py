@@ -282,7 +282,7 @@ class Session:
         """Write the rollout being recorded; returns its manifest path (None if nothing was recorded).
 
         Also writes the scene's viewer geometry into the rollout directory from this session's environment
-        (:func:`steer.viewer.geometry.save_rollout_geometry`, ~2 MB, ~0.5 s) and fills the local geometry
+        (:func:`steer.viewer.geometry.save_rollout_geometry`, ~2 MB, ~0.2 s) and fills the local geometry
         cache when it lacks the scene (:func:`~steer.viewer.geometry.warm_cache`), so ``steer view`` of the
         rollout never builds robosuite, here or on another machine; a geometry failure never fails the
         recording.

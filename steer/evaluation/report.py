@@ -8,8 +8,9 @@ from typing import Any
 APPROACH_ORDER = ("top-down", "side", "diagonal", "from-below", "none")
 
 
-def _rate(rows: list[dict], key: str) -> float:
-    return round(sum(bool(r[key]) for r in rows) / len(rows), 4) if rows else 0.0
+def _rate(rows: list[dict], *keys: str) -> float:
+    """Share of ``rows`` in which every one of ``keys`` is true."""
+    return round(sum(all(r[k] for k in keys) for r in rows) / len(rows), 4) if rows else 0.0
 
 
 def summarize_steerability(rows: list[dict]) -> dict[str, Any]:
@@ -29,7 +30,7 @@ def summarize_steerability(rows: list[dict]) -> dict[str, Any]:
         "episodes": len(rows),
         "match_rate": _rate(rows, "match"),
         "grasp_rate": _rate(rows, "grasped"),
-        "held_match_rate": _rate([{"k": r["match"] and r["grasped"]} for r in rows], "k"),
+        "held_match_rate": _rate(rows, "match", "grasped"),
         "per_case": {c: _rate(rs, "match") for c, rs in cases.items()},
         "confusion": {k: dict(v) for k, v in confusion.items()},
     }

@@ -132,7 +132,7 @@ class SceneGeometry:
 
     @property
     def from_cache(self) -> bool:
-        """Whether this was read from disk (cache or rollout) rather than extracted from a fresh build."""
+        """Whether this was read from disk (cache, rollout or dataset copy) rather than extracted just now."""
         return self.source != "built"
 
     def owned(self, owner: str, key: str | None = None) -> list[GeomSpec]:
@@ -148,7 +148,7 @@ class SceneGeometry:
     def save(self, path: Path, compress: bool = False) -> None:
         """Write this geometry as one ``.npz`` (atomically: a temp file, then renamed).
 
-        ``compress`` (zlib) makes the file ~3x smaller (6.3 MB -> 2.0 MB for ``tabletop``) for ~0.5 s more
+        ``compress`` (zlib) makes the file ~3x smaller (6.3 MB -> 2.0 MB for ``tabletop``) for ~0.2 s more
         writing and ~0.05 s more reading: used for the copy a rollout carries, not for the local cache.
         """
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -517,7 +517,7 @@ def save_rollout_geometry(rollout_dir: str | Path, scene: str, env: Any) -> Path
     """Write the geometry of ``env`` (a built ``TabletopEnv``) into a rollout directory, compressed (~2 MB).
 
     Read from the environment the rollout was recorded in, so it is right for customised scenes too; takes
-    ~0.5 s (mostly compression). Returns the file written, or ``None`` on any failure (a recording must not
+    ~0.2 s (mostly compression). Returns the file written, or ``None`` on any failure (a recording must not
     fail on its viewer geometry: the viewer then falls back to the cache or a build).
     """
     try:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from steer.policies.steer_policy.errors import CheckpointError
+from steer.policies.steer_policy.features import object_feature_dim
 
 #: Bumped when the meaning of saved weights or config fields changes incompatibly.
 CONFIG_VERSION = 1
@@ -58,9 +59,9 @@ class SteerPolicyConfig:
             closing is rare in the data and its onset is ambiguous: the demonstrator closes once within a few
             millimetres *and* with its wrist within tolerance of a target the policy cannot see (the yaw it
             chose at the start), so at the grasp point the network says ~0.35, holds still there and, at
-            0.5, never closes (traced on the shipped checkpoint, pink cup top-down). Far from an object it
+            0.5, never closes (traced on the seed-0 checkpoint, pink cup top-down). Far from an object it
             says ~0.000, so a low threshold does not close early there. Chosen on steerability seeds
-            1000-1002 of the shipped checkpoint (approach match 0.5: 33%, 0.3: 54%, 0.2: 67%, 0.1: 75%,
+            1000-1002 of the seed-0 checkpoint (approach match 0.5: 33%, 0.3: 54%, 0.2: 67%, 0.1: 75%,
             0.05: 83%, 0.02: 83%).
         open_threshold: gripper-close probability below which a CLOSED gripper opens, once it has been
             closed for ``close_hold_steps`` steps.
@@ -128,11 +129,16 @@ class SteerPolicyConfig:
             raise CheckpointError("action_low and action_high need 6 values (the arm action dimensions)")
         if self.decode not in DECODE_MODES:
             raise CheckpointError(f"decode must be one of {', '.join(DECODE_MODES)}, got {self.decode!r}")
-        if self.object_feature_dim != 17 + (self.midline_y is not None):
+        if self.object_feature_dim != object_feature_dim(self.midline_y):
             raise CheckpointError(
                 f"object_feature_dim {self.object_feature_dim} does not fit midline_y={self.midline_y} "
                 "(17 features, 18 with the midline side)"
             )
+        for name in ("close_threshold", "open_threshold"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise CheckpointError(f"{name} is a probability (0 to 1), got {getattr(self, name)}")
+        if self.close_hold_steps < 0:
+            raise CheckpointError(f"close_hold_steps must be >= 0, got {self.close_hold_steps}")
         if self.d_model % self.n_heads:
             raise CheckpointError(f"d_model {self.d_model} is not divisible by n_heads {self.n_heads}")
 
