@@ -6,7 +6,9 @@
 # 1. collect 480 scripted demonstrations (seed 3; the 8 default tasks x 60), 2. relabel them with STEER's
 # primitives, 3. train the STEER policy (dense labels) and the RT-1-style baseline (the same frames with their
 # original coarse tasks) side by side, one torch thread each, 4. evaluate both on every suite (steerability
-# also on the held-out seeds from 2000). Each step is skipped when its output exists, so
+# also on the seeds from 2000 and the held-out seeds from 3000; the scripted oracle beside them on pouring and
+# the held-out steerability seeds). Commands end on the state-based success detector (steer eval's default
+# --termination state). Each step is skipped when its output exists, so
 # an interrupted run continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints
 # (without train_state.pt) into steer/assets/policies/ to ship them.
 set -euo pipefail
@@ -37,4 +39,7 @@ for suite in steerability new_objects naming; do
     --workers 2 --no-progress --json "$WORK/eval_$suite.json"
 done
 "$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 1000 \
-  --workers 2 --no-progress --json "$WORK/eval_pouring.json"
+  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring.json"
+# held out: run once, after every choice was made on the seeds above
+"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 3000 \
+  --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_3000.json"

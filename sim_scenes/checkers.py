@@ -81,3 +81,68 @@ def task_success(env: TabletopEnv, kind: str, obj: str, obj2: str | None = None)
     if kind == "pour":
         return poured(env, obj)
     raise ValueError(f"no checker for task kind {kind!r}")
+
+
+#: Primitives a :class:`PrimitiveDetector` can judge.
+DETECTED_PRIMITIVES: tuple[str, ...] = ("grasp", "lift", "reorient", "place")
+#: A lift is done once the object is this much higher than when the call began (demonstrations: 8-15 cm).
+LIFT_DONE_M = 0.08
+#: A "horizontal" reorientation is done once the object's top is this far below the horizon: enough for a
+#: cup to pour (the demonstrator tips to 20 degrees).
+HORIZONTAL_DONE_Z = -np.sin(np.deg2rad(10))
+#: A "vertical" one once its up axis is within this of vertical.
+VERTICAL_DONE_Z = np.cos(np.deg2rad(20))
+
+
+class PrimitiveDetector:
+    """A success detector from simulator state: has one primitive call reached its goal?
+
+    The termination a learned policy's executor can use instead of the policy's own termination head:
+    ``grasp`` is done when the object is held (both finger pads in contact), ``lift`` when it is held
+    :data:`LIFT_DONE_M` above where the call found it, ``reorient`` when it is held with its up axis past
+    :data:`HORIZONTAL_DONE_Z` or :data:`VERTICAL_DONE_Z`, ``place`` when it rests on the table released and
+    the hand is 6 cm away from it. Each condition must hold for ``hold_steps`` consecutive checks, so that a
+    grasp has settled and a tipped cup has run out. Build it when the call begins; call it once per step.
+
+    Args:
+        env: the environment, as the call begins.
+        primitive: ``grasp``, ``lift``, ``reorient`` or ``place``.
+        obj: the object's scene name.
+        arg: the reorientation target (``horizontal`` / ``vertical``); ignored otherwise.
+        hold_steps: consecutive steps the goal must hold.
+
+    Raises:
+        ValueError: an unknown primitive or reorientation target.
+    """
+
+    def __init__(
+        self, env: TabletopEnv, primitive: str, obj: str, arg: str | None = None, hold_steps: int = 5
+    ):
+        if primitive not in DETECTED_PRIMITIVES:
+            raise ValueError(
+                f"no detector for primitive {primitive!r}; valid: {', '.join(DETECTED_PRIMITIVES)}"
+            )
+        if primitive == "reorient" and arg not in ("horizontal", "vertical"):
+            raise ValueError(f"unknown reorientation target {arg!r}; valid: horizontal, vertical")
+        self.primitive, self.obj, self.arg, self.hold_steps = primitive, obj, arg, hold_steps
+        self.start_z = float(env.object_pose(obj)[2])
+        self.streak = 0
+
+    def goal_reached(self, env: TabletopEnv) -> bool:
+        """Whether the goal holds in the current state (one check, no streak)."""
+        obj = self.obj
+        if self.primitive == "place":
+            hand_away = np.linalg.norm(env.last_obs["eef_pos"] - env.object_pose(obj)[:3]) > 0.06
+            return bool(on_table(env, obj) and hand_away)
+        if not env.is_grasped(obj):
+            return False
+        if self.primitive == "lift":
+            return bool(env.object_pose(obj)[2] - self.start_z > LIFT_DONE_M)
+        if self.primitive == "reorient":
+            z = up_axis(env, obj)[2]
+            return bool(z < HORIZONTAL_DONE_Z if self.arg == "horizontal" else z > VERTICAL_DONE_Z)
+        return True  # grasp: held
+
+    def __call__(self, env: TabletopEnv) -> bool:
+        self.streak = self.streak + 1 if self.goal_reached(env) else 0
+        return self.streak >= self.hold_steps

@@ -12,7 +12,7 @@ makes collected datasets look like several human operators rather than one scrip
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +27,13 @@ ROT_SCALE = 0.5  # radians per unit action
 
 Z = np.array([0.0, 0.0, 1.0])
 
+#: A side approach points this far below the horizon (the scripted oracle poured on 9/20 seeds with a level
+#: hand and 19/20 with 10 or 15 degrees, pouring seeds 1000-1019).
+SIDE_TILT = np.deg2rad(10.0)
+
+#: Where the expert heads from an observation: ``obs -> (position, rotation matrix)`` (see :func:`servo`).
+LabelTarget = Callable[[dict], tuple[np.ndarray, np.ndarray]]
+
 
 @dataclass
 class Style:
@@ -38,7 +45,10 @@ class Style:
         drift: persistence of the action noise from step to step (AR(1) coefficient): 0 is white noise, which
             the proportional law cancels within a step; near 1 the hand drifts off its path for several
             steps and the (clean) labels show the way back, which is the state coverage DART is after.
-        correction_prob: chance that an approach first overshoots to a wrong spot and then corrects.
+        correction_prob: chance that an approach first overshoots to a wrong spot, or a reorientation first
+            turns the wrong way, and then corrects.
+        raise_extra: the hand rises by up to this much more (uniform, metres) before a reorientation than
+            the object needs to clear the table, so reorientations are shown from several heights.
         rng: random generator for noise and corrections.
         last_label: the noise-free action, towards the true target, behind the last action :func:`servo`
             yielded (None after a :func:`hold` or once read). Demonstrations record it as the action (DART:
@@ -50,18 +60,21 @@ class Style:
     noise: float = 0.0
     drift: float = 0.0
     correction_prob: float = 0.0
+    raise_extra: float = 0.0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
     _noise_state: np.ndarray = field(default_factory=lambda: np.zeros(6), repr=False, compare=False)
 
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Style:
-        """A random operator: speed 0.5-1.0, noise 0.02-0.08 drifting (0.8), corrections in 50% of approaches."""
+        """A random operator: speed 0.5-1.0, noise 0.02-0.08 drifting (0.8), corrections in 50% of approaches
+        and reorientations, reorientations up to 10 cm higher than needed."""
         return cls(
             speed=float(rng.uniform(0.5, 1.0)),
             noise=float(rng.uniform(0.02, 0.08)),
             drift=0.8,
             correction_prob=0.5,
+            raise_extra=0.10,
             rng=rng,
         )
 
@@ -96,7 +109,9 @@ def approach_vector(env: TabletopEnv, name: str, approach: str) -> np.ndarray:
     if approach == "top-down":
         return -Z.copy()
     if approach == "side":
-        return horizontal
+        # Tilted slightly down: a level hand low over the table near the robot's midline is a pose the OSC
+        # often cannot reach (the hand stalled 2 cm above the grasp point); 10 degrees still reads as "side".
+        return np.cos(SIDE_TILT) * horizontal - np.sin(SIDE_TILT) * Z
     if approach == "diagonal":
         v = horizontal - Z
         return v / np.linalg.norm(v)
@@ -148,14 +163,15 @@ def servo(
     rot_tol: float = 0.06,
     max_steps: int = 120,
     speed: float | None = None,
-    label_pos: np.ndarray | None = None,
+    label_target: LabelTarget | None = None,
 ) -> Iterator[np.ndarray]:
     """Move the end effector to a pose with a proportional law until within tolerance.
 
     The law is a function of the current observation only (no integral or other memory), so a policy that
     sees the same observation can reproduce it exactly. Each yielded action is the clean action plus the
-    style's noise; the clean one, aimed at ``label_pos`` when given (the place a deliberate detour should
-    have gone), is left in ``style.last_label``.
+    style's noise; the clean one is left in ``style.last_label``. It aims at the servo's own target, or at
+    ``label_target(obs)`` when given: the pose the expert would head for from this observation (where a
+    deliberate detour should have gone, or the next waypoint when the hand is already lined up).
     """
     speed = style.speed if speed is None else speed
     for _ in range(max_steps):
@@ -165,10 +181,12 @@ def servo(
         if np.linalg.norm(dp) < pos_tol and np.linalg.norm(dr) < rot_tol:
             return
         action = _servo_action(dp, dr, gripper, speed)
-        if label_pos is None:
+        if label_target is None:
             style.last_label = action.copy()
         else:
-            style.last_label = _servo_action(label_pos - obs["eef_pos"], dr, gripper, speed)
+            label_pos, label_rot = label_target(obs)
+            label_dr = _rotation_error(obs["eef_quat"], label_rot)
+            style.last_label = _servo_action(label_pos - obs["eef_pos"], label_dr, gripper, speed)
         if style.noise > 0:
             style._noise_state = style.drift * style._noise_state + style.rng.normal(0, style.noise, 6)
         # Noise shrinks near the goal (to a quarter) so that demonstrations still converge.
@@ -289,6 +307,7 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
         return pre
 
     pre = pre_grasp(point)
+    toward = approach_label(point, rot, pre)
     above = env.last_obs["eef_pos"].copy()
     above[2] = max(above[2], pre[2] + 0.02)
     start_rot = _current_rot(env)
@@ -304,14 +323,39 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
             yield from servo(env, high, mid, -1.0, style, pos_tol=0.02, rot_tol=0.15, max_steps=60)
     if style.correction_prob and style.rng.random() < style.correction_prob:
         wrong = pre + style.rng.uniform(-0.04, 0.04, 3) * np.array([1, 1, 0.5])
-        yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01, label_pos=pre)
-    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006)
+        yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01, label_target=toward)
+    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, label_target=toward)
     # Look again before the final approach: the object may have been nudged or rolled meanwhile.
     point, _ = grasp_pose(env, name, approach)
     pre = pre_grasp(point)
-    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40)
+    toward = approach_label(point, rot, pre)
+    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
     yield from move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5))
     yield from hold(env, 1.0, 10)
+
+
+def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015) -> LabelTarget:
+    """The memoryless expert of a grasp's final approach: once lined up, go in; otherwise go to ``pre``.
+
+    The script itself works in phases (settle at the pre-grasp pose, then move in), so at the pre-grasp
+    pose its own action depends on the phase: near zero while settling, inwards after. A state policy
+    averages the two and creeps (a side grasp stalled 11-13 cm short for 300 steps). Labeled with this
+    function instead, a hand on the approach line (within 1 cm of it, no further out than ``pre``, turned
+    within 0.15 rad) is always told to advance ``step`` along the line, as :func:`move_linear` does.
+    """
+    a = rot[:, 2]
+    standoff = float(np.dot(point - pre, a))
+
+    def target(obs: dict) -> tuple[np.ndarray, np.ndarray]:
+        rel = obs["eef_pos"] - point
+        back = -float(np.dot(rel, a))  # distance short of the grasp point, along the approach
+        lateral = float(np.linalg.norm(rel + back * a))
+        turned = float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
+        if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
+            return point - a * max(back - step, 0.0), rot
+        return pre, rot
+
+    return target
 
 
 def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Iterator[np.ndarray]:
@@ -365,7 +409,28 @@ def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.
     geom = env.geometry[name]
     pos = env.last_obs["eef_pos"].copy()
     pos[2] = max(pos[2], TABLE_TOP_Z + geom.height + 0.03)
+    if style.raise_extra > 0:
+        pos[2] += style.rng.uniform(0.0, style.raise_extra)
     yield from servo(env, pos, rot, 1.0, style, pos_tol=0.015, rot_tol=0.2)
+    first = axis_angle_to_matrix(matrix_to_axis_angle(r) * 0.34) @ rot
+    if style.correction_prob and style.rng.random() < style.correction_prob:
+        # Turn the wrong way first (10-30 degrees about the fingers), labeled with the turn towards the goal:
+        # the data then show the reorientation from poses past the start too, e.g. a cup tipped below the
+        # horizon when it is to be stood up.
+        angle = matrix_to_axis_angle(r)
+        wrong_by = style.rng.uniform(np.deg2rad(10), np.deg2rad(30)) / max(np.linalg.norm(angle), 1e-6)
+        wrong = axis_angle_to_matrix(-angle * wrong_by) @ rot
+        yield from servo(
+            env,
+            pos,
+            wrong,
+            1.0,
+            style,
+            pos_tol=0.02,
+            rot_tol=0.08,
+            max_steps=40,
+            label_target=lambda obs: (pos, first),
+        )
     # Rotate in a few intermediate steps so the OSC follows a smooth arc.
     for frac in (0.34, 0.67, 1.0):
         mid = axis_angle_to_matrix(matrix_to_axis_angle(r) * frac) @ rot

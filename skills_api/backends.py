@@ -136,12 +136,22 @@ class PolicyBackend:
     The policy object is expected to provide ``reset()`` (optional), ``act(obs, instruction) -> action`` (7
     values) and optionally ``done(obs, instruction) -> bool`` for the primitive's termination; without
     ``done`` a call runs for ``max_steps``. This is the contract issue 4's ``steer.load_policy`` must meet.
+
+    Args:
+        checkpoint: the policy checkpoint directory.
+        termination: ``head`` (the policy's ``done``) or ``state`` (a success detector from simulator state,
+            :class:`sim_scenes.checkers.PrimitiveDetector`), as in ``steer eval --termination``.
     """
 
     name = "policy"
 
-    def __init__(self, checkpoint: str | os.PathLike[str]):
+    def __init__(self, checkpoint: str | os.PathLike[str], termination: str = "state"):
+        from steer.evaluation.executors import TERMINATIONS
+
+        if termination not in TERMINATIONS:
+            raise BackendUnavailable(f"unknown termination {termination!r}; valid: {', '.join(TERMINATIONS)}")
         self.checkpoint = str(checkpoint)
+        self.termination = termination
         self._policy: Any = None
 
     def load(self) -> Any:
@@ -179,16 +189,14 @@ class PolicyBackend:
                 f"the policy's language has no placement target ({instruction!r}); place(obj, near=...) "
                 "needs the reference backend, or call place(obj) without near"
             )
+        from steer.evaluation.executors import run_policy_call
+
         policy = self.load()
-        if hasattr(policy, "reset"):
-            policy.reset()
-        done = getattr(policy, "done", None)
-        obs = env.last_obs
-        for n in range(max_steps):
-            if done is not None and done(obs, instruction):
-                return BackendResult(n, True)
-            obs = step(np.asarray(policy.act(obs, instruction), dtype=np.float64))
-        return BackendResult(max_steps, done is None)
+        steps, finished = run_policy_call(
+            env, policy, instruction, primitive, obj, arg, max_steps, step, self.termination
+        )
+        no_termination = self.termination == "head" and not hasattr(policy, "done")
+        return BackendResult(steps, finished or no_termination)
 
 
 def make_backend(name: str = "auto", checkpoint: str | None = None) -> Backend:

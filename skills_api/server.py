@@ -2,7 +2,8 @@
 
 Endpoints (JSON; the schema is at ``/openapi.json``, interactive docs at ``/docs``):
 
-- ``GET /health``; ``GET /status`` (busy?, current command, calls so far, steps, recording; never blocks)
+- ``GET /health``; ``GET /status`` (busy?, current command, calls so far, steps, recording, quadruped walks
+  and their steps; never blocks)
 - ``GET /scene`` objects and state; ``GET /scene/image`` a PNG; ``POST /reset``
 - ``POST /grasp``, ``/lift``, ``/reorient``, ``/place``: one primitive each, answering a ``CallResult``
 - ``POST /validate`` check a program; ``POST /program`` run one through the sandbox; ``POST /task`` plan and
@@ -40,7 +41,7 @@ from skills_api.errors import (
     SessionBusy,
     SkillsApiError,
 )
-from skills_api.locomotion import LOCOMOTION_SUITES, LocomotionSkill
+from skills_api.locomotion import LOCOMOTION_SUITES, LocomotionSkill, WalkResult
 from skills_api.session import Session
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -173,6 +174,10 @@ class StatusModel(BaseModel):
     total_steps: int
     recording: bool
     last_error: str | None
+    walks: int = Field(
+        0, description="locomotion walk_forward calls so far (the quadruped's, not in `calls`)"
+    )
+    walk_steps: int = Field(0, description="control steps the quadruped walked in all")
 
 
 class WalkRequest(BaseModel):
@@ -236,6 +241,7 @@ class RobotService:
         self.since: float | None = None
         self.last_error: str | None = None
         self.record_dir = Path(record_dir)
+        self.walk_steps: list[int] = []  # per walk_forward call, for /status
 
     @property
     def session(self) -> Session:
@@ -248,6 +254,16 @@ class RobotService:
         if suite not in self._skills:
             self._skills[suite] = self._locomotion_factory(suite)
         return self._skills[suite]
+
+    def walk_forward(self, suite: str, meters: float, seed: int, max_steps: int) -> WalkResult:
+        """Walk the suite's quadruped under the robot lock and log the walk for :meth:`status`."""
+
+        def fn() -> WalkResult:
+            result = self.locomotion(suite).walk_forward(meters, seed=seed, max_steps=max_steps)
+            self.walk_steps.append(result.steps)
+            return result
+
+        return self.exclusive(f"walk_forward {meters} m ({suite})", fn)
 
     def run(self, command: str, fn: Callable[[Session], Any]) -> Any:
         """Run ``fn(session)`` on the worker thread, or raise :class:`SessionBusy` if a command is running."""
@@ -282,6 +298,8 @@ class RobotService:
             total_steps=s.total_steps if s else 0,
             recording=bool(s and s.recording),
             last_error=self.last_error,
+            walks=len(self.walk_steps),
+            walk_steps=sum(self.walk_steps),
         )
 
     def close(self) -> None:
@@ -507,12 +525,7 @@ def create_app(
 
     @app.post("/locomotion/walk_forward", dependencies=auth, description=walk_doc)
     def walk_forward(req: WalkRequest) -> WalkResultModel:
-        result = service.exclusive(
-            f"walk_forward {req.meters} m ({req.suite})",
-            lambda: service.locomotion(req.suite).walk_forward(
-                req.meters, seed=req.seed, max_steps=req.max_steps
-            ),
-        )
+        result = service.walk_forward(req.suite, req.meters, req.seed, req.max_steps)
         return WalkResultModel.model_validate(result.to_dict())
 
     @app.get("/locomotion/values", dependencies=auth)

@@ -6,7 +6,9 @@ Executors run one command until they say it is finished or ``max_steps`` pass, s
 through the ``step`` callable the harness hands them, so that every executor is measured the same way.
 
 - :class:`PolicyExecutor`: a trained policy (``steer.load_policy``); it sees only the instruction string and
-  observations, so naming and steering tests are tests of the policy.
+  observations, so naming and steering tests are tests of the policy. When a command is finished is decided
+  by the policy's termination head (``termination="head"``) or by a success detector from simulator state
+  (``"state"``, :class:`sim_scenes.checkers.PrimitiveDetector`; coarse tasks have none and use the head).
 - :class:`OracleExecutor`: the noise-free scripted demonstrator, which reads the structured call. It is the
   harness's own test: an ideal executor must score the oracle's known numbers.
 """
@@ -52,31 +54,85 @@ class Executor(Protocol):
         ...
 
 
+#: How a learned policy's command ends: its termination head, or a success detector from simulator state.
+TERMINATIONS: tuple[str, ...] = ("head", "state")
+
+
+def run_policy_call(
+    env: Any,
+    policy: Any,
+    instruction: str,
+    primitive: str,
+    obj: str,
+    arg: str | None,
+    max_steps: int,
+    step: StepFn,
+    termination: str = "state",
+    min_steps: int = 3,
+) -> tuple[int, bool]:
+    """Run one instruction with a learned policy until it is finished or ``max_steps`` pass.
+
+    Args:
+        policy: an object with ``act(obs, instruction)`` and optionally ``done`` and ``reset``.
+        primitive, obj, arg: the structured call behind ``instruction`` (read only by the state detector).
+        termination: ``head`` (the policy's ``done``; without one the call runs to the cap) or ``state``
+            (:class:`sim_scenes.checkers.PrimitiveDetector`, for the four primitives; the head otherwise).
+        min_steps: steps before termination is consulted (guards against a stop at a command's first frame).
+
+    Returns:
+        ``(steps taken, finished by itself)``.
+    """
+    if termination not in TERMINATIONS:
+        raise ValueError(f"unknown termination {termination!r}; valid: {', '.join(TERMINATIONS)}")
+    from sim_scenes.checkers import DETECTED_PRIMITIVES, PrimitiveDetector
+
+    if hasattr(policy, "reset"):
+        policy.reset()
+    detector = None
+    if termination == "state" and primitive in DETECTED_PRIMITIVES:
+        detector = PrimitiveDetector(env, primitive, obj, arg)
+    head = getattr(policy, "done", None)
+    obs = env.last_obs
+    for n in range(max_steps):
+        if detector is not None:
+            finished = detector(env)  # checked every step: it counts a streak
+        else:
+            finished = head is not None and n >= min_steps and head(obs, instruction)
+        if finished and n >= min_steps:
+            return n, True
+        obs = step(np.asarray(policy.act(obs, instruction), dtype=np.float64))
+    return max_steps, False
+
+
 class PolicyExecutor:
-    """A learned policy: ``act(obs, instruction)`` each step until ``done(obs, instruction)`` or the cap.
+    """A learned policy: ``act(obs, instruction)`` each step until the command is finished or the cap.
 
     Args:
         policy: an object with ``act`` and optionally ``done`` and ``reset`` (``steer.load_policy``).
         name: label in reports (e.g. ``steer`` or ``baseline``).
-        min_steps: steps before the termination head is consulted (guards against a premature stop at
-            the first frame of a command).
+        termination: ``head`` or ``state`` (see :func:`run_policy_call`).
+        min_steps: steps before termination is consulted.
     """
 
-    def __init__(self, policy: Any, name: str = "policy", min_steps: int = 3):
+    def __init__(self, policy: Any, name: str = "policy", termination: str = "state", min_steps: int = 3):
         self.policy = policy
         self.name = name
+        self.termination = termination
         self.min_steps = min_steps
 
     def execute(self, env: Any, command: Command, step: StepFn) -> tuple[int, bool]:
-        if hasattr(self.policy, "reset"):
-            self.policy.reset()
-        done = getattr(self.policy, "done", None)
-        obs = env.last_obs
-        for n in range(command.max_steps):
-            if done is not None and n >= self.min_steps and done(obs, command.instruction):
-                return n, True
-            obs = step(np.asarray(self.policy.act(obs, command.instruction), dtype=np.float64))
-        return command.max_steps, False
+        return run_policy_call(
+            env,
+            self.policy,
+            command.instruction,
+            command.primitive,
+            command.obj,
+            command.arg,
+            command.max_steps,
+            step,
+            self.termination,
+            self.min_steps,
+        )
 
 
 class OracleExecutor:

@@ -87,7 +87,7 @@ def test_noisy_servo_records_the_clean_action_as_its_label(env):
 
     # A deliberate detour is labeled with the way to the real target.
     style = Style()
-    detour = next(servo(env, target + 0.05, rot, -1.0, style, label_pos=target))
+    detour = next(servo(env, target + 0.05, rot, -1.0, style, label_target=lambda obs: (target, rot)))
     assert not np.allclose(detour, clean)
     np.testing.assert_allclose(take_label(style, detour), clean)
 
@@ -108,3 +108,43 @@ def test_a_demo_the_script_gives_up_on_is_a_failed_attempt_not_an_error(env, mon
     demo = run_demo(env, Task("pick", "red can"), seed=0)
     assert not demo.truth.success
     assert len(demo.actions) == 20 and [s.label for s in demo.truth.segments] == ["grasp"]
+
+
+def test_a_lined_up_hand_at_the_pre_grasp_pose_is_labeled_to_go_in(env):
+    """The grasp's memoryless labels: at the pre-grasp pose the label advances along the approach."""
+    import numpy as np
+
+    from sim_scenes.scripted import approach_label, grasp_pose
+    from steer_common.rotations import matrix_to_quat
+
+    env.reset(seed=0)
+    point, rot = grasp_pose(env, "pink cup", "side")
+    a = rot[:, 2]
+    pre = point - a * 0.12
+    label = approach_label(point, rot, pre)
+    obs = {"eef_pos": pre.copy(), "eef_quat": matrix_to_quat(rot)}
+    target, _ = label(obs)
+    assert np.dot(target - pre, a) == pytest.approx(0.015)  # one waypoint in, along the approach
+    obs["eef_pos"] = pre + np.cross(a, [0, 0, 1]) * 0.03  # 3 cm off the line: back to the pre-grasp pose
+    np.testing.assert_allclose(label(obs)[0], pre)
+
+
+def test_primitive_detector_follows_the_scripted_pour(env):
+    """The state-based termination: each primitive's goal is reached by the script's end, not at its start."""
+    from sim_scenes.checkers import PrimitiveDetector
+    from sim_scenes.demonstrators import primitive_actions
+
+    env.reset(seed=1)
+    for primitive, arg in (
+        ("grasp", "side"),
+        ("lift", None),
+        ("reorient", "horizontal"),
+        ("reorient", "vertical"),
+        ("place", None),
+    ):
+        detector = PrimitiveDetector(env, primitive, "pink cup", arg)
+        assert not detector.goal_reached(env), primitive
+        fired = [detector(env) for _ in map(env.step, primitive_actions(env, primitive, "pink cup", arg))]
+        assert fired[-1] or any(fired[-20:]), (primitive, arg)
+    with pytest.raises(ValueError, match="valid: horizontal, vertical"):
+        PrimitiveDetector(env, "reorient", "pink cup", "sideways")

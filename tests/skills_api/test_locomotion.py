@@ -124,6 +124,8 @@ def test_walk_forward_over_http_matches_the_direct_call():
         walk = r.json()
         assert walk == direct.to_dict()  # steps, falls, distance, probabilities: the same walk
         assert walk["steps"] == len(walk["probabilities"]) <= 60 and walk["reached"]
+        status = client.get("/status").json()
+        assert (status["walks"], status["walk_steps"], status["calls"]) == (1, walk["steps"], 0)
         values = client.get("/locomotion/values", params={"seed": 3}).json()
         assert values == {"suite": "friction", "seed": 3, "values": direct_skill.values(seed=3)}
         bad = client.post("/locomotion/walk_forward", json={"meters": 1.0, "suite": "ice"})

@@ -92,3 +92,48 @@ def test_executed_approach_is_none_without_a_close():
     row = next(run_trials(Idle(), "dense", trial))
     assert row["executed"] == "none" and not row["match"] and not row["grasped"]
     assert row["steps"] == 3 + SETTLE_STEPS and row["commands"][0]["finished"] is False
+
+
+class _ScriptReplayPolicy:
+    """A test double of a learned policy: acts out the scripted grasp and its termination head always says
+    "done", so only a success detector from state can keep it going until the object is held."""
+
+    def __init__(self, env, obj: str, approach: str):
+        from sim_scenes.scripted import Style, grasp
+
+        self.actions = grasp(env, obj, approach, Style())
+
+    def act(self, obs, instruction: str) -> np.ndarray:
+        return next(self.actions, np.array([0, 0, 0, 0, 0, 0, 1.0]))
+
+    def done(self, obs, instruction: str) -> bool:
+        return True
+
+
+def test_state_termination_runs_a_primitive_until_its_goal_holds():
+    from sim_scenes.tabletop import TabletopEnv
+    from steer.evaluation.executors import run_policy_call
+
+    env = TabletopEnv()
+    results = {}
+    for termination in ("head", "state"):
+        env.reset(seed=3)
+        step = lambda a: env.step(a)[0]  # noqa: E731
+        policy = _ScriptReplayPolicy(env, "red can", "top-down")
+        results[termination] = run_policy_call(
+            env,
+            policy,
+            "grasp the red can from the top",
+            "grasp",
+            "red can",
+            "top-down",
+            450,
+            step,
+            termination,
+        )
+        assert env.is_grasped("red can") == (termination == "state"), termination
+    assert results["head"] == (3, True)  # the (bad) head stops it at the first allowed step
+    steps, finished = results["state"]
+    assert finished and 30 < steps < 450
+    with pytest.raises(ValueError, match="valid: head, state"):
+        run_policy_call(env, policy, "x", "grasp", "red can", None, 1, step, "vibes")

@@ -69,6 +69,9 @@ class SteerPolicyConfig:
             close; the demonstrator holds 10). Without it, closing at p = 0.35 would reopen on the next step
             (0.35 < ``open_threshold``) and chatter; after it, fingers around an object make the network say
             "closed" (~1), and fingers closed on air let it reopen and try again.
+        open_hold_steps: steps an open command is kept regardless of the network. Without it, setting a cup
+            down reopened at p = 0.27 and closed again on the next step (p 0.35-0.44 > ``close_threshold``
+            while the fingers were still round the cup), so place never let go (traced on pouring seed 1003).
         open_width: finger opening (sum of both finger positions, metres) at or above which the gripper
             counts as open when a primitive starts; the policy tracks its own commands after that.
         done_threshold: termination probability above which ``done()`` says the primitive finished.
@@ -109,6 +112,7 @@ class SteerPolicyConfig:
     close_threshold: float = 0.05
     open_threshold: float = 0.5
     close_hold_steps: int = 10
+    open_hold_steps: int = 10
     open_width: float = 0.064
     done_threshold: float = 0.5
     done_window: int = 2
@@ -137,8 +141,9 @@ class SteerPolicyConfig:
         for name in ("close_threshold", "open_threshold"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise CheckpointError(f"{name} is a probability (0 to 1), got {getattr(self, name)}")
-        if self.close_hold_steps < 0:
-            raise CheckpointError(f"close_hold_steps must be >= 0, got {self.close_hold_steps}")
+        for name in ("close_hold_steps", "open_hold_steps"):
+            if getattr(self, name) < 0:
+                raise CheckpointError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.d_model % self.n_heads:
             raise CheckpointError(f"d_model {self.d_model} is not divisible by n_heads {self.n_heads}")
 

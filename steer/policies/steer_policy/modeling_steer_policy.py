@@ -340,7 +340,7 @@ class SteerPolicy:
         self._rng = np.random.default_rng(seed)
         self._last: tuple[Any, str, PolicyOutput] | None = None
         self._closed: bool | None = None  # gripper state this policy commanded; None: read it off the fingers
-        self._closed_for = 0  # steps since this policy commanded the gripper closed
+        self._since_switch = 0  # steps since this policy last switched the gripper command
         self._names_key: tuple[str, ...] | None = None
         self._names_emb: torch.Tensor | None = None
 
@@ -357,21 +357,23 @@ class SteerPolicy:
         """
         self._last = None
         self._closed = None
-        self._closed_for = 0
+        self._since_switch = 0
 
     def _gripper(self, close_prob: float, state: np.ndarray) -> float:
         """The gripper command (+1 close / -1 open) for one step: an open gripper closes above
-        ``close_threshold``; a closed one keeps closed for ``close_hold_steps``, then opens below
-        ``open_threshold`` (see :class:`SteerPolicyConfig`)."""
+        ``close_threshold``, a closed one opens below ``open_threshold``; a close is kept for
+        ``close_hold_steps`` and an open for ``open_hold_steps`` whatever the network says (see
+        :class:`SteerPolicyConfig`)."""
         c = self.config
-        if self._closed is None:  # a primitive's first step: the fingers say (no hold: it closed earlier)
+        if self._closed is None:  # a primitive's first step: the fingers say (no hold: it switched earlier)
             self._closed = bool(abs(state[0, 7]) + abs(state[0, 8]) < c.open_width)
-            self._closed_for = c.close_hold_steps
-        if not self._closed:
-            self._closed, self._closed_for = close_prob > c.close_threshold, 0
-        elif self._closed_for >= c.close_hold_steps and close_prob < c.open_threshold:
-            self._closed = False
-        self._closed_for += 1
+            self._since_switch = max(c.close_hold_steps, c.open_hold_steps)
+        hold = c.close_hold_steps if self._closed else c.open_hold_steps
+        if self._since_switch >= hold:
+            closed = close_prob > c.close_threshold if not self._closed else close_prob >= c.open_threshold
+            if closed != self._closed:
+                self._closed, self._since_switch = closed, 0
+        self._since_switch += 1
         return 1.0 if self._closed else -1.0
 
     def _names(self, names: list[str]) -> torch.Tensor:
