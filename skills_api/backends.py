@@ -28,7 +28,8 @@ from skills_api.errors import BackendUnavailable
 
 StepFn = Callable[[np.ndarray], dict[str, Any]]
 
-#: Backend names accepted by :func:`make_backend` (``auto`` = policy when a checkpoint is given, else reference).
+#: Backend names accepted by :func:`make_backend` (``auto`` = the learned policy when a checkpoint is given or
+#: shipped, else the scripted reference).
 BACKEND_NAMES: tuple[str, ...] = ("auto", "reference", "policy")
 
 
@@ -203,13 +204,15 @@ def make_backend(name: str = "auto", checkpoint: str | None = None) -> Backend:
     """Backend by name: ``reference``, ``policy`` or ``auto``.
 
     ``policy`` loads ``checkpoint`` (argument or ``STEER_POLICY`` environment variable), else the shipped
-    checkpoint (``steer.DEFAULT_POLICY``). ``auto`` picks the learned policy only when a checkpoint is given
-    explicitly and the reference backend otherwise: the shipped policy does not yet reach the scripted
-    reference's success rates (``steer/assets/policies/README.md``), so the demo stays on the reference.
+    checkpoint (``steer.DEFAULT_POLICY``). ``auto`` (the default) is the learned policy whenever one of those
+    exists, and the scripted reference only when no checkpoint is given and none is shipped.
     """
     checkpoint = checkpoint or os.environ.get("STEER_POLICY") or None
     if name == "auto":
-        name = "policy" if checkpoint else "reference"
+        from steer import DEFAULT_POLICY
+
+        shipped = (DEFAULT_POLICY / "model.safetensors").is_file()
+        name = "policy" if checkpoint or shipped else "reference"
     if name == "reference":
         return ReferenceBackend()
     if name == "policy":

@@ -47,7 +47,8 @@ class SessionConfig:
     Attributes:
         scene: ``sim_scenes.tabletop.scene_config`` preset (``tabletop`` or ``tabletop_novel``).
         seed: seed of the first reset (placement of the objects).
-        backend: ``auto`` (policy if a checkpoint is set, else reference), ``reference`` or ``policy``.
+        backend: ``auto`` (the learned policy: the checkpoint set, else the shipped one; the scripted reference
+            when there is neither), ``reference`` or ``policy``.
         checkpoint: policy checkpoint for the policy backend (or the ``STEER_POLICY`` environment variable).
         max_steps_per_call: a call stops after this many control steps (its result has ``terminated=False``).
         max_total_steps: the whole session stops accepting calls after this many steps until ``reset()``.

@@ -7,8 +7,9 @@ Examples::
     steer demo --seeds 0 1 2 --out runs/demo     # each task on three seeds
     steer demo --task "pour the balls from the pink cup into the bowl" --no-record
 
-The default backend is the learned policy when a checkpoint is given (--checkpoint or STEER_POLICY) and the
-scripted reference backend otherwise. Exit status 0 when every task ran (failures are reported), 2 on setup
+The default backend is the learned policy: the shipped checkpoint (steer/assets/policies/steer), or the one
+given by --checkpoint or STEER_POLICY; --backend reference runs the scripted reference instead (what a perfect
+policy would do; seconds instead of minutes). Exit status 0 when every task ran (failures are reported), 2 on setup
 errors.
 """
 
@@ -32,7 +33,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds per task (default 0)")
     p.add_argument("--scene", default="tabletop", help="scene preset (default tabletop)")
-    p.add_argument("--backend", default="auto", help="auto (default), reference or policy")
+    p.add_argument(
+        "--backend",
+        default="auto",
+        help="auto (default: the learned policy, shipped or --checkpoint; the scripted reference if there is none), reference (scripted) or policy",
+    )
     p.add_argument("--checkpoint", help="policy checkpoint for the policy backend")
     p.add_argument("--max-steps", type=int, default=600, help="step limit per call (default 600)")
     return p

@@ -32,7 +32,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--token", default=None, help="bearer token clients must send (default: STEER_TOKEN)")
     p.add_argument("--scene", default="tabletop", help="scene preset (default tabletop)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first reset (default 0)")
-    p.add_argument("--backend", default="auto", help="auto (default), reference or policy")
+    p.add_argument(
+        "--backend",
+        default="auto",
+        help="auto (default: the learned policy, shipped or --checkpoint; the scripted reference if there is none), reference (scripted) or policy",
+    )
     p.add_argument("--checkpoint", help="policy checkpoint for the policy backend")
     p.add_argument(
         "--record-dir", default="rollouts", help="where recordings are written (default rollouts/)"

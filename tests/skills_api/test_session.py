@@ -89,10 +89,11 @@ def test_policy_backend_is_lazy_and_explains_what_is_missing(env, tmp_path, monk
     import steer
 
     monkeypatch.delenv("STEER_POLICY", raising=False)
-    assert make_backend("auto").name == "reference"
     if (steer.DEFAULT_POLICY / "model.safetensors").is_file():  # the shipped checkpoint is the default
         assert make_backend("policy").checkpoint == str(steer.DEFAULT_POLICY)
+        assert make_backend("auto").name == "policy" and make_backend("auto").termination == "state"
     monkeypatch.setattr(steer, "DEFAULT_POLICY", tmp_path / "nothing_shipped")
+    assert make_backend("auto").name == "reference"  # nothing shipped, nothing given: the scripted reference
     with pytest.raises(BackendUnavailable, match="needs a checkpoint"):
         make_backend("policy")
     ckpt = tmp_path / "policy.pt"
