@@ -412,14 +412,16 @@ def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.
     if style.raise_extra > 0:
         pos[2] += style.rng.uniform(0.0, style.raise_extra)
     yield from servo(env, pos, rot, 1.0, style, pos_tol=0.015, rot_tol=0.2)
-    first = axis_angle_to_matrix(matrix_to_axis_angle(r) * 0.34) @ rot
+    # Rotate in a few intermediate steps so the OSC follows a smooth arc.
+    turn = matrix_to_axis_angle(r)
+    fracs = (0.34, 0.67, 1.0)
+    waypoints = [axis_angle_to_matrix(turn * frac) @ rot for frac in fracs]
     if style.correction_prob and style.rng.random() < style.correction_prob:
         # Turn the wrong way first (10-30 degrees about the fingers), labeled with the turn towards the goal:
         # the data then show the reorientation from poses past the start too, e.g. a cup tipped below the
         # horizon when it is to be stood up.
-        angle = matrix_to_axis_angle(r)
-        wrong_by = style.rng.uniform(np.deg2rad(10), np.deg2rad(30)) / max(np.linalg.norm(angle), 1e-6)
-        wrong = axis_angle_to_matrix(-angle * wrong_by) @ rot
+        wrong_by = style.rng.uniform(np.deg2rad(10), np.deg2rad(30)) / max(np.linalg.norm(turn), 1e-6)
+        wrong = axis_angle_to_matrix(-turn * wrong_by) @ rot
         yield from servo(
             env,
             pos,
@@ -429,11 +431,9 @@ def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.
             pos_tol=0.02,
             rot_tol=0.08,
             max_steps=40,
-            label_target=lambda obs: (pos, first),
+            label_target=lambda obs: (pos, waypoints[0]),
         )
-    # Rotate in a few intermediate steps so the OSC follows a smooth arc.
-    for frac in (0.34, 0.67, 1.0):
-        mid = axis_angle_to_matrix(matrix_to_axis_angle(r) * frac) @ rot
+    for frac, mid in zip(fracs, waypoints, strict=True):
         yield from servo(
             env, pos, mid, 1.0, style, pos_tol=0.02, rot_tol=0.12 if frac < 1 else 0.05, max_steps=60
         )

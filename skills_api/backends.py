@@ -200,6 +200,13 @@ class PolicyBackend:
         return BackendResult(steps, finished or no_termination)
 
 
+def _shipped_policy() -> str | None:
+    """The shipped checkpoint directory (``steer.DEFAULT_POLICY``), or None when it holds no weights."""
+    from steer import DEFAULT_POLICY
+
+    return str(DEFAULT_POLICY) if (DEFAULT_POLICY / "model.safetensors").is_file() else None
+
+
 def make_backend(name: str = "auto", checkpoint: str | None = None) -> Backend:
     """Backend by name: ``reference``, ``policy`` or ``auto``.
 
@@ -209,21 +216,19 @@ def make_backend(name: str = "auto", checkpoint: str | None = None) -> Backend:
     """
     checkpoint = checkpoint or os.environ.get("STEER_POLICY") or None
     if name == "auto":
-        from steer import DEFAULT_POLICY
-
-        shipped = (DEFAULT_POLICY / "model.safetensors").is_file()
-        name = "policy" if checkpoint or shipped else "reference"
+        name = "policy" if checkpoint or _shipped_policy() else "reference"
     if name == "reference":
         return ReferenceBackend()
     if name == "policy":
         if not checkpoint:
-            from steer import DEFAULT_POLICY
+            shipped = _shipped_policy()
+            if shipped is None:
+                from steer import DEFAULT_POLICY
 
-            if not (DEFAULT_POLICY / "model.safetensors").is_file():
                 raise BackendUnavailable(
                     "the policy backend needs a checkpoint: pass --checkpoint PATH or set STEER_POLICY "
                     f"(no shipped checkpoint at {DEFAULT_POLICY})"
                 )
-            checkpoint = str(DEFAULT_POLICY)
+            checkpoint = shipped
         return PolicyBackend(checkpoint)
     raise BackendUnavailable(f"unknown backend {name!r}; valid: {', '.join(BACKEND_NAMES)}")

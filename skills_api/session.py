@@ -7,7 +7,7 @@ reported as a typed :class:`CallResult` whose ``success`` is estimated from the 
 Example::
 
     from skills_api import Session
-    s = Session()                     # tabletop scene, reference (scripted) backend unless a policy is given
+    s = Session()                     # tabletop scene, the shipped learned policy (backend auto)
     s.reset(seed=0)
     r = s.grasp("pink cup", "side")   # instruction "grasp the pink cup from the side"
     print(r.success, r.steps, r.state.position)

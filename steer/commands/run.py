@@ -42,7 +42,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--backend",
         default="auto",
-        help="auto (default: the learned policy, shipped or --checkpoint; the scripted reference if there is none), reference (scripted) or policy",
+        help="auto (default: the learned policy, shipped or --checkpoint; the scripted reference when there "
+        "is none), reference (scripted) or policy",
     )
     p.add_argument("--checkpoint", help="policy checkpoint for the policy backend (or STEER_POLICY)")
     p.add_argument("--record", metavar="DIR", help="record the rollout into DIR (manifest.json + steps.npz)")
