@@ -303,6 +303,7 @@ def segment_episode(
     episode_index: int,
     task: str,
     obj: str,
+    near: str | None = None,
     state: np.ndarray,
     approach: np.ndarray,
     anchor_idx: np.ndarray,
@@ -311,7 +312,11 @@ def segment_episode(
     label_map: LabelMap,
     cfg: EventConfig,
 ) -> EpisodeLabels:
-    """Segment one episode; all arrays are that episode's frames. Sets ``skipped`` instead of raising."""
+    """Segment one episode; all arrays are that episode's frames. Sets ``skipped`` instead of raising.
+
+    ``near`` names the object a "move X near Y" episode carries ``obj`` to: its place segments become
+    "place X near Y".
+    """
     length = int(state.size)
     out = EpisodeLabels(episode_index=episode_index, length=length, task=task, object=obj)
     if length < 2:
@@ -408,7 +413,7 @@ def segment_episode(
                 segments.append(Segment("lift", cursor, peak, templates.lift_instruction(obj)))
                 cursor = peak
         if place_end > cursor:
-            segments.append(Segment("place", cursor, place_end, templates.place_instruction(obj)))
+            segments.append(Segment("place", cursor, place_end, templates.place_instruction(obj, near)))
             cursor = place_end
     if cursor < length and segments:
         segments[-1].end = length
@@ -574,6 +579,7 @@ def segment_episodes(
     stops: np.ndarray,
     tasks: list[str],
     objs: list[str],
+    nears: list[str | None] | None = None,
     state: np.ndarray,
     approach: np.ndarray,
     anchor_idx: np.ndarray,
@@ -589,7 +595,8 @@ def segment_episodes(
     every episode with numpy; only the objects are built per cycle. Episodes this fast path does not cover
     (shorter than 2 frames, without a grasp, or with a grasp approach that has no phrase: they are skipped
     with a reason) come back as ``None``: the caller segments those with :func:`segment_episode`. Results are
-    identical to :func:`segment_episode` (a test checks it).
+    identical to :func:`segment_episode` (a test checks it). ``nears`` holds each episode's place target
+    (``segment_episode``'s ``near``), default none.
     """
     n_ep = starts.size
     out: list[EpisodeLabels | None] = [None] * n_ep
@@ -670,7 +677,7 @@ def segment_episodes(
     st_list, sp_list = starts.tolist(), stops.tolist()
     cache: dict[tuple[str, ...], str] = {}
 
-    def text(kind: str, obj: str, arg: str = "") -> str:
+    def text(kind: str, obj: str, arg: str | None = None) -> str:
         key = (kind, obj, arg)
         s = cache.get(key)
         if s is None:
@@ -681,7 +688,7 @@ def segment_episodes(
             elif kind == "lift":
                 s = templates.lift_instruction(obj)
             else:
-                s = templates.place_instruction(obj)
+                s = templates.place_instruction(obj, arg)
             cache[key] = s
         return s
 
@@ -690,6 +697,7 @@ def segment_episodes(
             continue
         a0, length = st_list[i], sp_list[i] - st_list[i]
         obj = objs[i]
+        near = nears[i] if nears is not None else None
         ep = EpisodeLabels(episode_index=int(episode_index[i]), length=length, task=tasks[i], object=obj)
         segs: list[Segment] = []
         cursor = 0
@@ -743,7 +751,7 @@ def segment_episodes(
                 cursor = pk - a0
             pe = cols[6][k] - a0
             if pe > cursor:
-                segs.append(Segment("place", cursor, pe, text("place", obj)))
+                segs.append(Segment("place", cursor, pe, text("place", obj, near)))
                 cursor = pe
         if cursor < length and segs:
             segs[-1].end = length

@@ -126,6 +126,12 @@ def _object_for(task: str, job: _ShardJob) -> tuple[str | None, str | None]:
     )
 
 
+def _place_target(task: str) -> str | None:
+    """The object a "move X near Y" task carries X to (its place segments say "near Y"), else None."""
+    parsed = parse_original_task(task)
+    return parsed.obj2 if parsed is not None and parsed.kind == "move_near" else None
+
+
 def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
     """Label every episode of one data shard (see the module docstring)."""
     prof = job.profile
@@ -227,6 +233,7 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
             stops=stops[sel],
             tasks=[ep_tasks[i] for i in sel.tolist()],
             objs=[objs[i] for i in sel.tolist()],
+            nears=[_place_target(ep_tasks[i]) for i in sel.tolist()],
             state=state,
             approach=approach,
             anchor_idx=anchor_idx,
@@ -245,6 +252,7 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
             episode_index=int(eps[i]),
             task=ep_tasks[i],
             obj=objs[i],
+            near=_place_target(ep_tasks[i]),
             state=state[a:b],
             approach=approach[a:b],
             anchor_idx=anchor_idx[a:b],

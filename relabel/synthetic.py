@@ -128,6 +128,10 @@ def make_episode(
     vertical"); their ``approach`` is implied. ``flicker`` adds a 1-frame close blip during the first approach.
     """
     rng = rng or np.random.default_rng(0)
+    if cycles[0].kind == "move_near" and obj2 is None:
+        obj2 = "blue bowl"
+    # the relabeler names the target in every place of a "move X near Y" episode (the task is cycle 0's)
+    place_near = obj2 if cycles[0].kind == "move_near" else None
     yaw = float(rng.uniform(-0.3, 0.3)) if yaw is None else yaw
     theta: list[float] = []
     z: list[float] = []
@@ -245,7 +249,12 @@ def make_episode(
                 held.append(False)
         end = len(theta) if last else place_end
         segments.append(
-            {"label": "place", "start": t, "end": end, "instruction": templates.place_instruction(obj)}
+            {
+                "label": "place",
+                "start": t,
+                "end": end,
+                "instruction": templates.place_instruction(obj, place_near),
+            }
         )
         seg_start = end
     T = len(theta)
@@ -269,8 +278,6 @@ def make_episode(
     env[:, :3] = np.where(np.asarray(held)[:, None], pos - [0, 0, 0.02], [0.1, 0.0, 0.83])
     env[:, 6] = 1.0
     kind = cycles[0].kind
-    if kind == "move_near" and obj2 is None:
-        obj2 = "blue bowl"
     task = templates.original_task(kind, obj, obj2 if kind == "move_near" else None)
     approach_vec = mats[grasps[0]] @ np.array([0.0, 0.0, 1.0])
     gt = {

@@ -46,13 +46,20 @@ def reorient_instruction(obj: str, to: str) -> str:
     return f"reorient the {obj} to be {to}"
 
 
-def place_instruction(obj: str) -> str:
-    """``place the pink cup``."""
-    return f"place the {obj}"
+def place_instruction(obj: str, near: str | None = None) -> str:
+    """``place the pink cup`` (set down where it is held), or ``place the pink cup near the blue bowl``.
+
+    The relabeler writes the targeted form for the place of a "move X near Y" demonstration, where the
+    segment carries the object to Y: without the target the same words would mean two different motions.
+    """
+    if near is not None and (not near or near == obj):
+        raise TemplateError(f"place target {near!r} must name another object than {obj!r}")
+    return f"place the {obj} near the {near}" if near else f"place the {obj}"
 
 
 def primitive_instruction(primitive: str, obj: str, arg: str | None = None) -> str:
-    """Build the instruction for ``primitive`` (grasp needs an approach, reorient a target)."""
+    """Build the instruction for ``primitive`` (grasp needs an approach, reorient a target; place's optional
+    ``arg`` is the object to place near)."""
     if primitive == "grasp":
         return grasp_instruction(obj, arg or "")
     if primitive == "reorient":
@@ -60,7 +67,7 @@ def primitive_instruction(primitive: str, obj: str, arg: str | None = None) -> s
     if primitive == "lift":
         return lift_instruction(obj)
     if primitive == "place":
-        return place_instruction(obj)
+        return place_instruction(obj, arg)
     raise TemplateError(f"unknown primitive {primitive!r}; valid: {', '.join(PRIMITIVES)}")
 
 

@@ -154,6 +154,7 @@ class PolicyBackend:
         self.checkpoint = str(checkpoint)
         self.termination = termination
         self._policy: Any = None
+        self._knows_place_near = False
 
     def load(self) -> Any:
         """Load (once) and return the policy; raises :class:`BackendUnavailable` with the fix if it cannot."""
@@ -172,6 +173,9 @@ class PolicyBackend:
                 f"policy checkpoint {self.checkpoint!r} does not exist; pass --checkpoint PATH"
             )
         self._policy = loader(self.checkpoint)
+        # read before the session embeds new texts: the vocabulary as trained
+        vocabulary = getattr(getattr(self._policy, "embedder", None), "vocabulary", {})
+        self._knows_place_near = any(t.startswith("place ") and " near " in t for t in vocabulary)
         return self._policy
 
     def execute(
@@ -185,14 +189,16 @@ class PolicyBackend:
         step: StepFn,
     ) -> BackendResult:
         """Feed ``instruction`` and observations to the policy until it says done or ``max_steps``."""
-        if primitive == "place" and arg is not None:
-            raise BackendUnavailable(
-                f"the policy's language has no placement target ({instruction!r}); place(obj, near=...) "
-                "needs the reference backend, or call place(obj) without near"
-            )
         from steer.evaluation.executors import run_policy_call
 
         policy = self.load()
+        if primitive == "place" and arg is not None and not self._knows_place_near:
+            raise BackendUnavailable(
+                f"checkpoint {self.checkpoint!r} was trained without targeted place instructions, so it does "
+                f"not know {instruction!r}; retrain it on a dataset relabeled by this version (its 'move X "
+                "near Y' demonstrations become 'place X near Y'), use the reference backend, or call "
+                "place(obj) without near"
+            )
         steps, finished = run_policy_call(
             env, policy, instruction, primitive, obj, arg, max_steps, step, self.termination
         )

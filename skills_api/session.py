@@ -364,7 +364,7 @@ class Session:
         env = self.env
         self._check_object(obj)
         self._validate(primitive, obj, arg)
-        instruction = primitive_instruction(primitive, obj, None if primitive == "place" else arg)
+        instruction = primitive_instruction(primitive, obj, arg)
         remaining = self.config.max_total_steps - self.total_steps
         if remaining <= 0:
             raise StepBudgetExceeded(

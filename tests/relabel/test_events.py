@@ -147,3 +147,29 @@ def test_unnamed_approach_skips_with_label_map_hint():
     assert ep.skipped and "from-below" in ep.skipped and "--label-map" in ep.skipped
     renamed = LabelMap({"0,0,1": "top-down"})
     assert renamed.label(up[:1])[0] == "top-down"
+
+
+def test_place_of_move_near_names_the_target():
+    arrays, gt = make_episode([Cycle("move_near", "side")], obj2="blue bowl", rng=np.random.default_rng(0))
+    n = arrays["state"].shape[0]
+    closed = gripper_closedness(arrays["action"], PROFILE.gripper)
+    state = gripper_state(closed, np.array([0]), np.array([n]), 0.75, 0.3, 3)
+    approach = approach_vectors(
+        orientation_matrices(arrays["state"], PROFILE.orientation), PROFILE.approach_axis
+    )
+    common = dict(
+        episode_index=0,
+        task=gt["task"],
+        obj="pink cup",
+        state=state,
+        approach=approach,
+        anchor_idx=nearest_anchor(approach),
+        height=arrays["state"][:, 2].astype(float),
+        fps=20,
+        label_map=LabelMap(),
+        cfg=EventConfig(),
+    )
+    assert segment_episode(**common, near="blue bowl").segments[-1].instruction == (
+        "place the pink cup near the blue bowl"
+    )
+    assert segment_episode(**common).segments[-1].instruction == "place the pink cup"

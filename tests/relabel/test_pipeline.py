@@ -132,3 +132,16 @@ def test_workers_give_identical_labels(sim_dataset):
     _, _, one = label_dataset(src, RelabelConfig(workers=1))
     _, _, two = label_dataset(src, RelabelConfig(workers=2))
     assert [e.to_dict() for e in one] == [e.to_dict() for e in two]
+
+
+def test_place_names_its_target_only_in_move_near_episodes(relabeled):
+    _, _, result, truth, _ = relabeled
+    by_index = {e.episode_index: e for e in result.episodes}
+    targeted = 0
+    for i, t in enumerate(truth):
+        places = [s.instruction for s in by_index[i].segments if s.label == "place"]
+        assert places == [s["instruction"] for s in t["segments"] if s["label"] == "place"]
+        for p in places:
+            assert (" near the " in p) == (t["kind"] == "move_near")
+            targeted += t["kind"] == "move_near"
+    assert targeted >= 2  # the move-near episode and the move-near-then-pick one

@@ -130,5 +130,5 @@ def test_program_runs_through_the_sandbox(server: httpx.Client) -> None:
     body = r.json()
     assert r.status_code == 200
     assert body["output"] == ["4 pink cup"]
-    assert body["calls"][0]["instruction"] == "place the pink cup"
+    assert body["calls"][0]["instruction"] == "place the pink cup near the blue bowl"
     assert body["calls"][0]["line"] == 3

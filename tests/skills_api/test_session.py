@@ -105,6 +105,24 @@ def test_policy_backend_is_lazy_and_explains_what_is_missing(env, tmp_path, monk
             s.grasp("pink cup", "side")
 
 
+def test_policy_backend_refuses_place_near_for_a_checkpoint_that_never_saw_it(
+    env, tmp_path, monkeypatch
+) -> None:
+    import types
+
+    import steer
+
+    class OldCheckpointDouble:  # test double: the vocabulary of a checkpoint trained before targeted place
+        embedder = types.SimpleNamespace(vocabulary={"place the pink cup": None, "lift the pink cup": None})
+
+    monkeypatch.setattr(steer, "load_policy", lambda path: OldCheckpointDouble(), raising=False)
+    (tmp_path / "old").mkdir()
+    s = Session(SessionConfig(), env=env, backend=PolicyBackend(tmp_path / "old"))
+    s.reset(0)
+    with pytest.raises(BackendUnavailable, match="trained without targeted place"):
+        s.place("pink cup", near="blue bowl")
+
+
 def test_pour_translates_each_call_and_records_the_rollout(session: Session, tmp_path) -> None:
     out = tmp_path / "pour"
     outcome = run_task(session, POUR_TASK, make_planner("stub"), seed=1, record=out)

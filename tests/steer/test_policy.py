@@ -350,6 +350,15 @@ def test_name_augmentation_table_paraphrases_only_the_object():
     assert all(table[i, 0] == i for i in range(len(vocab)))
 
 
+def test_name_augmentation_paraphrases_the_object_acted_on_not_the_place_target():
+    from steer.policies.steer_policy.training import name_augmentation_table
+
+    texts, table = name_augmentation_table(["place the red can near the blue bowl"], ["red can", "blue bowl"])
+    variants = {texts[i] for i in table[0]} - {texts[0]}
+    assert "place the red tin near the blue bowl" in variants
+    assert all(v.endswith("near the blue bowl") for v in variants)
+
+
 def test_local_mean_decoding_stays_inside_the_winning_mode():
     from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
     from steer.policies.steer_policy.modeling_steer_policy import bins_to_actions, local_mean_actions

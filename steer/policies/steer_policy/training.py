@@ -278,7 +278,8 @@ def action_range(actions: np.ndarray) -> tuple[list[float], list[float]]:
 def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> tuple[list[str], np.ndarray]:
     """Paraphrased instructions for entity-level augmentation.
 
-    Each instruction that mentions an object (the longest scene name it contains) gets one variant per
+    Each instruction that mentions an object (the first scene name in it, the longest where names overlap:
+    the object acted on) gets one variant per
     :func:`relabel.templates.training_name_forms` of that name; instructions that mention none keep only
     themselves.
 
@@ -292,10 +293,12 @@ def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> t
     index = {t: i for i, t in enumerate(texts)}
     rows: list[list[int]] = []
     for i, text in enumerate(vocabulary):
-        named = [n for n in object_names if re.search(rf"\b{re.escape(n)}\b", text)]
+        found = [
+            (m.start(), -len(n), n) for n in object_names if (m := re.search(rf"\b{re.escape(n)}\b", text))
+        ]
         row = [i]
-        if named:
-            name = max(named, key=len)
+        if found:
+            name = min(found)[2]  # the object acted on comes first ("place the pink cup near the blue bowl")
             for form in training_name_forms(name):
                 variant = re.sub(rf"\b{re.escape(name)}\b", form, text, count=1)
                 if variant not in index:
