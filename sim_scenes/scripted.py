@@ -49,6 +49,8 @@ class Style:
             turns the wrong way, and then corrects.
         raise_extra: the hand rises by up to this much more (uniform, metres) before a reorientation than
             the object needs to clear the table, so reorientations are shown from several heights.
+        press_prob: chance that a place overshoots the release point and pushes the held object down onto
+            the table for a few steps before the gripper opens (see :func:`press`).
         rng: random generator for noise and corrections.
         last_label: the noise-free action, towards the true target, behind the last action :func:`servo`
             yielded (None after a :func:`hold` or once read). Demonstrations record it as the action (DART:
@@ -61,6 +63,7 @@ class Style:
     drift: float = 0.0
     correction_prob: float = 0.0
     raise_extra: float = 0.0
+    press_prob: float = 0.0
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
     _noise_state: np.ndarray = field(default_factory=lambda: np.zeros(6), repr=False, compare=False)
@@ -68,13 +71,15 @@ class Style:
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Style:
         """A random operator: speed 0.5-1.0, noise 0.02-0.08 drifting (0.8), corrections in 50% of approaches
-        and reorientations, reorientations up to 10 cm higher than needed."""
+        and reorientations, reorientations up to 10 cm higher than needed, half the places pressed onto the
+        table before the release."""
         return cls(
             speed=float(rng.uniform(0.5, 1.0)),
             noise=float(rng.uniform(0.02, 0.08)),
             drift=0.8,
             correction_prob=0.5,
             raise_extra=0.10,
+            press_prob=0.5,
             rng=rng,
         )
 
@@ -240,6 +245,20 @@ def hold(env: TabletopEnv, gripper: float, steps: int) -> Iterator[np.ndarray]:
         yield np.array([0, 0, 0, 0, 0, 0, gripper], dtype=np.float64)
 
 
+def press(style: Style, steps: int) -> Iterator[np.ndarray]:
+    """The operator overshoots a release: the closed hand keeps pushing down for ``steps`` steps.
+
+    Each step is labeled with what the expert does from there, open and stay (DART again): a policy that
+    sets an object down a little lower than the script, so that it rests on the table while still held,
+    has seen that state and lets go. Without it the data only show releases a few millimetres above the
+    table, and a policy holding a cup that already stood on the table kept pushing down (pouring, seed 1017).
+    """
+    release = np.array([0, 0, 0, 0, 0, 0, -1.0])
+    for _ in range(steps):
+        style.last_label = release.copy()
+        yield np.array([0, 0, -0.3, 0, 0, 0, 1.0])
+
+
 def _current_rot(env: TabletopEnv) -> np.ndarray:
     return quat_to_matrix(env.last_obs["eef_quat"])
 
@@ -330,8 +349,29 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
     pre = pre_grasp(point)
     toward = approach_label(point, rot, pre)
     yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
-    yield from move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5))
+    for action in move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5)):
+        if close_enough(env.last_obs, point, rot):
+            style.last_label = np.array([0, 0, 0, 0, 0, 0, 1.0])  # the expert closes from here
+        yield action
     yield from hold(env, 1.0, 10)
+
+
+def close_enough(
+    obs: dict, point: np.ndarray, rot: np.ndarray, lateral_tol: float = 0.012, short_tol: float = 0.008
+) -> bool:
+    """Whether a hand at ``obs`` is near enough the grasp pose ``(point, rot)`` to close on the object.
+
+    The script itself goes on to within 4 mm and 3 degrees before closing, but the frames between are
+    labeled "close" (memoryless, DART-like): a policy accurate to about a centimetre otherwise hovered 9 mm
+    to the side of the grasp point, told by the data to keep creeping in, and pushed the cup away without
+    ever closing (pouring seed 1006; the misses of the steerability suite are all grasps never closed).
+    """
+    a = rot[:, 2]
+    rel = obs["eef_pos"] - point
+    back = -float(np.dot(rel, a))  # distance short of the grasp point, along the approach
+    lateral = float(np.linalg.norm(rel + back * a))
+    turned = float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
+    return lateral < lateral_tol and -0.005 < back < short_tol and turned < 0.1
 
 
 def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015) -> LabelTarget:
@@ -461,6 +501,8 @@ def place(env: TabletopEnv, name: str, style: Style, at_xy: np.ndarray | None = 
     target = env.last_obs["eef_pos"].copy()
     target[2] = rest_center_z + offset[2] + 0.008
     yield from servo(env, target, rot, 1.0, style, pos_tol=0.006, speed=min(style.speed, 0.6))
+    if style.press_prob and style.rng.random() < style.press_prob:
+        yield from press(style, int(style.rng.integers(3, 9)))
     yield from hold(env, -1.0, 8)
     retreat = env.last_obs["eef_pos"] - rot[:, 2] * 0.08
     retreat[2] = max(retreat[2], env.last_obs["eef_pos"][2]) + 0.08

@@ -129,6 +129,40 @@ def test_a_lined_up_hand_at_the_pre_grasp_pose_is_labeled_to_go_in(env):
     np.testing.assert_allclose(label(obs)[0], pre)
 
 
+def test_close_enough_labels_a_centimetre_of_the_grasp_pose_as_close(env):
+    import numpy as np
+
+    from sim_scenes.scripted import close_enough, grasp_pose
+    from steer_common.rotations import matrix_to_quat
+
+    env.reset(seed=0)
+    point, rot = grasp_pose(env, "pink cup", "side")
+    a, side = rot[:, 2], np.cross(rot[:, 2], [0, 0, 1])
+    obs = {"eef_pos": point + side * 0.009, "eef_quat": matrix_to_quat(rot)}
+    assert close_enough(obs, point, rot)  # 9 mm to the side (pouring seed 1006 hovered there)
+    obs["eef_pos"] = point - a * 0.02
+    assert not close_enough(obs, point, rot)  # 2 cm short: keep going in
+
+
+def test_a_pressed_place_is_labeled_open_while_the_closed_hand_pushes_down(env):
+    """Style.press_prob: the executed hand pushes the set-down object onto the table, the label opens."""
+    import numpy as np
+
+    from sim_scenes import scripted
+
+    style = scripted.Style(press_prob=1.0)
+    demo = run_demo(env, Task("knock_over", "pink cup"), seed=1, style=style)
+    assert demo.truth.success
+    release = demo.truth.release_frames[0]
+    grip = np.array([a[6] for a in demo.actions])
+    assert grip[release - 1] > 0 and (grip[release : release + 3] < 0).all()
+    # at the labeled release the fingers are still closed: the press frames (executed closed, labeled open)
+    widths = [abs(o["gripper_qpos"][0]) + abs(o["gripper_qpos"][1]) for o in demo.observations]
+    assert widths[release + 1] < widths[-1] - 0.005
+    moves = np.array([a[:6] for a in demo.actions[release : release + 3]])
+    assert np.abs(moves).max() == 0.0  # labeled: stay and open
+
+
 def test_primitive_detector_follows_the_scripted_pour(env):
     """The state-based termination: each primitive's goal is reached by the script's end, not at its start."""
     from sim_scenes.checkers import PrimitiveDetector
