@@ -349,8 +349,12 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
     pre = pre_grasp(point)
     toward = approach_label(point, rot, pre)
     yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
+    closing = False
     for action in move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5)):
-        if close_enough(env.last_obs, point, rot):
+        # once near enough, the label stays "close" (the noisy hand leaving the region for a step would
+        # otherwise flicker the label open and closed: extra grasp events the relabeler rightly debounces)
+        closing = closing or close_enough(env.last_obs, point, rot)
+        if closing:
             style.last_label = np.array([0, 0, 0, 0, 0, 0, 1.0])  # the expert closes from here
         yield action
     yield from hold(env, 1.0, 10)
