@@ -50,7 +50,9 @@ class Style:
         raise_extra: the hand rises by up to this much more (uniform, metres) before a reorientation than
             the object needs to clear the table, so reorientations are shown from several heights.
         press_prob: chance that a place overshoots the release point and pushes the held object down onto
-            the table for a few steps before the gripper opens (see :func:`press`).
+            the table for a few steps before the gripper opens (see :func:`press`). Off in :meth:`sample`.
+        close_label: label the final grasp approach "close" from within a centimetre of the grasp pose on
+            (see :func:`close_enough`). Off in :meth:`sample`.
         rng: random generator for noise and corrections.
         last_label: the noise-free action, towards the true target, behind the last action :func:`servo`
             yielded (None after a :func:`hold` or once read). Demonstrations record it as the action (DART:
@@ -64,6 +66,7 @@ class Style:
     correction_prob: float = 0.0
     raise_extra: float = 0.0
     press_prob: float = 0.0
+    close_label: bool = False
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
     _noise_state: np.ndarray = field(default_factory=lambda: np.zeros(6), repr=False, compare=False)
@@ -71,15 +74,18 @@ class Style:
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Style:
         """A random operator: speed 0.5-1.0, noise 0.02-0.08 drifting (0.8), corrections in 50% of approaches
-        and reorientations, reorientations up to 10 cm higher than needed, half the places pressed onto the
-        table before the release."""
+        and reorientations, reorientations up to 10 cm higher than needed.
+
+        ``press_prob`` and ``close_label`` stay off: a training run on demonstrations with both (half the
+        places pressed, close labels) poured 15% against 45% without them, on the same seeds (the model
+        card of the shipped policy has the numbers); one run each, so not conclusive either way.
+        """
         return cls(
             speed=float(rng.uniform(0.5, 1.0)),
             noise=float(rng.uniform(0.02, 0.08)),
             drift=0.8,
             correction_prob=0.5,
             raise_extra=0.10,
-            press_prob=0.5,
             rng=rng,
         )
 
@@ -353,7 +359,7 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
     for action in move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5)):
         # once near enough, the label stays "close" (the noisy hand leaving the region for a step would
         # otherwise flicker the label open and closed: extra grasp events the relabeler rightly debounces)
-        closing = closing or close_enough(env.last_obs, point, rot)
+        closing = closing or (style.close_label and close_enough(env.last_obs, point, rot))
         if closing:
             style.last_label = np.array([0, 0, 0, 0, 0, 0, 1.0])  # the expert closes from here
         yield action

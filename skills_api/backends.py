@@ -142,6 +142,9 @@ class PolicyBackend:
         checkpoint: the policy checkpoint directory.
         termination: ``head`` (the policy's ``done``) or ``state`` (a success detector from simulator state,
             :class:`sim_scenes.checkers.PrimitiveDetector`), as in ``steer eval --termination``.
+
+    ``knows_place_near`` (set by :meth:`load`): whether the checkpoint was trained on targeted place
+    instructions ("place X near Y"); ``place(obj, near=...)`` is refused with the fix when it was not.
     """
 
     name = "policy"
@@ -154,7 +157,7 @@ class PolicyBackend:
         self.checkpoint = str(checkpoint)
         self.termination = termination
         self._policy: Any = None
-        self._knows_place_near = False
+        self.knows_place_near = False
 
     def load(self) -> Any:
         """Load (once) and return the policy; raises :class:`BackendUnavailable` with the fix if it cannot."""
@@ -175,7 +178,7 @@ class PolicyBackend:
         self._policy = loader(self.checkpoint)
         # read before the session embeds new texts: the vocabulary as trained
         vocabulary = getattr(getattr(self._policy, "embedder", None), "vocabulary", {})
-        self._knows_place_near = any(t.startswith("place ") and " near " in t for t in vocabulary)
+        self.knows_place_near = any(t.startswith("place ") and " near " in t for t in vocabulary)
         return self._policy
 
     def execute(
@@ -192,7 +195,7 @@ class PolicyBackend:
         from steer.evaluation.executors import run_policy_call
 
         policy = self.load()
-        if primitive == "place" and arg is not None and not self._knows_place_near:
+        if primitive == "place" and arg is not None and not self.knows_place_near:
             raise BackendUnavailable(
                 f"checkpoint {self.checkpoint!r} was trained without targeted place instructions, so it does "
                 f"not know {instruction!r}; retrain it on a dataset relabeled by this version (its 'move X "

@@ -129,6 +129,12 @@ def test_a_lined_up_hand_at_the_pre_grasp_pose_is_labeled_to_go_in(env):
     np.testing.assert_allclose(label(obs)[0], pre)
 
 
+def scripted_style(**kw):
+    from sim_scenes.scripted import Style
+
+    return Style(**kw)
+
+
 def test_close_enough_labels_a_centimetre_of_the_grasp_pose_as_close(env):
     import numpy as np
 
@@ -142,6 +148,14 @@ def test_close_enough_labels_a_centimetre_of_the_grasp_pose_as_close(env):
     assert close_enough(obs, point, rot)  # 9 mm to the side (pouring seed 1006 hovered there)
     obs["eef_pos"] = point - a * 0.02
     assert not close_enough(obs, point, rot)  # 2 cm short: keep going in
+    # with Style.close_label the demo's label closes before the executed gripper does
+    demo = run_demo(
+        env, Task("pick", "pink cup"), seed=0, approach="side", style=scripted_style(close_label=True)
+    )
+    g = demo.truth.grasp_frames[0]
+    assert len(demo.truth.grasp_frames) == 1  # latched: no flicker
+    widths = [abs(o["gripper_qpos"][0]) + abs(o["gripper_qpos"][1]) for o in demo.observations]
+    assert widths[g] > 0.075 and demo.truth.success  # fingers still wide open at the labeled close
 
 
 def test_a_pressed_place_is_labeled_open_while_the_closed_hand_pushes_down(env):

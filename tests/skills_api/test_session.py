@@ -92,6 +92,9 @@ def test_policy_backend_is_lazy_and_explains_what_is_missing(env, tmp_path, monk
     if (steer.DEFAULT_POLICY / "model.safetensors").is_file():  # the shipped checkpoint is the default
         assert make_backend("policy").checkpoint == str(steer.DEFAULT_POLICY)
         assert make_backend("auto").name == "policy" and make_backend("auto").termination == "state"
+        shipped = make_backend("policy")
+        shipped.load()
+        assert shipped.knows_place_near  # trained on "place X near Y" (the relabeled move-near demos)
     monkeypatch.setattr(steer, "DEFAULT_POLICY", tmp_path / "nothing_shipped")
     assert make_backend("auto").name == "reference"  # nothing shipped, nothing given: the scripted reference
     with pytest.raises(BackendUnavailable, match="needs a checkpoint"):
