@@ -14,7 +14,7 @@ from relabel.synthetic import Cycle, make_episode
 PROFILE = BUILTIN_PROFILES["steer-sim"]
 
 
-def label(cycles, flicker=False, seed=0):
+def label(cycles, flicker=False, seed=0, near=None):
     arrays, gt = make_episode(cycles, rng=np.random.default_rng(seed), flicker=flicker)
     n = arrays["state"].shape[0]
     starts, stops = np.array([0]), np.array([n])
@@ -27,6 +27,7 @@ def label(cycles, flicker=False, seed=0):
         episode_index=0,
         task=gt["task"],
         obj="pink cup",
+        near=near,
         state=state,
         approach=approach,
         anchor_idx=nearest_anchor(approach),
@@ -150,26 +151,7 @@ def test_unnamed_approach_skips_with_label_map_hint():
 
 
 def test_place_of_move_near_names_the_target():
-    arrays, gt = make_episode([Cycle("move_near", "side")], obj2="blue bowl", rng=np.random.default_rng(0))
-    n = arrays["state"].shape[0]
-    closed = gripper_closedness(arrays["action"], PROFILE.gripper)
-    state = gripper_state(closed, np.array([0]), np.array([n]), 0.75, 0.3, 3)
-    approach = approach_vectors(
-        orientation_matrices(arrays["state"], PROFILE.orientation), PROFILE.approach_axis
-    )
-    common = dict(
-        episode_index=0,
-        task=gt["task"],
-        obj="pink cup",
-        state=state,
-        approach=approach,
-        anchor_idx=nearest_anchor(approach),
-        height=arrays["state"][:, 2].astype(float),
-        fps=20,
-        label_map=LabelMap(),
-        cfg=EventConfig(),
-    )
-    assert segment_episode(**common, near="blue bowl").segments[-1].instruction == (
-        "place the pink cup near the blue bowl"
-    )
-    assert segment_episode(**common).segments[-1].instruction == "place the pink cup"
+    ep, _ = label([Cycle("move_near", "side")], near="blue bowl")
+    assert ep.segments[-1].instruction == "place the pink cup near the blue bowl"
+    ep, _ = label([Cycle("move_near", "side")])
+    assert ep.segments[-1].instruction == "place the pink cup"
