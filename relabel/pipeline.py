@@ -186,8 +186,10 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
     # per-episode checks, vectorized: task -> object, bad orientations, gripper NaN throughout
     ep_tasks = [job.tasks.get(int(t), "") for t in task_idx[starts].tolist()] if n_ep else []
     parsed: dict[str, tuple[str | None, str | None]] = {}
+    near: dict[str, str | None] = {}  # per task: the place target of "move X near Y"
     for t in set(ep_tasks):
         parsed[t] = _object_for(t, job)
+        near[t] = _place_target(t)
     nbad = np.add.reduceat(bad.astype(np.int64), starts) if n_ep else np.zeros(0, dtype=np.int64)
     n_nan = np.add.reduceat(np.isnan(closed).astype(np.int64), starts) if n_ep else nbad
     all_nan = n_nan == (stops - starts)
@@ -233,7 +235,7 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
             stops=stops[sel],
             tasks=[ep_tasks[i] for i in sel.tolist()],
             objs=[objs[i] for i in sel.tolist()],
-            nears=[_place_target(ep_tasks[i]) for i in sel.tolist()],
+            nears=[near[ep_tasks[i]] for i in sel.tolist()],
             state=state,
             approach=approach,
             anchor_idx=anchor_idx,
@@ -252,7 +254,7 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
             episode_index=int(eps[i]),
             task=ep_tasks[i],
             obj=objs[i],
-            near=_place_target(ep_tasks[i]),
+            near=near[ep_tasks[i]],
             state=state[a:b],
             approach=approach[a:b],
             anchor_idx=anchor_idx[a:b],

@@ -376,12 +376,18 @@ def close_enough(
     to the side of the grasp point, told by the data to keep creeping in, and pushed the cup away without
     ever closing (pouring seed 1006; the misses of the steerability suite are all grasps never closed).
     """
+    back, lateral, turned = _grasp_offsets(obs, point, rot)
+    return lateral < lateral_tol and -0.005 < back < short_tol and turned < 0.1
+
+
+def _grasp_offsets(obs: dict, point: np.ndarray, rot: np.ndarray) -> tuple[float, float, float]:
+    """Where a hand at ``obs`` is relative to the grasp pose: ``(metres short of the point along the
+    approach, metres off the approach line, radians turned away)``."""
     a = rot[:, 2]
     rel = obs["eef_pos"] - point
-    back = -float(np.dot(rel, a))  # distance short of the grasp point, along the approach
+    back = -float(np.dot(rel, a))
     lateral = float(np.linalg.norm(rel + back * a))
-    turned = float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
-    return lateral < lateral_tol and -0.005 < back < short_tol and turned < 0.1
+    return back, lateral, float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
 
 
 def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015) -> LabelTarget:
@@ -397,10 +403,7 @@ def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: fl
     standoff = float(np.dot(point - pre, a))
 
     def target(obs: dict) -> tuple[np.ndarray, np.ndarray]:
-        rel = obs["eef_pos"] - point
-        back = -float(np.dot(rel, a))  # distance short of the grasp point, along the approach
-        lateral = float(np.linalg.norm(rel + back * a))
-        turned = float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
+        back, lateral, turned = _grasp_offsets(obs, point, rot)
         if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
             return point - a * max(back - step, 0.0), rot
         return pre, rot

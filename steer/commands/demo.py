@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from steer.commands import add_backend_arguments
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -33,13 +35,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds per task (default 0)")
     p.add_argument("--scene", default="tabletop", help="scene preset (default tabletop)")
-    p.add_argument(
-        "--backend",
-        default="auto",
-        help="auto (default: the learned policy, shipped or --checkpoint; the scripted reference when there "
-        "is none), reference (scripted) or policy",
-    )
-    p.add_argument("--checkpoint", help="policy checkpoint for the policy backend")
+    add_backend_arguments(p)
     p.add_argument("--max-steps", type=int, default=600, help="step limit per call (default 600)")
     return p
 

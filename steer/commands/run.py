@@ -20,6 +20,8 @@ import json
 import os
 import sys
 
+from steer.commands import add_backend_arguments
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -39,13 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     p.add_argument("--scene", default="tabletop", help="scene preset (tabletop, tabletop_novel)")
-    p.add_argument(
-        "--backend",
-        default="auto",
-        help="auto (default: the learned policy, shipped or --checkpoint; the scripted reference when there "
-        "is none), reference (scripted) or policy",
-    )
-    p.add_argument("--checkpoint", help="policy checkpoint for the policy backend (or STEER_POLICY)")
+    add_backend_arguments(p)
     p.add_argument("--record", metavar="DIR", help="record the rollout into DIR (manifest.json + steps.npz)")
     p.add_argument("--json", metavar="PATH", help="write the outcome as JSON to PATH")
     p.add_argument("--confirm", action="store_true", help="show the plan and ask before executing it")

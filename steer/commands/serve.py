@@ -19,6 +19,8 @@ import argparse
 import os
 import sys
 
+from steer.commands import add_backend_arguments
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -32,13 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--token", default=None, help="bearer token clients must send (default: STEER_TOKEN)")
     p.add_argument("--scene", default="tabletop", help="scene preset (default tabletop)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first reset (default 0)")
-    p.add_argument(
-        "--backend",
-        default="auto",
-        help="auto (default: the learned policy, shipped or --checkpoint; the scripted reference when there "
-        "is none), reference (scripted) or policy",
-    )
-    p.add_argument("--checkpoint", help="policy checkpoint for the policy backend")
+    add_backend_arguments(p)
     p.add_argument(
         "--record-dir", default="rollouts", help="where recordings are written (default rollouts/)"
     )
