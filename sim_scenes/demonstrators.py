@@ -80,7 +80,7 @@ def allowed_tasks(env_specs: dict) -> list[Task]:
     tasks = []
     names = list(env_specs)
     for n, spec in env_specs.items():
-        if spec.kind in ("cup", "can", "fruit", "block", "kettle"):
+        if spec.kind in ("cup", "can", "bowl", "fruit", "block", "kettle"):
             tasks.append(Task("pick", n))
         if spec.kind in REORIENTABLE:
             tasks += [Task("knock_over", n), Task("place_upright", n)]

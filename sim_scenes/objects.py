@@ -78,6 +78,8 @@ class Geometry:
         grasp_height_top: height of the fingertip centre for a top-down grasp above the base.
         handle_yaw: for handled objects, the direction of the handle bar in the object frame (radians).
         avoid_geoms: geom name suffixes the gripper must not touch (the plant of a potted plant).
+        wall_thickness: for open containers wider than the open gripper (a bowl), the wall a top-down grasp
+            pinches (at the rim point nearest the robot) instead of closing around the body.
     """
 
     height: float
@@ -86,6 +88,7 @@ class Geometry:
     grasp_height_top: float
     handle_yaw: float | None = None
     avoid_geoms: tuple[str, ...] = field(default_factory=tuple)
+    wall_thickness: float | None = None
 
 
 def _cylinder_wall(prefix: str, radius: float, thickness: float, height: float, z0: float, n: int, rgba):
@@ -120,7 +123,7 @@ def object_geoms(spec: ObjectSpec) -> tuple[list[dict], Geometry]:
         r, h, t = 0.075 * s, 0.045 * s, 0.006 * s
         geoms = [dict(type="cylinder", size=(r, t / 2), pos=(0, 0, t / 2), name="bottom", rgba=rgba)]
         geoms += _cylinder_wall("wall", r, t, h - t, t, 16, rgba)
-        return geoms, Geometry(h, r, h / 2, h - 0.015 * s)
+        return geoms, Geometry(h, r, h / 2, h - 0.015 * s, wall_thickness=t)
     if k == "can":
         r, h = 0.028 * s, 0.10 * s
         return [dict(type="cylinder", size=(r, h / 2), pos=(0, 0, h / 2), name="body", rgba=rgba)], Geometry(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from sim_scenes import SceneError
@@ -53,6 +54,26 @@ def test_demonstrator_success_rate(env, kind, obj2):
             assert len(t.release_frames) == 1
 
 
+def test_a_bowl_wider_than_the_gripper_is_picked_by_its_rim(env):
+    # the bowl (15 cm across) cannot be closed around: the top-down grasp pinches the wall nearest the robot
+    from sim_scenes.scripted import grasp_pose
+    from sim_scenes.tabletop import ROBOT_BASE_XY
+
+    successes = 0
+    for seed in range(6):
+        demo = run_demo(env, Task("pick", "blue bowl"), seed=seed, record=False)
+        successes += demo.truth.success
+    assert successes >= 5, f"pick blue bowl: {successes}/6"
+    env.reset(seed=0)
+    point, rot = grasp_pose(env, "blue bowl", "top-down")
+    base = env.object_pose("blue bowl")[:2]
+    to_point, to_robot = point[:2] - base, ROBOT_BASE_XY - base
+    radius = env.geometry["blue bowl"].radius
+    assert radius - 0.01 < np.linalg.norm(to_point) < radius  # on the wall, not over the middle
+    assert np.dot(to_point, to_robot) / np.linalg.norm(to_point) / np.linalg.norm(to_robot) > 0.99
+    assert abs(np.dot(rot[:2, 1], to_robot)) / np.linalg.norm(to_robot) > 0.99  # fingers across the wall
+
+
 def test_parse_task_rejects_unknown_objects_and_forms():
     names = ["pink cup", "red can"]
     assert parse_task("knock pink cup over", names) == Task("knock_over", "pink cup")
@@ -70,7 +91,6 @@ def test_demonstrator_refuses_tasks_it_cannot_do(env):
 
 def test_noisy_servo_records_the_clean_action_as_its_label(env):
     """DART labels: the executed action carries the operator's noise, the recorded one is the noise-free law."""
-    import numpy as np
 
     from sim_scenes.scripted import Style, _current_rot, servo, take_label
 
@@ -112,7 +132,6 @@ def test_a_demo_the_script_gives_up_on_is_a_failed_attempt_not_an_error(env, mon
 
 def test_a_lined_up_hand_at_the_pre_grasp_pose_is_labeled_to_go_in(env):
     """The grasp's memoryless labels: at the pre-grasp pose the label advances along the approach."""
-    import numpy as np
 
     from sim_scenes.scripted import approach_label, grasp_pose
     from steer_common.rotations import matrix_to_quat
@@ -136,7 +155,6 @@ def scripted_style(**kw):
 
 
 def test_close_enough_labels_a_centimetre_of_the_grasp_pose_as_close(env):
-    import numpy as np
 
     from sim_scenes.scripted import close_enough, grasp_pose
     from steer_common.rotations import matrix_to_quat
@@ -160,7 +178,6 @@ def test_close_enough_labels_a_centimetre_of_the_grasp_pose_as_close(env):
 
 def test_a_pressed_place_is_labeled_open_while_the_closed_hand_pushes_down(env):
     """Style.press_prob: the executed hand pushes the set-down object onto the table, the label opens."""
-    import numpy as np
 
     from sim_scenes import scripted
 
