@@ -372,7 +372,7 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
         yield action
     yield from hold(env, 1.0, 10)
     # a thin wall (a bowl's rim) is reached only when the fingers are nearly shut, after the usual 10 steps
-    for _ in range(15):
+    for _ in range(15 if env.geometry[name].wall_thickness is not None else 0):
         if env.is_grasped(name):
             break
         yield np.array([0, 0, 0, 0, 0, 0, 1.0])
