@@ -288,19 +288,17 @@ def grasp_pose(env: TabletopEnv, name: str, approach: str) -> tuple[np.ndarray, 
         finger = np.cross(Z, axis)
         point = base + axis * geom.grasp_height_side + Z * 0.004
     elif approach == "top-down":
+        point = base + Z * geom.grasp_height_top
         if geom.handle_yaw is not None:
             bar = quat_to_matrix(env.last_obs["objects"][name][3:])[:, 0]
             finger = np.cross(bar, Z)  # close across the handle bar
-            point = base + Z * geom.grasp_height_top
         elif geom.wall_thickness is not None:
             # Wider than the open gripper: pinch the wall at the rim point nearest the robot, fingers across it.
-            toward = np.append(ROBOT_BASE_XY - base[:2], 0.0)
-            toward /= max(np.linalg.norm(toward), 1e-9)
-            finger = toward
-            point = base + toward * (geom.radius - geom.wall_thickness / 2) + Z * geom.grasp_height_top
+            finger = np.append(ROBOT_BASE_XY - base[:2], 0.0)
+            finger /= max(np.linalg.norm(finger), 1e-9)
+            point = point + finger * (geom.radius - geom.wall_thickness / 2)
         else:
             finger = cur_finger - np.dot(cur_finger, Z) * Z
-            point = base + Z * geom.grasp_height_top
     else:
         # Palm facing down-and-in (z x a): the Panda reaches this wrist pose without hitting joint limits.
         finger = np.cross(Z, a)
@@ -371,11 +369,12 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
             style.last_label = np.array([0, 0, 0, 0, 0, 0, 1.0])  # the expert closes from here
         yield action
     yield from hold(env, 1.0, 10)
-    # a thin wall (a bowl's rim) is reached only when the fingers are nearly shut, after the usual 10 steps
-    for _ in range(15 if env.geometry[name].wall_thickness is not None else 0):
-        if env.is_grasped(name):
-            break
-        yield np.array([0, 0, 0, 0, 0, 0, 1.0])
+    if env.geometry[name].wall_thickness is not None:
+        # a thin wall (a bowl's rim) is reached only when the fingers are nearly shut, after the usual 10 steps
+        for _ in range(15):
+            if env.is_grasped(name):
+                break
+            yield from hold(env, 1.0, 1)
 
 
 def close_enough(
