@@ -46,6 +46,8 @@ class CollectConfig:
         keep_failures: keep failed demonstrations instead of retrying.
         overwrite: replace an existing dataset at ``out``.
         repo_id: the LeRobot repo id written into the metadata.
+        rollin: a :class:`sim_scenes.demonstrators.RollIn` (picklable: it travels to the workers) to start
+            primitives with a learner, DAgger-style; None (default): the scripted expert alone.
     """
 
     out: Path
@@ -59,6 +61,7 @@ class CollectConfig:
     keep_failures: bool = False
     overwrite: bool = False
     repo_id: str = "local/steer_sim"
+    rollin: Any = None
 
 
 @dataclass
@@ -94,10 +97,12 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 # Worker side: one environment per process.
 
 _ENV = None
+_ROLLIN = None
 
 
-def _init_worker(scene: str, cameras: tuple[str, ...], image_size: int) -> None:
-    global _ENV
+def _init_worker(scene: str, cameras: tuple[str, ...], image_size: int, rollin: Any = None) -> None:
+    global _ENV, _ROLLIN
+    _ROLLIN = rollin
     os.environ.setdefault("MUJOCO_GL", "egl")
     from sim_scenes.tabletop import TabletopEnv, scene_config
 
@@ -115,7 +120,7 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
     attempts = 0
     for attempt in range(MAX_ATTEMPTS):
         attempts += 1
-        demo = run_demo(env, task, seed=episode_seed(seed, index, attempt))
+        demo = run_demo(env, task, seed=episode_seed(seed, index, attempt), rollin=_ROLLIN)
         if demo.truth.success or keep_failures:
             break
     obs = demo.observations
@@ -143,13 +148,13 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
 
 def _iter_episodes(cfg: CollectConfig, jobs: list) -> Iterator[dict[str, Any]]:
     if cfg.workers <= 1:
-        _init_worker(cfg.scene, cfg.cameras, cfg.image_size)
+        _init_worker(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin)
         for job in jobs:
             yield _record_episode(job)
         return
     ctx = mp.get_context("spawn")  # MuJoCo/EGL state must not be forked
     with ctx.Pool(
-        cfg.workers, initializer=_init_worker, initargs=(cfg.scene, cfg.cameras, cfg.image_size)
+        cfg.workers, initializer=_init_worker, initargs=(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin)
     ) as pool:
         yield from pool.imap(_record_episode, jobs, chunksize=1)
 

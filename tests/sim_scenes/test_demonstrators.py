@@ -213,3 +213,46 @@ def test_primitive_detector_follows_the_scripted_pour(env):
         assert fired[-1] or any(fired[-20:]), (primitive, arg)
     with pytest.raises(ValueError, match="valid: horizontal, vertical"):
         PrimitiveDetector(env, "reorient", "pink cup", "sideways")
+
+
+class _RaiseHandLearner:
+    """Test double of a learner: raises the hand with the gripper as given (a policy that drifts upwards)."""
+
+    def __init__(self, gripper: float = -1.0):
+        self.gripper = gripper
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def act(self, obs, primitive, obj, arg):
+        return np.array([0, 0, 0.5, 0, 0, 0, self.gripper if primitive == "grasp" else 1.0])
+
+
+def test_a_roll_in_is_unrecorded_and_the_expert_takes_over_from_where_it_left(env):
+    """DAgger-style collection: the learner's steps are not in the data; the script starts from its state."""
+    from sim_scenes.demonstrators import RollIn
+
+    task = Task("pick", "pink cup")
+    plain = run_demo(env, task, seed=3)
+    start_z = plain.observations[0]["eef_pos"][2]
+    off = run_demo(env, task, seed=3, rollin=RollIn(_RaiseHandLearner(), prob=0.0))
+    assert off.truth.rollin_steps == [0, 0]
+    assert np.array_equal(np.array(off.actions), np.array(plain.actions))  # no roll-in: the same demo
+
+    learner = _RaiseHandLearner()
+    demo = run_demo(env, task, seed=3, rollin=RollIn(learner, prob=1.0, max_steps=5, max_grasp_steps=40))
+    assert demo.truth.success
+    assert 1 <= demo.truth.rollin_steps[0] <= 40 and 1 <= demo.truth.rollin_steps[1] <= 5
+    assert learner.resets == 2
+    # the first recorded frame is where the learner left the hand: higher than the reset pose
+    assert demo.observations[0]["eef_pos"][2] > start_z + 0.002 * demo.truth.rollin_steps[0]
+    assert len(demo.observations) == len(demo.actions) == demo.truth.length
+    assert demo.truth.to_json()["rollin_steps"] == demo.truth.rollin_steps
+
+
+def test_a_roll_in_stops_when_the_learner_would_close_the_gripper(env):
+    from sim_scenes.demonstrators import RollIn
+
+    demo = run_demo(env, Task("pick", "red can"), seed=4, rollin=RollIn(_RaiseHandLearner(1.0), prob=1.0))
+    assert demo.truth.rollin_steps[0] == 0  # closing is the expert's decision
