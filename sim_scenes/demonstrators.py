@@ -362,7 +362,10 @@ def run_demo(
             if label != "grasp" and not env.is_grasped(task.obj):
                 aborted = True  # the learner dropped it: a failed attempt
                 break
-        gen: Iterator[np.ndarray] = factory()
+        if label == "grasp" and truth.rollin_steps and truth.rollin_steps[-1] > 0:
+            gen: Iterator[np.ndarray] = scripted.grasp(env, task.obj, approach, style, take_over=True)
+        else:
+            gen = factory()
         try:
             for action in gen:
                 if record:

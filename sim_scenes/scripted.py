@@ -317,8 +317,16 @@ def grasp_pose(env: TabletopEnv, name: str, approach: str) -> tuple[np.ndarray, 
     return point, gripper_frame(a, finger)
 
 
-def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[np.ndarray]:
-    """Approach object ``name`` along ``approach`` with the gripper open and close on it."""
+def grasp(
+    env: TabletopEnv, name: str, approach: str, style: Style, take_over: bool = False
+) -> Iterator[np.ndarray]:
+    """Approach object ``name`` along ``approach`` with the gripper open and close on it.
+
+    ``take_over``: the hand was left where it is by a learner (a roll-in). If it is already turned to the
+    approach and near its line, the script skips the way there (rising, turning) and goes on from here,
+    labeled by :func:`recovery_label`: rising first would teach the learner to leave the object at the
+    very states where it should correct a centimetre and close.
+    """
     kind = env.specs[name].kind
     if approach not in KIND_APPROACHES[kind] and not (is_lying(env, name) and approach == "top-down"):
         raise SceneError(
@@ -338,6 +346,9 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
 
     pre = pre_grasp(point)
     toward = approach_label(point, rot, pre)
+    if take_over and _near_the_approach(env.last_obs, point, rot, standoff):
+        yield from _final_approach(env, name, approach, rot, style, pre_grasp, recovery=True)
+        return
     above = env.last_obs["eef_pos"].copy()
     above[2] = max(above[2], pre[2] + 0.02)
     start_rot = _current_rot(env)
@@ -355,11 +366,36 @@ def grasp(env: TabletopEnv, name: str, approach: str, style: Style) -> Iterator[
         wrong = pre + style.rng.uniform(-0.04, 0.04, 3) * np.array([1, 1, 0.5])
         yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01, label_target=toward)
     yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, label_target=toward)
+    yield from _final_approach(env, name, approach, rot, style, pre_grasp)
+
+
+def _final_approach(
+    env: TabletopEnv,
+    name: str,
+    approach: str,
+    rot: np.ndarray,
+    style: Style,
+    pre_grasp: Callable[[np.ndarray], np.ndarray],
+    recovery: bool = False,
+) -> Iterator[np.ndarray]:
+    """From about the pre-grasp pose (``recovery``: from near the approach line), move in and close."""
     # Look again before the final approach: the object may have been nudged or rolled meanwhile.
     point, _ = grasp_pose(env, name, approach)
     pre = pre_grasp(point)
-    toward = approach_label(point, rot, pre)
-    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
+    if recovery:
+        # execute the memoryless recovery itself, a step at a time, until lined up within a centimetre
+        toward = recovery_label(point, rot, pre)
+        for _ in range(150):
+            back, lateral, turned = _grasp_offsets(env.last_obs, point, rot)
+            if back < 0.01 and lateral < 0.01 and turned < 0.15:
+                break
+            goal, goal_rot = toward(env.last_obs)
+            yield from servo(
+                env, goal, goal_rot, -1.0, style, pos_tol=1e-4, rot_tol=1e-3, max_steps=1, label_target=toward
+            )
+    else:
+        toward = approach_label(point, rot, pre)
+        yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
     closing = False
     for action in move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5)):
         # once near enough, the label stays "close" (the noisy hand leaving the region for a step would
@@ -418,6 +454,34 @@ def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: fl
         if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
             return point - a * max(back - step, 0.0), rot
         return pre, rot
+
+    return target
+
+
+def _near_the_approach(obs: dict, point: np.ndarray, rot: np.ndarray, standoff: float) -> bool:
+    """Whether a hand is turned to the approach (within 0.3 rad) and within 4 cm of its line, not past the
+    grasp point and no further out than 3 cm beyond the pre-grasp pose."""
+    back, lateral, turned = _grasp_offsets(obs, point, rot)
+    return turned < 0.3 and lateral < 0.04 and -0.005 < back < standoff + 0.03
+
+
+def recovery_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015) -> LabelTarget:
+    """The memoryless expert near the approach line, for hands a learner left there (``grasp(take_over=True)``).
+
+    Lined up (as :func:`approach_label`): advance ``step`` along the line. Off the line but still clear of
+    the object (more than 4 cm out): back onto the line at the current depth. Off the line with the fingers
+    already around the object: back out along the approach to 5 cm, where the sideways correction is safe.
+    """
+    a = rot[:, 2]
+    standoff = float(np.dot(point - pre, a))
+
+    def target(obs: dict) -> tuple[np.ndarray, np.ndarray]:
+        back, lateral, turned = _grasp_offsets(obs, point, rot)
+        if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
+            return point - a * max(back - step, 0.0), rot
+        if back > 0.04:
+            return point - a * min(back, standoff), rot
+        return obs["eef_pos"] - a * step, rot
 
     return target
 

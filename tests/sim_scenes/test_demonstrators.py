@@ -8,6 +8,7 @@ import pytest
 from sim_scenes import SceneError
 from sim_scenes.demonstrators import Task, parse_task, run_demo
 from sim_scenes.tabletop import TabletopEnv
+from steer_common.rotations import matrix_to_quat
 
 SEEDS = range(20)
 
@@ -256,3 +257,64 @@ def test_a_roll_in_stops_when_the_learner_would_close_the_gripper(env):
 
     demo = run_demo(env, Task("pick", "red can"), seed=4, rollin=RollIn(_RaiseHandLearner(1.0), prob=1.0))
     assert demo.truth.rollin_steps[0] == 0  # closing is the expert's decision
+
+
+def test_the_recovery_label_corrects_onto_the_line_outside_the_object_and_backs_out_inside():
+    from sim_scenes import scripted
+
+    rot = scripted.gripper_frame(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))  # approach along +x
+    point = np.array([0.5, 0.0, 0.9])
+    pre = point - rot[:, 2] * 0.12
+    label = scripted.recovery_label(point, rot, pre)
+
+    def obs_at(p):
+        return {"eef_pos": np.asarray(p, float), "eef_quat": matrix_to_quat(rot)}
+
+    ahead, _ = label(obs_at(point + [-0.06, 0.002, 0]))  # lined up, 6 cm out: advance along the line
+    assert ahead[0] > 0.5 - 0.06 and abs(ahead[1]) < 1e-9
+    onto, _ = label(obs_at(point + [-0.06, 0.025, 0]))  # 2.5 cm off, clear of the object: back onto the line
+    np.testing.assert_allclose(onto, point + [-0.06, 0, 0], atol=1e-9)
+    out, _ = label(obs_at(point + [-0.02, 0.025, 0]))  # off the line with the fingers around it: back out
+    np.testing.assert_allclose(out, point + [-0.02 - 0.015, 0.025, 0], atol=1e-9)
+
+
+class _ScriptedGraspLearner:
+    """Test double of a learner that grasps like the expert (noise-free): its roll-ins end on the approach."""
+
+    def __init__(self, env):
+        self.env = env
+        self.gen = None
+
+    def reset(self) -> None:
+        self.gen = None
+
+    def act(self, obs, primitive, obj, arg):
+        from sim_scenes import scripted
+
+        if primitive != "grasp":
+            return np.array([0, 0, 0, 0, 0, 0, 1.0])
+        if self.gen is None:
+            self.gen = scripted.grasp(self.env, obj, arg, scripted.Style())
+        return next(self.gen, np.array([0, 0, 0, 0, 0, 0, 1.0]))
+
+
+def test_a_grasp_taken_over_near_the_approach_line_goes_on_from_there(env, monkeypatch):
+    from sim_scenes import scripted
+    from sim_scenes.demonstrators import RollIn
+
+    calls = []
+    final = scripted._final_approach
+    monkeypatch.setattr(
+        scripted, "_final_approach", lambda *a, **k: calls.append(k.get("recovery", False)) or final(*a, **k)
+    )
+    task = Task("pick", "pink cup")
+    plain = run_demo(env, task, seed=5, approach="side")
+    rollin = RollIn(_ScriptedGraspLearner(env), prob=1.0, max_steps=1, max_grasp_steps=10_000)
+    for seed in (5, 6, 7):
+        demo = run_demo(env, task, seed=seed, approach="side", rollin=rollin)
+        if calls and calls[-1]:
+            break
+    assert calls and calls[-1], "no roll-in ended near the approach line"
+    assert demo.truth.success
+    grasp = demo.truth.segments[0]
+    assert grasp.end - grasp.start < plain.truth.segments[0].end - plain.truth.segments[0].start
