@@ -324,7 +324,7 @@ def grasp(
 
     ``take_over``: the hand was left where it is by a learner (a roll-in). If it is already turned to the
     approach and near its line, the script skips the way there (rising, turning) and goes on from here,
-    labeled by :func:`recovery_label`: rising first would teach the learner to leave the object at the
+    labeled by :func:`approach_label` with ``recover``: rising first would teach the learner to leave the object at the
     very states where it should correct a centimetre and close.
     """
     kind = env.specs[name].kind
@@ -384,7 +384,7 @@ def _final_approach(
     pre = pre_grasp(point)
     if recovery:
         # execute the memoryless recovery itself, a step at a time, until lined up within a centimetre
-        toward = recovery_label(point, rot, pre)
+        toward = approach_label(point, rot, pre, recover=True)
         for _ in range(150):
             back, lateral, turned = _grasp_offsets(env.last_obs, point, rot)
             if back < 0.01 and lateral < 0.01 and turned < 0.15:
@@ -437,7 +437,9 @@ def _grasp_offsets(obs: dict, point: np.ndarray, rot: np.ndarray) -> tuple[float
     return back, lateral, float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
 
 
-def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015) -> LabelTarget:
+def approach_label(
+    point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015, recover: bool = False
+) -> LabelTarget:
     """The memoryless expert of a grasp's final approach: once lined up, go in; otherwise go to ``pre``.
 
     The script itself works in phases (settle at the pre-grasp pose, then move in), so at the pre-grasp
@@ -445,6 +447,10 @@ def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: fl
     averages the two and creeps (a side grasp stalled 11-13 cm short for 300 steps). Labeled with this
     function instead, a hand on the approach line (within 1 cm of it, no further out than ``pre``, turned
     within 0.15 rad) is always told to advance ``step`` along the line, as :func:`move_linear` does.
+
+    ``recover``: for a hand a learner left near the line (``grasp(take_over=True)``), an off-line hand is
+    not sent back to ``pre`` but, while still clear of the object (more than 4 cm out), onto the line at its
+    depth, and with the fingers already around the object, out along the approach until it is clear.
     """
     a = rot[:, 2]
     standoff = float(np.dot(point - pre, a))
@@ -453,7 +459,11 @@ def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: fl
         back, lateral, turned = _grasp_offsets(obs, point, rot)
         if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
             return point - a * max(back - step, 0.0), rot
-        return pre, rot
+        if not recover:
+            return pre, rot
+        if back > 0.04:
+            return point - a * min(back, standoff), rot
+        return obs["eef_pos"] - a * step, rot
 
     return target
 
@@ -463,27 +473,6 @@ def _near_the_approach(obs: dict, point: np.ndarray, rot: np.ndarray, standoff: 
     grasp point and no further out than 3 cm beyond the pre-grasp pose."""
     back, lateral, turned = _grasp_offsets(obs, point, rot)
     return turned < 0.3 and lateral < 0.04 and -0.005 < back < standoff + 0.03
-
-
-def recovery_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015) -> LabelTarget:
-    """The memoryless expert near the approach line, for hands a learner left there (``grasp(take_over=True)``).
-
-    Lined up (as :func:`approach_label`): advance ``step`` along the line. Off the line but still clear of
-    the object (more than 4 cm out): back onto the line at the current depth. Off the line with the fingers
-    already around the object: back out along the approach to 5 cm, where the sideways correction is safe.
-    """
-    a = rot[:, 2]
-    standoff = float(np.dot(point - pre, a))
-
-    def target(obs: dict) -> tuple[np.ndarray, np.ndarray]:
-        back, lateral, turned = _grasp_offsets(obs, point, rot)
-        if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
-            return point - a * max(back - step, 0.0), rot
-        if back > 0.04:
-            return point - a * min(back, standoff), rot
-        return obs["eef_pos"] - a * step, rot
-
-    return target
 
 
 def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Iterator[np.ndarray]:

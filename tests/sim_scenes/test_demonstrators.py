@@ -265,7 +265,7 @@ def test_the_recovery_label_corrects_onto_the_line_outside_the_object_and_backs_
     rot = scripted.gripper_frame(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))  # approach along +x
     point = np.array([0.5, 0.0, 0.9])
     pre = point - rot[:, 2] * 0.12
-    label = scripted.recovery_label(point, rot, pre)
+    label = scripted.approach_label(point, rot, pre, recover=True)
 
     def obs_at(p):
         return {"eef_pos": np.asarray(p, float), "eef_quat": matrix_to_quat(rot)}
