@@ -2,7 +2,8 @@
 
 ``run_demo`` executes one task with a sampled grasp strategy and operator style and returns the recorded
 frames plus a :class:`GroundTruth` (approach, the frames each primitive began and ended, grasp and release
-frames). The coarse task string hides all of that; recovering it is the relabeler's job.
+frames). The coarse task string hides all of that; recovering it is the relabeler's job. With a
+:class:`RollIn`, a learner starts each primitive (unrecorded) and the script takes over: DAgger-style data.
 
 Tasks and how they are done:
 - ``pick <obj>``: grasp (top-down, side or diagonal), lift. Ends holding it lifted.
@@ -202,28 +203,31 @@ def near_spot(env: TabletopEnv, obj: str, other: str, rng: np.random.Generator) 
 
 
 def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.random.Generator):
-    """The primitive sequence for ``task``: a list of ``(label, extra, generator factory)``."""
+    """The primitive sequence for ``task``: a list of ``(label, extra, generator factory)``.
+
+    The grasp's factory takes ``take_over=True`` after a learner's roll-in (see :func:`scripted.grasp`).
+    """
     o = task.obj
     if task.kind == "pick":
         return [
-            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.1, 0.15)))),
         ]
     if task.kind == "knock_over":
         return [
-            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
             ("reorient", {"direction": "horizontal"}, lambda: scripted.reorient(env, o, "horizontal", style)),
             ("place", {}, lambda: scripted.place(env, o, style)),
         ]
     if task.kind == "place_upright":
         return [
-            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
             ("reorient", {"direction": "vertical"}, lambda: scripted.reorient(env, o, "vertical", style)),
             ("place", {}, lambda: scripted.place(env, o, style)),
         ]
     if task.kind == "move_near":
         return [
-            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
             ("place", {}, lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng))),
         ]
@@ -290,7 +294,8 @@ class RollIn:
     command changes (closing during a grasp, opening while holding): the script decides those.
 
     Attributes:
-        learner: a :class:`Learner` (``steer.rollin.PolicyLearner`` for a trained checkpoint).
+        learner: a :class:`Learner` (``steer.policies.steer_policy.rollin.PolicyLearner`` for a
+            trained checkpoint).
         prob: chance that one primitive gets a roll-in.
         max_steps, max_grasp_steps: longest roll-in (uniform from 1).
     """
@@ -362,10 +367,8 @@ def run_demo(
             if label != "grasp" and not env.is_grasped(task.obj):
                 aborted = True  # the learner dropped it: a failed attempt
                 break
-        if label == "grasp" and truth.rollin_steps and truth.rollin_steps[-1] > 0:
-            gen: Iterator[np.ndarray] = scripted.grasp(env, task.obj, approach, style, take_over=True)
-        else:
-            gen = factory()
+        taken_over = label == "grasp" and bool(truth.rollin_steps) and truth.rollin_steps[-1] > 0
+        gen: Iterator[np.ndarray] = factory(take_over=True) if taken_over else factory()
         try:
             for action in gen:
                 if record:

@@ -389,10 +389,8 @@ def _final_approach(
             back, lateral, turned = _grasp_offsets(env.last_obs, point, rot)
             if back < 0.01 and lateral < 0.01 and turned < 0.15:
                 break
-            goal, goal_rot = toward(env.last_obs)
-            yield from servo(
-                env, goal, goal_rot, -1.0, style, pos_tol=1e-4, rot_tol=1e-3, max_steps=1, label_target=toward
-            )
+            goal, goal_rot = toward(env.last_obs)  # one step towards it: its own action is the label
+            yield from servo(env, goal, goal_rot, -1.0, style, pos_tol=1e-4, rot_tol=1e-3, max_steps=1)
     else:
         toward = approach_label(point, rot, pre)
         yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)

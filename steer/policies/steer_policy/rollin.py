@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from relabel.templates import primitive_instruction
+
 
 @dataclass
 class PolicyLearner:
@@ -42,6 +44,4 @@ class PolicyLearner:
         self._loaded().reset()
 
     def act(self, obs: dict, primitive: str, obj: str, arg: str | None) -> np.ndarray:
-        from relabel.templates import primitive_instruction
-
         return np.asarray(self._loaded().act(obs, primitive_instruction(primitive, obj, arg)))
