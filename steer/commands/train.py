@@ -22,6 +22,7 @@ Examples::
     steer train --dataset data/sim_steer --out ckpt/steer --steps 3000 --seed 0
     steer train --dataset data/sim_steer --out ckpt/rt1 --labels original --steps 3000 --seed 0
     steer train --dataset data/sim_steer --out ckpt/steer --steps 3000 --seed 0 --resume
+    steer train --dataset data/sim_steer data/rollin_steer --out ckpt/dagger --steps 5000   # aggregated
 
 Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 1 when the dataset or the resume
 state is unusable (the message names the problem and the fix).
@@ -39,7 +40,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--dataset", required=True, metavar="DIR", help="LeRobot v3 dataset root")
+    p.add_argument(
+        "--dataset",
+        required=True,
+        nargs="+",
+        metavar="DIR",
+        help="LeRobot v3 dataset root; several train as one (e.g. the demonstrations plus a roll-in "
+        "collection, DAgger-style); they must record the same objects",
+    )
     p.add_argument("--out", required=True, metavar="CKPT", help="checkpoint directory to write")
     p.add_argument(
         "--labels",
@@ -101,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
 
         torch.set_num_threads(args.threads)
     cfg = TrainConfig(
-        dataset=Path(args.dataset),
+        dataset=[Path(d) for d in args.dataset] if len(args.dataset) > 1 else Path(args.dataset[0]),
         out=Path(args.out),
         labels=args.labels,
         steps=args.steps,

@@ -195,6 +195,50 @@ def test_training_data_labels(datasets, cache_dir):
     assert (~dense.sample_act).sum() > 0 and dense.sample_done[~dense.sample_act].all()
 
 
+def test_datasets_merge_into_one(datasets, cache_dir):
+    """Two datasets train as one: episodes renumbered after each other, vocabularies merged, objects checked."""
+    import dataclasses
+
+    from steer.policies.steer_policy.errors import TrainingDataError
+    from steer.policies.steer_policy.training import TrainConfig, load_training_data, merge_training_data
+
+    _, steer_ds = datasets
+    dense = load_training_data(steer_ds, "dense")
+    # a second part with a smaller vocabulary, so its instruction indices must be remapped
+    keep = [i for i, t in enumerate(dense.vocabulary) if t.startswith("lift")]
+    sel = np.isin(dense.sample_instr, keep)
+    lifts = dataclasses.replace(
+        dense,
+        vocabulary=[dense.vocabulary[i] for i in keep],
+        sample_frame=dense.sample_frame[sel],
+        sample_instr=np.searchsorted(keep, dense.sample_instr[sel]),
+        sample_done=dense.sample_done[sel],
+        sample_act=dense.sample_act[sel],
+    )
+    merged = merge_training_data([dense, lifts])
+    n = len(dense.episode)
+    assert len(merged.episode) == 2 * n
+    assert merged.episode[n:].min() == dense.episode.max() + 1  # the second part's episodes come after
+    assert len(np.unique(merged.episode)) == 2 * len(np.unique(dense.episode))
+    assert merged.vocabulary == dense.vocabulary
+    second = slice(len(dense.sample_frame), None)
+    assert (merged.sample_frame[second] >= n).all()
+    texts = [merged.vocabulary[i] for i in merged.sample_instr[second]]
+    assert texts == [dense.vocabulary[i] for i in dense.sample_instr[sel]]  # the same instruction per sample
+    np.testing.assert_array_equal(
+        merged.actions[merged.sample_frame[second]], dense.actions[lifts.sample_frame]
+    )
+
+    other = dataclasses.replace(dense, object_names=list(reversed(dense.object_names)))
+    with pytest.raises(TrainingDataError, match="same scene"):
+        merge_training_data([dense, other], ["a", "b"])
+    # one root keeps the identity older runs saved (a string); several are a list
+    cfg = TrainConfig(dataset=steer_ds, out=Path("x"))
+    assert cfg.identity()["dataset"] == str(steer_ds.resolve())
+    cfg2 = TrainConfig(dataset=[steer_ds, steer_ds], out=Path("x"))
+    assert cfg2.identity()["dataset"] == [str(steer_ds.resolve())] * 2
+
+
 def test_loss_decreases_and_files_written(trained):
     out, history = trained
     train_loss = np.asarray(history["train"])

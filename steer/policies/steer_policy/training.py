@@ -11,6 +11,11 @@ Labels:
   dataset (which records each episode's original task), or the frames' own task in a dataset that was never
   relabeled. This is the RT-1-style baseline.
 
+Several datasets (``steer train --dataset A B``) train as one: their episodes are renumbered one after
+another, their instruction vocabularies merged, and the split draws from all of them (e.g. DAgger: the
+expert's own demonstrations plus the ones recorded after a learner's roll-ins, ``steer collect
+--rollin-policy``). They must record the same objects in the same order.
+
 Termination targets come from the label runs: within an episode, the last ``done_window`` frames of each run
 of one instruction are "done"; the first ``done_window`` frames of the *next* run, paired with the finished
 instruction, are extra "done" samples (their actions are not trained).
@@ -60,7 +65,8 @@ class TrainConfig:
     """Options of one training run (``steer train``).
 
     Attributes:
-        dataset: LeRobot v3 dataset root (relabeled by ``steer relabel`` for ``dense`` labels).
+        dataset: LeRobot v3 dataset root (relabeled by ``steer relabel`` for ``dense`` labels), or a list of
+            roots trained as one (:func:`merge_training_data`).
         out: checkpoint directory to write.
         labels: ``dense`` or ``original``.
         steps: optimizer steps in total.
@@ -79,7 +85,7 @@ class TrainConfig:
         policy: network sizes (the action range and feature sizes are filled in from the data).
     """
 
-    dataset: Path
+    dataset: Path | list[Path]
     out: Path
     labels: str = "dense"
     steps: int = 3000
@@ -100,8 +106,14 @@ class TrainConfig:
         d = asdict(self)
         for k in ("steps", "resume", "out", "eval_every", "save_every"):
             d.pop(k)
-        d["dataset"] = str(Path(self.dataset).resolve())
+        roots = self.dataset_roots()
+        d["dataset"] = roots[0] if len(roots) == 1 else roots  # one root stays a string: older runs resume
         return json.loads(json.dumps(d))
+
+    def dataset_roots(self) -> list[str]:
+        """The dataset roots, resolved, in the order given."""
+        paths = self.dataset if isinstance(self.dataset, list | tuple) else [self.dataset]
+        return [str(Path(p).resolve()) for p in paths]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -247,6 +259,49 @@ def load_training_data(
         sample_instr=np.concatenate(s_instr),
         sample_done=np.concatenate(s_done),
         sample_act=np.concatenate(s_act),
+    )
+
+
+def merge_training_data(parts: list[TrainingData], roots: list[str] | None = None) -> TrainingData:
+    """Concatenate datasets' samples into one :class:`TrainingData` (module docstring).
+
+    Episodes are renumbered so that each part's come after the previous part's; the vocabulary is the sorted
+    union, every part's instruction indices remapped into it.
+
+    Raises:
+        TrainingDataError: the parts record different objects (names or order); ``roots`` name them.
+    """
+    if len(parts) == 1:
+        return parts[0]
+    roots = roots or [f"dataset {i}" for i in range(len(parts))]
+    for part, root in zip(parts[1:], roots[1:], strict=True):
+        if part.object_names != parts[0].object_names:
+            raise TrainingDataError(
+                f"{root} records the objects {part.object_names}, {roots[0]} records {parts[0].object_names}; "
+                "datasets trained together must come from the same scene (same objects, same order)"
+            )
+    vocabulary = sorted({t for part in parts for t in part.vocabulary})
+    vid = {t: i for i, t in enumerate(vocabulary)}
+    episodes, sample_frame, sample_instr = [], [], []
+    frame_offset = episode_offset = 0
+    for part in parts:
+        remap = np.array([vid[t] for t in part.vocabulary], dtype=np.int64)
+        episodes.append(part.episode + episode_offset)
+        sample_frame.append(part.sample_frame + frame_offset)
+        sample_instr.append(remap[part.sample_instr])
+        frame_offset += len(part.episode)
+        episode_offset += int(part.episode.max()) + 1 if len(part.episode) else 0
+    return TrainingData(
+        robot=np.concatenate([p.robot for p in parts]),
+        objects=np.concatenate([p.objects for p in parts]),
+        actions=np.concatenate([p.actions for p in parts]),
+        episode=np.concatenate(episodes),
+        object_names=parts[0].object_names,
+        vocabulary=vocabulary,
+        sample_frame=np.concatenate(sample_frame),
+        sample_instr=np.concatenate(sample_instr),
+        sample_done=np.concatenate([p.sample_done for p in parts]),
+        sample_act=np.concatenate([p.sample_act for p in parts]),
     )
 
 
@@ -485,7 +540,11 @@ def train(
     log = log or (lambda s: None)
     out = Path(cfg.out)
     t_start = time.perf_counter()
-    data = load_training_data(cfg.dataset, cfg.labels, cfg.policy.done_window, cfg.policy.midline_y)
+    roots = cfg.dataset_roots()
+    data = merge_training_data(
+        [load_training_data(r, cfg.labels, cfg.policy.done_window, cfg.policy.midline_y) for r in roots],
+        roots,
+    )
     train_eps, val_eps = split_episodes(data.episode, cfg.val_fraction, cfg.seed)
     frame_is_train = np.isin(data.episode, train_eps)
     sample_train = frame_is_train[data.sample_frame]
@@ -498,7 +557,7 @@ def train(
             "action_low": low,
             "action_high": high,
             "labels": cfg.labels,
-            "dataset": str(Path(cfg.dataset).resolve()),
+            "dataset": " + ".join(roots),
             "seed": cfg.seed,
             "object_names": data.object_names,
         }
@@ -641,7 +700,7 @@ def train(
     summary = {
         "steps": step,
         "labels": cfg.labels,
-        "dataset": str(Path(cfg.dataset).resolve()),
+        "dataset": roots[0] if len(roots) == 1 else roots,
         "train_episodes": train_eps.tolist(),
         "val_episodes": val_eps.tolist(),
         "vocabulary": data.vocabulary,
