@@ -64,7 +64,12 @@ class SteerPolicyConfig:
             1000-1002 of the seed-0 checkpoint (approach match 0.5: 33%, 0.3: 54%, 0.2: 67%, 0.1: 75%,
             0.05: 83%, 0.02: 83%).
         open_threshold: gripper-close probability below which a CLOSED gripper opens, once it has been
-            closed for ``close_hold_steps`` steps.
+            closed for ``close_hold_steps`` steps. Above 0.5 for the mirror reason of ``close_threshold``:
+            the demonstrator lets go once the object touches the table within a tolerance the policy cannot
+            see, so with a cup resting on the table the network says 0.6-0.8 and, at 0.5, the place never
+            let go (traced on pouring seed 1013); in the air, holding, it says ~1.00. Chosen on pouring seeds
+            1000-1019 of the shipped weights (0.5: 45%, 0.7: 55%, 0.8: 55%, 0.9: 50%); steerability seeds
+            2000 unchanged at 0.8 (81% match, 53% held).
         close_hold_steps: steps a close command is kept regardless of the network (the fingers take ~8 to
             close; the demonstrator holds 10). Without it, closing at p = 0.35 would reopen on the next step
             (0.35 < ``open_threshold``) and chatter; after it, fingers around an object make the network say
@@ -110,7 +115,7 @@ class SteerPolicyConfig:
     action_high: list[float] = field(default_factory=lambda: [1.0] * 6)
     gripper_threshold: float = 0.0
     close_threshold: float = 0.05
-    open_threshold: float = 0.5
+    open_threshold: float = 0.8
     close_hold_steps: int = 10
     open_hold_steps: int = 10
     open_width: float = 0.064
