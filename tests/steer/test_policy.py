@@ -366,12 +366,21 @@ def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_cli_train_errors_and_help(datasets, tmp_path):
+def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
     from steer.cli import main
 
     src, _ = datasets
     assert main(["train", "--dataset", str(src), "--out", str(tmp_path / "x"), "--no-progress"]) == 1
     assert main(["train", "--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "y")]) == 1
+    # several datasets: each is checked; the unusable second one is named, and nothing is written
+    _, steer_ds = datasets
+    out = tmp_path / "z"
+    two = [str(steer_ds), str(tmp_path / "missing2")]
+    argv = ["train", "--dataset", *two, "--out", str(out), "--no-progress"]
+    capsys.readouterr()
+    assert main(argv) == 1
+    assert "missing2" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_name_augmentation_table_paraphrases_only_the_object():
