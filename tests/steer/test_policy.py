@@ -480,9 +480,9 @@ def test_gripper_closes_on_a_weak_close_signal_and_holds_with_hysteresis():
     reopen = cfg.open_hold_steps
     probs = [0.0, 0.01, 0.35] + [0.2] * (hold - 1) + [0.9, 0.49] + [0.9] * (reopen - 1) + [0.01, 0.2]
     seq = [policy._gripper(p, open_fingers) for p in probs]
-    # closes at 0.35, holds through the uncertain closing steps, then follows p(close) against
-    # open_threshold (0.49 opens: it is above 0.5 so that a cup resting on the table is let go); an open is
-    # held as long (a cup being set down must be let go), then it closes again at 0.2
+    # closes at 0.35, holds through the uncertain closing steps, then follows p(close) against open_threshold
+    # (0.49 opens; the threshold is above 0.5 so that a cup resting on the table is let go); an open is held
+    # as long (a cup being set down must be let go), then it closes again at 0.2
     assert seq == [-1, -1] + [1] * hold + [1] + [-1] * reopen + [-1, 1], seq
     policy.reset()
     assert policy._gripper(0.3, holding) == -1  # lift after a grasp: fingers around the cup = closed ...
