@@ -68,8 +68,8 @@ class SteerPolicyConfig:
             the demonstrator lets go once the object touches the table within a tolerance the policy cannot
             see, so with a cup resting on the table the network says 0.6-0.8 and, at 0.5, the place never
             let go (traced on pouring seed 1013); in the air, holding, it says ~1.00. Chosen on pouring seeds
-            1000-1019 of the shipped weights (0.5: 45%, 0.7: 55%, 0.8: 55%, 0.9: 50%); steerability seeds
-            2000 unchanged at 0.8 (81% match, 53% held).
+            1000-1019 of the shipped weights (0.5: 50%, 0.7: 55%, 0.8: 55%, 0.9: 50%; held-out seeds 4000: 25%
+            at 0.5 and 0.8); steerability seeds 2000 unchanged at 0.8 (81% match, 53% held).
         close_hold_steps: steps a close command is kept regardless of the network (the fingers take ~8 to
             close; the demonstrator holds 10). Without it, closing at p = 0.35 would reopen on the next step
             (0.35 < ``open_threshold``) and chatter; after it, fingers around an object make the network say
