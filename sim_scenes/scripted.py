@@ -344,11 +344,11 @@ def grasp(
             pre[2] = max(pre[2], point[2] + 0.06)
         return pre
 
-    pre = pre_grasp(point)
-    toward = approach_label(point, rot, pre)
     if take_over and _near_the_approach(env.last_obs, point, rot, standoff):
         yield from _final_approach(env, name, approach, rot, style, pre_grasp, recovery=True)
         return
+    pre = pre_grasp(point)
+    toward = approach_label(point, rot, pre)
     above = env.last_obs["eef_pos"].copy()
     above[2] = max(above[2], pre[2] + 0.02)
     start_rot = _current_rot(env)

@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
 
         torch.set_num_threads(args.threads)
     cfg = TrainConfig(
-        dataset=[Path(d) for d in args.dataset] if len(args.dataset) > 1 else Path(args.dataset[0]),
+        dataset=[Path(d) for d in args.dataset],  # one root keeps the single-dataset identity (TrainConfig)
         out=Path(args.out),
         labels=args.labels,
         steps=args.steps,
