@@ -38,6 +38,13 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-online-finetune", action="store_true", help="select only, never fine-tune online")
     p.add_argument("--beta", type=float, default=0.5, help="ROAM's cross-entropy weight (default 0.5)")
     p.add_argument("--ft-steps", type=int, default=300, help="critic fine-tuning steps (default 300)")
+    p.add_argument(
+        "--temperature",
+        type=float,
+        default=1.0,
+        help="ROAM's selection temperature: b ~ softmax(V / T) (default 1, the paper's; its values are near "
+        "780 where this robot's are near 17, so the same gaps in value give a flatter choice here)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
 
 
@@ -62,7 +69,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     pre.add_argument("--walk-select-from", type=int, default=100_000, help="(default 100000)")
     pre.add_argument("--behavior-steps", type=int, default=4_000, help="steps per behavior (default 4000)")
     pre.add_argument("--keep", type=int, default=2_000, help="transitions kept per behavior (default 2000)")
-    pre.add_argument("--walk-run", default=None, help="reuse a finished walking run directory")
+    pre.add_argument(
+        "--walk-run",
+        default=None,
+        help="start from this walking policy: a finished walking run directory, or a behavior set "
+        "holding one (e.g. steer/assets/roam/friction)",
+    )
     pre.add_argument("--only", default=None, help="comma-separated behavior indices to train now")
     pre.add_argument("--no-resume", action="store_true", help="start over instead of resuming")
     pre.add_argument(
@@ -108,6 +120,7 @@ def _configs(args: argparse.Namespace):
         goal_m=args.goal,
         update_every=args.update_every,
         online_finetune=not args.no_online_finetune,
+        temperature=args.temperature,
     )
     return deploy, FinetuneConfig(beta=args.beta, steps=args.ft_steps)
 

@@ -33,6 +33,7 @@ from steer.rl.checkpoint import atomic_write_bytes
 from steer.rl.loop import LoopConfig, evaluate, load_run, train_online
 from steer.rl.sac import SAC, SACConfig
 from steer.roam.behaviors import Behavior, BehaviorSet
+from steer.roam.errors import BehaviorSetError
 
 
 def default_sac_config() -> SACConfig:
@@ -151,7 +152,10 @@ def pretrain(
     only: list[int] | None = None,
     log: Callable[[str], None] | None = print,
 ) -> BehaviorSet | None:
-    """Train walking (or reuse the finished run at ``walk_run``) and every prior behavior of the suite.
+    """Train walking (or reuse ``walk_run``) and every prior behavior of the suite.
+
+    ``walk_run`` is a finished walking run directory (``<out>/runs/walk_best``) or a saved behavior set whose
+    walking policy and kept transitions to start from (e.g. the shipped ``steer/assets/roam/friction``).
 
     ``only`` trains just those behavior indices (to spread a budget over invocations); the set is written to
     ``out`` once every behavior's run has finished. Returns the set, or ``None`` while some are missing.
@@ -160,7 +164,13 @@ def pretrain(
     out = Path(out)
     suite = get_suite(suite_name)
     t0 = time.perf_counter()
-    if walk_run is not None:
+    if walk_run is not None and (Path(walk_run) / "manifest.json").is_file():
+        # A saved behavior set (e.g. the shipped one): start from its walking policy and its kept transitions.
+        base = BehaviorSet.load(walk_run).walking
+        if base is None:
+            raise BehaviorSetError(f"{walk_run} holds no walking policy to start the behaviors from")
+        walking, walk_buf = base.agent, base.buffer
+    elif walk_run is not None:
         walking, walk_buf, _, _ = load_run(Path(walk_run))
     else:
         walking, walk_buf = train_walking(out, cfg, resume, log)

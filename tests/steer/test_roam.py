@@ -195,3 +195,24 @@ def test_bench_reports_merge_across_invocations(tmp_path):
     assert set(merged["methods"]) == {"roam", "hlc"} and merged["lives_wall_s"] == 3.5
     other = {**b, "deploy": {"cap": 6}}  # different settings: not mixed
     assert set(merge_into(path, other)["methods"]) == {"hlc"}
+
+
+def test_pretrain_starts_behaviors_from_a_saved_sets_walking(tiny_set, tmp_path):
+    from steer.roam.pretrain import PretrainConfig, pretrain
+
+    loaded, path, _ = tiny_set
+    cfg = PretrainConfig(behavior_steps=30, keep=16, episode_steps=30, checkpoint_every=30)
+    assert pretrain("friction", tmp_path / "out", cfg, walk_run=path, only=[0], log=None) is None  # 1 of 4
+    from steer.rl.loop import load_run
+
+    agent, buffer, stats, _ = load_run(tmp_path / "out" / "runs" / "behavior_0")
+    assert stats.step == 30 and len(buffer) == 30
+    # Fine-tuned from the set's walking policy (a few Adam steps away), not from a fresh network.
+    w_walk = loaded.walking.agent.actor.state_dict()
+    w_fresh = SAC(44, 12, _cfg(), seed=123).actor.state_dict()
+    for name, w in agent.actor.state_dict().items():
+        assert (w - w_walk[name]).abs().max() < 0.05 < (w - w_fresh[name]).abs().max()
+    no_walking = tmp_path / "no_walking"
+    BehaviorSet("friction", loaded.behaviors).save(no_walking)
+    with pytest.raises(BehaviorSetError, match="no walking policy"):
+        pretrain("friction", tmp_path / "out2", cfg, walk_run=no_walking, log=None)
