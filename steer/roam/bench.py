@@ -79,8 +79,8 @@ def run_bench(
         tf = time.perf_counter()
         finetuned = roam_agents(bset, behaviors_dir, ft, log)  # the cache beside the set when it matches
         report["finetune_s"] = time.perf_counter() - tf
-        report["values_before"] = id_ood_values(agents, buffers)
-        report["values_after"] = id_ood_values(finetuned, buffers)
+        report["values_before"] = id_ood_values(agents, buffers, temperature=deploy.temperature)
+        report["values_after"] = id_ood_values(finetuned, buffers, temperature=deploy.temperature)
         if log:
             log(f"ID/OOD values before {report['values_before']}, after {report['values_after']}")
     for method in methods:
@@ -107,7 +107,10 @@ def run_bench(
             lives = [run_life(prepared, bset.suite, replace(deploy, seed=s)) for s in range(seeds)]
             agg = aggregate(lives, deploy.cap)
             agg.pop("lives")
-            report["beta_sensitivity"][str(beta)] = {**agg, "values_after": id_ood_values(agents_b, buffers)}
+            report["beta_sensitivity"][str(beta)] = {
+                **agg,
+                "values_after": id_ood_values(agents_b, buffers, temperature=deploy.temperature),
+            }
     report["wall_s"] = time.perf_counter() - t0
     if json_path is not None:
         report = merge_into(Path(json_path), report)
@@ -153,6 +156,7 @@ def format_table(report: dict[str, Any]) -> str:
             v = report[key]
             lines.append(
                 f"{key}: ID {v['id']:.2f}, OOD {v['ood']:.2f}, argmax accuracy {v['argmax_accuracy']:.2f}"
+                + (f", softmax p(own) {v['softmax_own']:.2f}" if "softmax_own" in v else "")
             )
     for beta, r in report.get("beta_sensitivity", {}).items():
         lines.append(

@@ -86,11 +86,17 @@ def finetune_critics(
 
 @torch.no_grad()
 def id_ood_values(
-    agents: list[SAC], buffers: list[ReplayBuffer], per_buffer: int = 256, seed: int = 0
+    agents: list[SAC],
+    buffers: list[ReplayBuffer],
+    per_buffer: int = 256,
+    seed: int = 0,
+    temperature: float = 1.0,
 ) -> dict[str, float]:
     """Mean ``V_i`` on ``D_i``'s states (ID) and on the other buffers' states (OOD), averaged over ``i``.
 
-    Also the accuracy of ``argmax_i V_i(s)`` at naming the buffer ``s`` came from.
+    Also the accuracy of ``argmax_i V_i(s)`` at naming the buffer ``s`` came from, and ``softmax_own``: the
+    mean probability ROAM's selection ``softmax(V(s) / temperature)`` gives that buffer's behavior (what the
+    sampled choice gets right; 1/n when the values do not tell the behaviors apart).
     """
     rng = np.random.default_rng(seed)
     states, labels = labelled_states(buffers, per_buffer, rng)
@@ -99,7 +105,14 @@ def id_ood_values(
     ids = [float(v[i, labels == i].mean()) for i in range(n)]
     oods = [float(v[i, labels != i].mean()) for i in range(n)] if n > 1 else [float("nan")]
     acc = float((v.argmax(0) == labels).double().mean())
-    return {"id": float(np.mean(ids)), "ood": float(np.mean(oods)), "argmax_accuracy": acc}
+    probs = torch.softmax(v.double() / temperature, 0)
+    own = float(probs[torch.as_tensor(labels), torch.arange(probs.shape[1])].mean())
+    return {
+        "id": float(np.mean(ids)),
+        "ood": float(np.mean(oods)),
+        "argmax_accuracy": acc,
+        "softmax_own": own,
+    }
 
 
 def finetuned_dir(behaviors_dir: str | Path) -> Path:

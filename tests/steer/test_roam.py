@@ -83,6 +83,12 @@ def test_cross_entropy_raises_in_distribution_values(two_behaviors, finetuned):
     assert abs(gap["plain"]) < 0.5 * gap["after"], gap
     assert gap["after"] > gap["before"] + 0.5, gap
     assert after["argmax_accuracy"] > 0.9
+    # the sampled choice: p(own behavior) rises with the fine-tuning, and a lower temperature sharpens it
+    assert after["softmax_own"] > plain["softmax_own"] + 0.05, (after, plain)
+    sharp = id_ood_values(finetuned, buffers, temperature=0.1)
+    assert (
+        sharp["softmax_own"] > after["softmax_own"] and sharp["argmax_accuracy"] == after["argmax_accuracy"]
+    )
 
 
 def test_roam_selects_the_behavior_of_the_region(finetuned):
