@@ -45,6 +45,12 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="ROAM's selection temperature: b ~ softmax(V / T) (default 1, the paper's; its values are near "
         "780 where this robot's are near 17, so the same gaps in value give a flatter choice here)",
     )
+    p.add_argument(
+        "--frozen-values",
+        action="store_true",
+        help="ROAM selects with the critics from before the life (they still fine-tune online for the "
+        "policies); default: the selection sees the online updates, as in the paper",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
 
 
@@ -121,6 +127,7 @@ def _configs(args: argparse.Namespace):
         update_every=args.update_every,
         online_finetune=not args.no_online_finetune,
         temperature=args.temperature,
+        online_values=not args.frozen_values,
     )
     return deploy, FinetuneConfig(beta=args.beta, steps=args.ft_steps)
 

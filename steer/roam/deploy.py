@@ -52,6 +52,9 @@ class DeployConfig:
     min_online: int = 16  # online transitions a behavior needs before it is fine-tuned
     online_capacity: int = 20_000
     temperature: float = 1.0  # softmax temperature over values (ROAM: 1)
+    # False: select with the critics as they were before the life (each chosen behavior's critic and policy
+    # still fine-tune online); True, the paper's: the selection sees the online updates.
+    online_values: bool = True
     goal_m: float | None = None  # None: the suite's goal
     seed: int = 0
 
@@ -226,7 +229,7 @@ def run_life(
             ag.update(
                 [sample_symmetric(online[b], prepared.priors[b], cfg.batch_size, rng) for _ in range(cfg.utd)]
             )
-            if stack is not None:
+            if stack is not None and cfg.online_values:
                 stack.refresh(b)
         obs = nxt
         if term:

@@ -222,3 +222,17 @@ def test_pretrain_starts_behaviors_from_a_saved_sets_walking(tiny_set, tmp_path)
     BehaviorSet("friction", loaded.behaviors).save(no_walking)
     with pytest.raises(BehaviorSetError, match="no walking policy"):
         pretrain("friction", tmp_path / "out2", cfg, walk_run=no_walking, log=None)
+
+
+@pytest.mark.parametrize("online_values", [True, False])
+def test_frozen_values_select_with_the_critics_from_before_the_life(tiny_set, online_values, monkeypatch):
+    from steer.roam import deploy
+
+    refreshed: list[int] = []
+    monkeypatch.setattr(deploy.BehaviorStack, "refresh", lambda self, i: refreshed.append(i))
+    prepared = prepare("roam_noft", tiny_set[0])
+    cfg = DeployConfig(cap=30, min_online=4, batch_size=16, online_values=online_values)
+    res = run_life(prepared, "friction", cfg)
+    # the chosen behaviors fine-tune online either way; only the selection's copy of them stays put when frozen
+    updated = {b for b in set(res.chosen) if res.chosen.count(b) >= cfg.min_online}
+    assert updated and (sorted(set(refreshed)) == sorted(updated) if online_values else refreshed == [])
