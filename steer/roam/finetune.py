@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from steer.rl.buffer import ReplayBuffer
 from steer.rl.sac import SAC
 from steer.roam.behaviors import Behavior, BehaviorSet
-from steer.roam.selection import BehaviorStack
+from steer.roam.selection import BehaviorStack, softmax_probs
 
 
 @dataclass
@@ -105,8 +105,8 @@ def id_ood_values(
     ids = [float(v[i, labels == i].mean()) for i in range(n)]
     oods = [float(v[i, labels != i].mean()) for i in range(n)] if n > 1 else [float("nan")]
     acc = float((v.argmax(0) == labels).double().mean())
-    probs = torch.softmax(v.double() / temperature, 0)
-    own = float(probs[torch.as_tensor(labels), torch.arange(probs.shape[1])].mean())
+    probs = softmax_probs(v, temperature)  # (n, S), the selection's own softmax
+    own = float(probs[labels.numpy(), np.arange(probs.shape[1])].mean())
     return {
         "id": float(np.mean(ids)),
         "ood": float(np.mean(oods)),
