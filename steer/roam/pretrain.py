@@ -164,6 +164,13 @@ def pretrain(
     out = Path(out)
     suite = get_suite(suite_name)
     t0 = time.perf_counter()
+    if walk_run is not None and not any(
+        (Path(walk_run) / f).is_file() for f in ("manifest.json", "loop.json")
+    ):
+        raise BehaviorSetError(
+            f"--walk-run {walk_run} is neither a walking run (no loop.json) nor a behavior set (no "
+            "manifest.json); give e.g. outputs/roam/<suite>/runs/walk_best or steer/assets/roam/<suite>"
+        )
     if walk_run is not None and (Path(walk_run) / "manifest.json").is_file():
         # A saved behavior set (e.g. the shipped one): start from its walking policy and its kept transitions.
         base = BehaviorSet.load(walk_run).walking

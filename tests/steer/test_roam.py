@@ -222,6 +222,9 @@ def test_pretrain_starts_behaviors_from_a_saved_sets_walking(tiny_set, tmp_path)
     BehaviorSet("friction", loaded.behaviors).save(no_walking)
     with pytest.raises(BehaviorSetError, match="no walking policy"):
         pretrain("friction", tmp_path / "out2", cfg, walk_run=no_walking, log=None)
+    with pytest.raises(BehaviorSetError, match="neither a walking run"):
+        pretrain("friction", tmp_path / "out3", cfg, walk_run=tmp_path / "nowhere", log=None)
+    assert not (tmp_path / "out2").exists() and not (tmp_path / "out3").exists()
 
 
 @pytest.mark.parametrize("online_values", [True, False])
