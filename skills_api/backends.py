@@ -142,6 +142,8 @@ class PolicyBackend:
         checkpoint: the policy checkpoint directory.
         termination: ``head`` (the policy's ``done``) or ``state`` (a success detector from simulator state,
             :class:`sim_scenes.checkers.PrimitiveDetector`), as in ``steer eval --termination``.
+        gripper: ``policy`` (the network opens and closes the gripper at every step) or ``hold`` (lift and
+            reorient keep it closed), as in ``steer eval --gripper``.
 
     ``knows_place_near`` (set by :meth:`load`): whether the checkpoint was trained on targeted place
     instructions ("place X near Y"); ``place(obj, near=...)`` is refused with the fix when it was not.
@@ -149,13 +151,18 @@ class PolicyBackend:
 
     name = "policy"
 
-    def __init__(self, checkpoint: str | os.PathLike[str], termination: str = "state"):
-        from steer.evaluation.executors import TERMINATIONS
+    def __init__(
+        self, checkpoint: str | os.PathLike[str], termination: str = "state", gripper: str = "policy"
+    ):
+        from steer.evaluation.executors import GRIPPER_MODES, TERMINATIONS
 
         if termination not in TERMINATIONS:
             raise BackendUnavailable(f"unknown termination {termination!r}; valid: {', '.join(TERMINATIONS)}")
+        if gripper not in GRIPPER_MODES:
+            raise BackendUnavailable(f"unknown gripper mode {gripper!r}; valid: {', '.join(GRIPPER_MODES)}")
         self.checkpoint = str(checkpoint)
         self.termination = termination
+        self.gripper = gripper
         self._policy: Any = None
         self.knows_place_near = False
 
@@ -203,7 +210,16 @@ class PolicyBackend:
                 "place(obj) without near"
             )
         steps, finished = run_policy_call(
-            env, policy, instruction, primitive, obj, arg, max_steps, step, self.termination
+            env,
+            policy,
+            instruction,
+            primitive,
+            obj,
+            arg,
+            max_steps,
+            step,
+            self.termination,
+            gripper=self.gripper,
         )
         no_termination = self.termination == "head" and not hasattr(policy, "done")
         return BackendResult(steps, finished or no_termination)

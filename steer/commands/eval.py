@@ -66,6 +66,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="when a policy's command is finished: a success detector from simulator state (held, raised, "
         "turned, set down; the default) or the policy's termination head (coarse tasks always use the head)",
     )
+    p.add_argument(
+        "--gripper",
+        choices=("policy", "hold"),
+        default="policy",
+        help="who decides the gripper during a policy's lift and reorient: the network at every step "
+        "(default), or hold: it stays closed, as in every demonstration of them (grasp and place, and "
+        "coarse tasks, are always the network's)",
+    )
     p.add_argument("--episodes", type=int, default=5, help="seeds per case (default 5)")
     p.add_argument("--seed", type=int, default=0, help="first scene seed (default 0)")
     p.add_argument("--workers", type=int, default=1, help="simulation processes (default 1)")
@@ -82,13 +90,15 @@ def run(args: argparse.Namespace) -> int:
 
     methods = []
     policy = args.policy or str(DEFAULT_POLICY)
-    methods.append(MethodSpec("oracle" if policy == "oracle" else "steer", policy, args.termination))
+    methods.append(
+        MethodSpec("oracle" if policy == "oracle" else "steer", policy, args.termination, args.gripper)
+    )
     if args.baseline != "none":
         baseline = args.baseline or str(DEFAULT_BASELINE)
         if args.baseline is None and not os.path.isdir(baseline):
             print(f"note: no shipped baseline at {baseline}; skipping it (--baseline PATH)", file=sys.stderr)
         else:
-            methods.append(MethodSpec("baseline", baseline, args.termination))
+            methods.append(MethodSpec("baseline", baseline, args.termination, args.gripper))
     if args.oracle and policy != "oracle":
         methods.append(MethodSpec("oracle", "oracle"))
     try:
@@ -116,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"suite {args.suite}, {args.episodes} seeds per case from {args.seed}; " + describe_machine())
     for m in methods:
         print(
-            f"  {m.label}: {m.source}" + ("" if m.source == "oracle" else f" (termination: {m.termination})")
+            f"  {m.label}: {m.source}"
+            + ("" if m.source == "oracle" else f" (termination: {m.termination}, gripper: {m.gripper})")
         )
     print(format_table(summaries))
     print(f"{sum(len(r) for r in rows.values())} episodes in {time.perf_counter() - t0:.0f} s")
@@ -127,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
             "seed": args.seed,
             "methods": {m.label: m.source for m in methods},
             "termination": args.termination,
+            "gripper": args.gripper,
             "summary": summaries,
             "rows": rows,
         }

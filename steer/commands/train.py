@@ -72,6 +72,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "instruction: entity-level augmentation (default 0.3; 0 turns it off)",
     )
     p.add_argument(
+        "--ema-decay",
+        type=float,
+        default=0.0,
+        metavar="D",
+        help="keep an exponential moving average of the weights (decay D per step, e.g. 0.999) and save "
+        "and validate the average (default 0: off)",
+    )
+    p.add_argument(
         "--midline-y",
         default="0.0",
         metavar="Y|none",
@@ -121,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
         save_every=args.save_every,
         resume=args.resume,
         name_augment=args.name_augment,
+        ema_decay=args.ema_decay,
         policy=SteerPolicyConfig(midline_y=midline_y, object_feature_dim=object_feature_dim(midline_y)),
     )
     try:

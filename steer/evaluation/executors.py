@@ -57,6 +57,12 @@ class Executor(Protocol):
 #: How a learned policy's command ends: its termination head, or a success detector from simulator state.
 TERMINATIONS: tuple[str, ...] = ("head", "state")
 
+#: Who decides the gripper during a policy's command (:func:`run_policy_call`).
+GRIPPER_MODES: tuple[str, ...] = ("policy", "hold")
+
+#: Primitives that carry an object already held: no demonstration opens or closes the gripper in them.
+HOLDING_PRIMITIVES: tuple[str, ...] = ("lift", "reorient")
+
 
 def run_policy_call(
     env: Any,
@@ -69,6 +75,7 @@ def run_policy_call(
     step: StepFn,
     termination: str = "state",
     min_steps: int = 3,
+    gripper: str = "policy",
 ) -> tuple[int, bool]:
     """Run one instruction with a learned policy until it is finished or ``max_steps`` pass.
 
@@ -78,12 +85,19 @@ def run_policy_call(
         termination: ``head`` (the policy's ``done``; without one the call runs to the cap) or ``state``
             (:class:`sim_scenes.checkers.PrimitiveDetector`, for the four primitives; the head otherwise).
         min_steps: steps before termination is consulted (guards against a stop at a command's first frame).
+        gripper: ``policy`` (the network opens and closes the gripper at every step) or ``hold`` (in the
+            primitives that carry a held object, :data:`HOLDING_PRIMITIVES`, the gripper stays closed
+            whatever the network says; grasp and place, where the demonstrations close and open it, stay
+            the network's).
 
     Returns:
         ``(steps taken, finished by itself)``.
     """
     if termination not in TERMINATIONS:
         raise ValueError(f"unknown termination {termination!r}; valid: {', '.join(TERMINATIONS)}")
+    if gripper not in GRIPPER_MODES:
+        raise ValueError(f"unknown gripper mode {gripper!r}; valid: {', '.join(GRIPPER_MODES)}")
+    hold = gripper == "hold" and primitive in HOLDING_PRIMITIVES
     from sim_scenes.checkers import DETECTED_PRIMITIVES, PrimitiveDetector
 
     if hasattr(policy, "reset"):
@@ -100,7 +114,10 @@ def run_policy_call(
             finished = head is not None and n >= min_steps and head(obs, instruction)
         if finished and n >= min_steps:
             return n, True
-        obs = step(np.asarray(policy.act(obs, instruction), dtype=np.float64))
+        action = np.asarray(policy.act(obs, instruction), dtype=np.float64)
+        if hold:
+            action[6] = 1.0
+        obs = step(action)
     return max_steps, False
 
 
@@ -114,11 +131,19 @@ class PolicyExecutor:
         min_steps: steps before termination is consulted.
     """
 
-    def __init__(self, policy: Any, name: str = "policy", termination: str = "state", min_steps: int = 3):
+    def __init__(
+        self,
+        policy: Any,
+        name: str = "policy",
+        termination: str = "state",
+        min_steps: int = 3,
+        gripper: str = "policy",
+    ):
         self.policy = policy
         self.name = name
         self.termination = termination
         self.min_steps = min_steps
+        self.gripper = gripper
 
     def execute(self, env: Any, command: Command, step: StepFn) -> tuple[int, bool]:
         return run_policy_call(
@@ -132,6 +157,7 @@ class PolicyExecutor:
             step,
             self.termination,
             self.min_steps,
+            self.gripper,
         )
 
 

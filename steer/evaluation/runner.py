@@ -20,13 +20,14 @@ from steer.evaluation.harness import EvalError, build_trials, run_trials
 class MethodSpec:
     """One evaluated method: a label and ``oracle`` or a checkpoint path (language read from its config).
 
-    ``termination``: how a policy's commands end, ``head`` or ``state``
-    (:func:`steer.evaluation.executors.run_policy_call`); the oracle ends with its script.
+    ``termination``: how a policy's commands end, ``head`` or ``state``; ``gripper``: ``policy`` or ``hold``
+    (:func:`steer.evaluation.executors.run_policy_call`). The oracle ends with its script.
     """
 
     label: str
     source: str
     termination: str = "state"
+    gripper: str = "policy"
 
     def make_executor(self) -> tuple[Any, str]:
         """``(executor, language)`` for this method (loads the checkpoint; imports torch)."""
@@ -45,7 +46,9 @@ class MethodSpec:
         import steer
 
         policy = steer.load_policy(self.source)
-        return PolicyExecutor(policy, self.label, self.termination), policy.config.labels
+        return PolicyExecutor(
+            policy, self.label, self.termination, gripper=self.gripper
+        ), policy.config.labels
 
 
 def _worker(args: tuple[MethodSpec, str, int, int, list[int]]) -> list[dict[str, Any]]:

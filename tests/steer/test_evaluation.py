@@ -137,3 +137,33 @@ def test_state_termination_runs_a_primitive_until_its_goal_holds():
     assert finished and 30 < steps < 450
     with pytest.raises(ValueError, match="valid: head, state"):
         run_policy_call(env, policy, "x", "grasp", "red can", None, 1, step, "vibes")
+
+
+class _LetGoPolicy:
+    """A test double of a learned policy whose gripper head wants the hand open while it lifts."""
+
+    def act(self, obs, instruction: str) -> np.ndarray:
+        return np.array([0, 0, 0.5, 0, 0, 0, -1.0])
+
+
+def test_gripper_hold_keeps_the_object_through_lift():
+    from sim_scenes.tabletop import TabletopEnv
+    from steer.evaluation.executors import run_policy_call
+
+    env = TabletopEnv()
+    step = lambda a: env.step(a)[0]  # noqa: E731
+    held_after = {}
+    for gripper in ("policy", "hold"):
+        env.reset(seed=3)
+        grasp = _ScriptReplayPolicy(env, "red can", "top-down")
+        args = ("grasp the red can from the top", "grasp", "red can", "top-down", 450, step, "state")
+        assert run_policy_call(env, grasp, *args, gripper=gripper)[1]
+        z0 = env.object_pose("red can")[2]
+        run_policy_call(
+            env, _LetGoPolicy(), "lift the red can", "lift", "red can", None, 40, step, "head", 3, gripper
+        )
+        held_after[gripper] = (env.is_grasped("red can"), env.object_pose("red can")[2] - z0)
+    assert not held_after["policy"][0] and held_after["policy"][1] < 0.02  # the network's "open" dropped it
+    assert held_after["hold"][0] and held_after["hold"][1] > 0.05  # held closed, the can rose with the hand
+    with pytest.raises(ValueError, match="valid: policy, hold"):
+        run_policy_call(env, _LetGoPolicy(), "x", "lift", "red can", None, 1, step, "head", 3, "loose")

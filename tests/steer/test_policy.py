@@ -302,8 +302,16 @@ def test_policy_backend_runs_on_the_real_scene(trained):
         )
         assert len(steps) == res.steps <= 5
         assert res.terminated or res.steps == 5
+        # lift with gripper="hold": every step commands the gripper closed, whatever the network says
+        steps.clear()
+        PolicyBackend(out, gripper="hold").execute(env, "lift the red can", "lift", "red can", None, 5, step)
+        assert len(steps) == 5 and all(a[6] == 1.0 for a in steps)
     finally:
         env.close()
+    from skills_api.errors import BackendUnavailable
+
+    with pytest.raises(BackendUnavailable, match="valid: policy, hold"):
+        PolicyBackend(out, gripper="sometimes")
 
 
 def test_instructions_change_the_action_distribution(trained, datasets):
@@ -364,6 +372,36 @@ def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):
     a = load_file(str(tmp_path / "full" / "model.safetensors"))
     b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_weight_average_is_what_is_saved_and_resumes(datasets, cache_dir, tmp_path):
+    import torch
+    from safetensors.torch import load_file
+
+    from steer.policies.steer_policy.errors import TrainingConfigError
+    from steer.policies.steer_policy.training import TRAIN_STATE_FILE, train
+
+    kw = dict(steps=30, save_every=10, eval_every=10, batch_size=32, val_fraction=0.5, ema_decay=0.9)
+    full = train(_cfg(datasets[1], tmp_path / "full", **kw), progress=False)
+    state = torch.load(tmp_path / "full" / TRAIN_STATE_FILE, weights_only=True)
+    saved = load_file(str(tmp_path / "full" / "model.safetensors"))
+    # inference loads the average, not the last iterate; the two differ after training
+    assert all(torch.equal(saved[k], state["ema"][k]) for k in saved)
+    assert any(not torch.allclose(state["ema"][k], state["model"][k]) for k in saved if k.endswith("weight"))
+    # a crash and --resume continue the average too
+    train(_cfg(datasets[1], tmp_path / "resumed", **kw), progress=False, stop_at=25)
+    resumed = train(_cfg(datasets[1], tmp_path / "resumed", resume=True, **kw), progress=False)
+    assert resumed.history == full.history
+    again = load_file(str(tmp_path / "resumed" / "model.safetensors"))
+    assert all(torch.equal(saved[k], again[k]) for k in saved)
+    # a vanishing decay averages nothing: the saved weights are the last iterate
+    tiny = kw | {"ema_decay": 1e-9, "steps": 10}
+    train(_cfg(datasets[1], tmp_path / "tiny", **tiny), progress=False)
+    st = torch.load(tmp_path / "tiny" / TRAIN_STATE_FILE, weights_only=True)
+    assert all(torch.allclose(st["ema"][k], st["model"][k], atol=1e-6) for k in st["model"])
+    with pytest.raises(TrainingConfigError, match=r"\[0, 1\)"):
+        train(_cfg(datasets[1], tmp_path / "bad", **(kw | {"ema_decay": 1.0})), progress=False)
+    assert not (tmp_path / "bad").exists()
 
 
 def test_cli_train_errors_and_help(datasets, tmp_path, capsys):

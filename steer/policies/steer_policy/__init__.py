@@ -17,6 +17,7 @@ from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyCo
 from steer.policies.steer_policy.errors import (
     CheckpointError,
     PolicyError,
+    TrainingConfigError,
     TrainingDataError,
     TrainingResumeError,
 )
@@ -25,6 +26,7 @@ __all__ = [
     "CheckpointError",
     "PolicyError",
     "SteerPolicyConfig",
+    "TrainingConfigError",
     "TrainingDataError",
     "TrainingResumeError",
 ]

@@ -21,3 +21,7 @@ class TrainingResumeError(PolicyError):
 
 class ObservationError(PolicyError):
     """An observation passed to the policy lacks a part the policy needs (e.g. ``eef_pos``)."""
+
+
+class TrainingConfigError(PolicyError):
+    """A training option is out of its range (e.g. ``--ema-decay`` outside [0, 1))."""

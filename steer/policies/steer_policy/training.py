@@ -30,6 +30,7 @@ run that was never interrupted.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import re
@@ -44,7 +45,11 @@ from typing import Any
 import numpy as np
 
 from steer.policies.steer_policy.configuration_steer_policy import LABEL_KINDS, SteerPolicyConfig
-from steer.policies.steer_policy.errors import TrainingDataError, TrainingResumeError
+from steer.policies.steer_policy.errors import (
+    TrainingConfigError,
+    TrainingDataError,
+    TrainingResumeError,
+)
 from steer.policies.steer_policy.features import (
     object_features,
     object_names_from_features,
@@ -82,6 +87,9 @@ class TrainConfig:
         name_augment: probability that a training sample's instruction names its object by a paraphrase
             (entity-level augmentation, :func:`relabel.templates.training_name_forms`: "mug", "pink
             object", "small pink cup"); object tokens keep the scene names. 0 turns it off.
+        ema_decay: keep an exponential moving average of the weights with this decay per step (the
+            effective decay ramps up as ``min(ema_decay, (1 + step) / (10 + step))``); validation and the
+            saved inference weights are the average, ``train_state.pt`` keeps both. 0 turns it off.
         policy: network sizes (the action range and feature sizes are filled in from the data).
     """
 
@@ -99,6 +107,7 @@ class TrainConfig:
     save_every: int = 500
     resume: bool = False
     name_augment: float = 0.3
+    ema_decay: float = 0.0
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
 
     def identity(self) -> dict[str, Any]:
@@ -106,6 +115,8 @@ class TrainConfig:
         d = asdict(self)
         for k in ("steps", "resume", "out", "eval_every", "save_every"):
             d.pop(k)
+        if not d["ema_decay"]:
+            d.pop("ema_decay")  # runs from before the option resume
         roots = self.dataset_roots()
         d["dataset"] = roots[0] if len(roots) == 1 else roots  # one root stays a string: older runs resume
         return json.loads(json.dumps(d))
@@ -531,12 +542,17 @@ def train(
     Raises:
         TrainingDataError: unusable dataset or labels.
         TrainingResumeError: ``resume`` with no saved state, or a saved state from a different run.
+        TrainingConfigError: an option out of its range.
     """
     import torch
 
     from steer.policies.steer_policy.embeddings import TextEmbedder
     from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel, save_pretrained
 
+    if not 0.0 <= cfg.ema_decay < 1.0:
+        raise TrainingConfigError(
+            f"ema_decay must be in [0, 1) (0 turns the weight average off), got {cfg.ema_decay}"
+        )
     log = log or (lambda s: None)
     out = Path(cfg.out)
     t_start = time.perf_counter()
@@ -582,6 +598,10 @@ def train(
         lr=cfg.lr,
         foreach=True,
     )
+    # The weight average is what validation sees and what inference loads (a copy made after the
+    # normalization buffers are set, so it shares them).
+    ema = copy.deepcopy(model).requires_grad_(False) if cfg.ema_decay > 0 else None
+    served = ema if ema is not None else model
     gen = torch.Generator().manual_seed(cfg.seed)
     history: dict[str, Any] = {"train": [], "val": []}
     start = 0
@@ -598,6 +618,8 @@ def train(
                 "use the same options or a new --out"
             )
         model.load_state_dict(saved["model"])
+        if ema is not None:
+            ema.load_state_dict(saved["ema"])
         opt.load_state_dict(saved["optimizer"])
         gen.set_state(saved["generator"])
         torch.set_rng_state(saved["torch_rng"])
@@ -608,14 +630,15 @@ def train(
         raise TrainingResumeError(f"{out} already holds a training run; pass --resume or choose a new --out")
 
     def checkpoint(step: int) -> None:
-        model.config.steps = step
-        save_pretrained(out, model, embedder.vocabulary)
+        model.config.steps = served.config.steps = step
+        save_pretrained(out, served, embedder.vocabulary)
         _save_state(
             out,
             {
                 "identity": identity,
                 "step": step,
                 "model": model.state_dict(),
+                **({"ema": ema.state_dict()} if ema is not None else {}),
                 "optimizer": opt.state_dict(),
                 "generator": gen.get_state(),
                 "torch_rng": torch.get_rng_state(),
@@ -626,7 +649,7 @@ def train(
         log(f"checkpoint at step {step} -> {out}")
 
     if start == 0 and not history["val"] and val_idx.numel():
-        history["val"].append({"step": 0, **_evaluate(model, tensors, names_emb, val_idx)})
+        history["val"].append({"step": 0, **_evaluate(served, tensors, names_emb, val_idx)})
     stop = threading.Event()
     old_handler = None
     if threading.current_thread() is threading.main_thread():
@@ -637,6 +660,9 @@ def train(
 
         bar = tqdm(total=cfg.steps, initial=start, desc="train", unit="step")
     model.train()
+    if ema is not None:
+        ema_params = list(ema.parameters())
+        model_params = list(model.parameters())
     step = start
     interrupted = False
     t_loop = time.perf_counter()
@@ -658,6 +684,11 @@ def train(
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             opt.step()
+            if ema is not None:
+                decay = min(cfg.ema_decay, (1 + step) / (10 + step))
+                with torch.no_grad():
+                    for e, p in zip(ema_params, model_params, strict=True):
+                        e.lerp_(p, 1.0 - decay)
             step += 1
             history["train"].append(m["loss"])
             if bar is not None:
@@ -665,7 +696,7 @@ def train(
                 if step % 20 == 0:
                     bar.set_postfix(loss=f"{m['loss']:.3f}")
             if step % cfg.eval_every == 0 or step == cfg.steps:
-                v = _evaluate(model, tensors, names_emb, val_idx)
+                v = _evaluate(served, tensors, names_emb, val_idx)
                 if v:
                     history["val"].append({"step": step, **v})
                     log(
