@@ -602,6 +602,7 @@ def train(
     # normalization buffers are set, so it shares them).
     ema = copy.deepcopy(model).requires_grad_(False) if cfg.ema_decay > 0 else None
     served = ema if ema is not None else model
+    ema_pairs = list(zip(ema.parameters(), model.parameters(), strict=True)) if ema is not None else []
     gen = torch.Generator().manual_seed(cfg.seed)
     history: dict[str, Any] = {"train": [], "val": []}
     start = 0
@@ -660,9 +661,6 @@ def train(
 
         bar = tqdm(total=cfg.steps, initial=start, desc="train", unit="step")
     model.train()
-    if ema is not None:
-        ema_params = list(ema.parameters())
-        model_params = list(model.parameters())
     step = start
     interrupted = False
     t_loop = time.perf_counter()
@@ -684,10 +682,10 @@ def train(
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
             opt.step()
-            if ema is not None:
+            if ema_pairs:
                 decay = min(cfg.ema_decay, (1 + step) / (10 + step))
                 with torch.no_grad():
-                    for e, p in zip(ema_params, model_params, strict=True):
+                    for e, p in ema_pairs:
                         e.lerp_(p, 1.0 - decay)
             step += 1
             history["train"].append(m["loss"])
