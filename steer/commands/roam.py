@@ -51,6 +51,13 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="ROAM selects with the critics from before the life (they still fine-tune online for the "
         "policies); default: the selection sees the online updates, as in the paper",
     )
+    p.add_argument(
+        "--online-beta",
+        type=float,
+        default=0.0,
+        help="keep ROAM's cross-entropy term in the online updates with this weight: (1 - b) * Bellman + b * "
+        "CE over states of the prior buffers (default 0, the paper's: plain RLPD updates online)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
 
 
@@ -128,6 +135,7 @@ def _configs(args: argparse.Namespace):
         online_finetune=not args.no_online_finetune,
         temperature=args.temperature,
         online_values=not args.frozen_values,
+        online_beta=args.online_beta,
     )
     return deploy, FinetuneConfig(beta=args.beta, steps=args.ft_steps)
 

@@ -9,6 +9,7 @@ Methods (:data:`METHODS`), all from the same prior behaviors and data:
 - ``roam``: each step ``b ~ softmax([V_1(s) ... V_n(s)])`` with the cross-entropy fine-tuned critics, act with
   ``pi_b``, store the transition in ``b``'s online buffer, fine-tune ``Q_b`` and ``pi_b`` with 50/50 online/``D_b``
   minibatches (RLPD).
+  With ``DeployConfig.online_beta`` > 0 these updates keep the cross-entropy term of the critic fine-tuning.
 - ``roam_noft``: the same selection and online fine-tuning with the behaviors' original critics.
 - ``hlc``: a classifier trained on the buffers (state -> which buffer) picks ``argmax``; the chosen behavior is
   fine-tuned online as above.
@@ -31,10 +32,10 @@ from torch import nn
 
 from sim_scenes.quadruped import QuadrupedConfig, QuadrupedEnv, Suite, get_suite
 from steer.rl.buffer import Batch, ReplayBuffer, sample_symmetric
-from steer.rl.sac import SAC
+from steer.rl.sac import SAC, UpdateInfo
 from steer.roam.behaviors import BehaviorSet
 from steer.roam.errors import RoamError
-from steer.roam.finetune import FinetuneConfig, finetune_critics
+from steer.roam.finetune import FinetuneConfig, cross_entropy_term, finetune_critics, labelled_states
 from steer.roam.selection import BehaviorStack, FastValues
 
 METHODS = ("roam", "roam_noft", "hlc", "rlpd", "walking")
@@ -55,6 +56,12 @@ class DeployConfig:
     # False: select with the critics as they were before the life (each chosen behavior's critic and policy
     # still fine-tune online); True, the paper's: the selection sees the online updates.
     online_values: bool = True
+    # Value-selecting methods: each online update of the chosen behavior b becomes (1 - beta) * Bellman +
+    # beta * cross-entropy over states from the prior buffers D_j (labelled j), as in the critic
+    # fine-tuning, so that online Bellman updates cannot lift V_b over the others' on their states
+    # unchecked. 0 (the paper's): plain RLPD updates online.
+    online_beta: float = 0.0
+    online_ce_states: int = 16  # states per prior buffer in each online cross-entropy batch
     goal_m: float | None = None  # None: the suite's goal
     seed: int = 0
 
@@ -180,6 +187,33 @@ def prepare(
     return p
 
 
+def online_update(
+    agent: SAC,
+    b: int,
+    online: ReplayBuffer,
+    priors: list[ReplayBuffer],
+    stack: BehaviorStack | None,
+    cfg: DeployConfig,
+    rng: np.random.Generator,
+    ce_beta: float = 0.0,
+) -> UpdateInfo:
+    """One online fine-tuning step of behavior ``b`` (``agent``): ``cfg.utd`` RLPD critic steps on 50/50
+    online/``priors[b]`` minibatches, then the actor.
+
+    With ``ce_beta`` > 0 (needs the ``stack`` of every behavior's critics) each critic step's loss is
+    ``(1 - ce_beta) * Bellman + ce_beta * CE``, the cross-entropy over ``cfg.online_ce_states`` states from
+    each prior buffer labelled with their buffer, the other behaviors' values from ``stack``.
+    """
+    ce_term = None
+    if ce_beta > 0:
+        if stack is None:
+            raise RoamError("the online cross-entropy term needs the behaviors' value stack")
+        states, labels = labelled_states(priors, cfg.online_ce_states, rng)
+        ce_term = cross_entropy_term(b, states, labels, stack.values(states), ce_beta, stack.n_actions)
+    batches = [sample_symmetric(online, priors[b], cfg.batch_size, rng) for _ in range(cfg.utd)]
+    return agent.update(batches, critic_extra_loss=ce_term, critic_weight=1.0 - ce_beta)
+
+
 def make_life_env(suite: Suite) -> QuadrupedEnv:
     """The suite's single-life env: its test schedule, no time limit."""
     return QuadrupedEnv(QuadrupedConfig(schedule=suite.test, max_episode_steps=0))
@@ -208,6 +242,9 @@ def run_life(
     obs, _ = env.reset(seed=cfg.seed)
     res = LifeResult(prepared.method, suite_name, cfg.seed, cfg.cap, False, 0, 0.0, 0.0)
     finetune = cfg.online_finetune and prepared.finetune
+    if not 0.0 <= cfg.online_beta < 1.0:
+        raise RoamError(f"online_beta must be in [0, 1), got {cfg.online_beta}")
+    ce_beta = cfg.online_beta if stack is not None else 0.0
     t0 = time.perf_counter()
     for t in range(cfg.cap):
         if fast is not None:
@@ -225,10 +262,7 @@ def run_life(
         res.chosen.append(b)
         res.conditions.append(cond)
         if finetune and len(online[b]) >= cfg.min_online and t % cfg.update_every == 0:
-            ag = agents[b]
-            ag.update(
-                [sample_symmetric(online[b], prepared.priors[b], cfg.batch_size, rng) for _ in range(cfg.utd)]
-            )
+            online_update(agents[b], b, online[b], prepared.priors, stack, cfg, rng, ce_beta)
             if stack is not None and cfg.online_values:
                 stack.refresh(b)
         obs = nxt

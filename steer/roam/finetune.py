@@ -46,6 +46,24 @@ def labelled_states(
     return torch.as_tensor(np.concatenate(obs)), torch.as_tensor(labels)
 
 
+def cross_entropy_term(
+    i: int, states: torch.Tensor, labels: torch.Tensor, others: torch.Tensor, beta: float, n_actions: int
+) -> Callable[[SAC, int], tuple[torch.Tensor, dict[str, float]]]:
+    """ROAM's ``beta * CE`` for behavior ``i``, as a :meth:`SAC.update` ``critic_extra_loss``.
+
+    ``others``: ``(n, S)`` no-grad values of every behavior at ``states``; row ``i`` is replaced by behavior
+    ``i``'s own values with gradient, so only ``V_i`` is trained to name ``labels`` (the buffer of each state).
+    """
+
+    def term(agent: SAC, _step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        vi = agent.values(states, n_actions)
+        logits = torch.cat([others[:i], vi[None], others[i + 1 :]], 0).T  # (S, n)
+        ce = F.cross_entropy(logits, labels)
+        return beta * ce, {"ce": float(ce.detach())}
+
+    return term
+
+
 def finetune_critics(
     agents: list[SAC],
     buffers: list[ReplayBuffer],
@@ -62,15 +80,7 @@ def finetune_critics(
         others = stack.values(states)  # (n, S), no grad
         ce_total = 0.0
         for i, agent in enumerate(agents):
-
-            def ce_term(
-                ag: SAC, _k: int, i: int = i, states=states, others=others, labels=labels
-            ) -> tuple[torch.Tensor, dict[str, float]]:
-                vi = ag.values(states, cfg.n_actions)
-                logits = torch.cat([others[:i], vi[None], others[i + 1 :]], 0).T  # (S, n)
-                ce = F.cross_entropy(logits, labels)
-                return cfg.beta * ce, {"ce": float(ce.detach())}
-
+            ce_term = cross_entropy_term(i, states, labels, others, cfg.beta, cfg.n_actions)
             info = agent.update(
                 [buffers[i].sample(cfg.batch_size, rng)],
                 critic_extra_loss=ce_term if cfg.beta > 0 else None,

@@ -239,3 +239,48 @@ def test_frozen_values_select_with_the_critics_from_before_the_life(tiny_set, on
     # the chosen behaviors fine-tune online either way; only the selection's copy of them stays put when frozen
     updated = {b for b in set(res.chosen) if res.chosen.count(b) >= cfg.min_online}
     assert updated and (sorted(set(refreshed)) == sorted(updated) if online_values else refreshed == [])
+
+
+@pytest.mark.parametrize("online_beta", [0.0, 0.9])
+def test_online_cross_entropy_keeps_a_behavior_from_taking_over_anothers_states(
+    two_behaviors, finetuned, online_beta
+):
+    """Behavior 0 chosen and fine-tuned online in region 1 (the same reward as everywhere): plain Bellman
+    updates lift V_0 over V_1 on region 1's states, so a refreshed selection would keep choosing 0 there;
+    with the cross-entropy term kept online, V_1 still names them."""
+    import copy
+
+    from steer.roam.deploy import online_update
+
+    _, priors = two_behaviors
+    agents = [copy.deepcopy(a) for a in finetuned]
+    stack = BehaviorStack(agents, seed=0)
+    online = _region_buffer((-1.0, 0.0), 256, seed=5)
+    cfg = DeployConfig(batch_size=64, online_beta=online_beta)
+    rng = np.random.default_rng(0)
+    region1 = torch.as_tensor(_region_buffer((-1.0, 0.0), 256, seed=9).all().obs)
+    v = stack.values(region1)
+    gap_before = float((v[1] - v[0]).mean())  # > 0: region 1's own behavior valued higher there
+    for _ in range(300):
+        online_update(agents[0], 0, online, priors, stack, cfg, rng, online_beta)
+        stack.refresh(0)
+    v = stack.values(region1)
+    gap = float((v[1] - v[0]).mean())
+    assert gap_before > 1.0
+    if online_beta == 0.0:
+        assert gap < 0, (gap_before, gap)  # measured -0.57 (from 2.47)
+    else:
+        assert gap > 0.4 * gap_before, (gap_before, gap)  # measured 1.38
+
+
+def test_online_cross_entropy_needs_the_value_stack(two_behaviors, tiny_set):
+    from steer.roam.deploy import online_update
+
+    agents, priors = two_behaviors
+    online = _region_buffer((-1.0, 0.0), 64, seed=5)
+    with pytest.raises(RoamError, match="value stack"):
+        online_update(
+            agents[0], 0, online, priors, None, DeployConfig(batch_size=16), np.random.default_rng(0), 0.5
+        )
+    with pytest.raises(RoamError, match="online_beta"):
+        run_life(prepare("roam_noft", tiny_set[0]), "friction", DeployConfig(cap=2, online_beta=1.0))
