@@ -56,7 +56,7 @@ class DeployConfig:
     # False: select with the critics as they were before the life (each chosen behavior's critic and policy
     # still fine-tune online); True, the paper's: the selection sees the online updates.
     online_values: bool = True
-    # Value-selecting methods: each online update of the chosen behavior b becomes (1 - beta) * Bellman +
+    # ROAM only: each online update of the chosen behavior b becomes (1 - beta) * Bellman +
     # beta * cross-entropy over states from the prior buffers D_j (labelled j), as in the critic
     # fine-tuning, so that online Bellman updates cannot lift V_b over the others' on their states
     # unchecked. 0 (the paper's): plain RLPD updates online.
@@ -244,7 +244,9 @@ def run_life(
     finetune = cfg.online_finetune and prepared.finetune
     if not 0.0 <= cfg.online_beta < 1.0:
         raise RoamError(f"online_beta must be in [0, 1), got {cfg.online_beta}")
-    ce_beta = cfg.online_beta if stack is not None else 0.0
+    ce_beta = (
+        cfg.online_beta if prepared.method == "roam" else 0.0
+    )  # ROAM's own loss; the ablations stay plain
     t0 = time.perf_counter()
     for t in range(cfg.cap):
         if fast is not None:
