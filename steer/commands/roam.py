@@ -105,6 +105,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     bench = sub.add_parser("bench", help="every method over several single lives (the paper's table)")
     _common(bench)
     bench.add_argument("--seeds", type=int, default=10, help="lives per method (default 10)")
+    bench.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="seed of the first life (default 0): split a long bench over processes, e.g. 0 and 5 with --seeds 5",
+    )
     bench.add_argument("--methods", default=",".join(METHOD_NAMES), help="comma-separated methods")
     bench.add_argument("--betas", default="", help="beta sensitivity, e.g. 0.01,0.1,0.5,0.9 (default none)")
     bench.add_argument("--json", default=None, help="write the report here")
@@ -181,9 +187,25 @@ def _bench(args: argparse.Namespace) -> int:
             f"steer roam bench: unknown methods {bad}; choose from {', '.join(METHOD_NAMES)}", file=sys.stderr
         )
         return 2
+    if args.seeds < 1 or args.first_seed < 0:
+        print(
+            f"steer roam bench: --seeds {args.seeds} --first-seed {args.first_seed}: "
+            "need at least one life and a seed of 0 or more",
+            file=sys.stderr,
+        )
+        return 2
     betas = tuple(float(b) for b in args.betas.split(",") if b)
     report = run_bench(
-        bset, methods, args.seeds, deploy, ft, betas, args.json, args.record, behaviors_dir=path
+        bset,
+        methods,
+        args.seeds,
+        deploy,
+        ft,
+        betas,
+        args.json,
+        args.record,
+        behaviors_dir=path,
+        first_seed=args.first_seed,
     )
     print(format_table(report))
     if args.json:

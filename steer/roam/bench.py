@@ -56,8 +56,12 @@ def run_bench(
     record_dir: str | Path | None = None,
     log: Callable[[str], None] | None = print,
     behaviors_dir: str | Path | None = None,
+    first_seed: int = 0,
 ) -> dict[str, Any]:
     """Run ``methods`` for ``seeds`` lives each on ``bset``'s suite; returns (and optionally writes) the report.
+
+    The lives use seeds ``first_seed .. first_seed + seeds - 1``; a life is deterministic for its seed, so a
+    long bench can be split over processes (``--first-seed``) and its halves agree with one whole run.
 
     ``behaviors_dir``: where ``bset`` came from, to reuse its cached ROAM critics when made with ``ft``.
     """
@@ -72,6 +76,7 @@ def run_bench(
         "deploy": asdict(deploy),
         "finetune": asdict(ft),
         "pretrain_budget": bset.info.get("budget"),
+        "first_seed": first_seed,
         "methods": {},
     }
     finetuned = None
@@ -86,7 +91,7 @@ def run_bench(
     for method in methods:
         prepared = prepare(method, bset, ft, finetuned if method == "roam" else None)
         lives = []
-        for s in range(seeds):
+        for s in range(first_seed, first_seed + seeds):
             rec = Path(record_dir) / f"{method}_seed{s}" if record_dir is not None else None
             lives.append(run_life(prepared, bset.suite, replace(deploy, seed=s), rec))
             if log:
@@ -104,7 +109,10 @@ def run_bench(
             if agents_b is None:
                 agents_b = finetune_critics(agents, buffers, replace(ft, beta=beta))
             prepared = prepare("roam", bset, ft, agents_b)
-            lives = [run_life(prepared, bset.suite, replace(deploy, seed=s)) for s in range(seeds)]
+            lives = [
+                run_life(prepared, bset.suite, replace(deploy, seed=s))
+                for s in range(first_seed, first_seed + seeds)
+            ]
             agg = aggregate(lives, deploy.cap)
             agg.pop("lives")
             report["beta_sensitivity"][str(beta)] = {

@@ -284,3 +284,17 @@ def test_online_cross_entropy_needs_the_value_stack(two_behaviors, tiny_set):
         )
     with pytest.raises(RoamError, match="online_beta"):
         run_life(prepare("roam_noft", tiny_set[0]), "friction", DeployConfig(cap=2, online_beta=1.0))
+
+
+def test_bench_split_by_first_seed_matches_one_run(tiny_set):
+    from steer.roam.bench import run_bench
+
+    bset = tiny_set[0]
+    deploy = DeployConfig(cap=40, min_online=8, batch_size=16)
+    whole = run_bench(bset, ("rlpd",), seeds=2, deploy=deploy, log=None)
+    half = run_bench(bset, ("rlpd",), seeds=1, deploy=deploy, log=None, first_seed=1)
+    whole, half = whole["methods"]["rlpd"]["lives"], half["methods"]["rlpd"]["lives"]
+    assert [life["seed"] for life in whole] == [0, 1] and half[0]["seed"] == 1
+    for key in ("steps", "falls", "distance", "reached"):
+        assert half[0][key] == whole[1][key]
+    assert whole[0]["distance"] != whole[1]["distance"]  # the seed matters, so the agreement is not trivial

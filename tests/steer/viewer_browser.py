@@ -53,6 +53,9 @@ class Shot:
     condition_met: bool
 
 
+CALL_GRACE_S = 30.0  # how long past the shot's deadline one DevTools call may take before the test gives up
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -126,6 +129,15 @@ async def _drive(ws_url, url, wait_js, settle_s, deadline, until, Image) -> Shot
             counter += 1
             my_id = counter
             await ws.send(json.dumps({"id": my_id, "method": method, "params": params}))
+            # A renderer starved of CPU can stop answering; bound every call so the test fails with a
+            # reason instead of holding a pytest worker forever.
+            limit = max(deadline - time.monotonic(), 0.0) + CALL_GRACE_S
+            try:
+                return await asyncio.wait_for(_reply(my_id, method), timeout=limit)
+            except TimeoutError:
+                raise RuntimeError(f"chromium did not answer {method} within {limit:.0f} s") from None
+
+        async def _reply(my_id: int, method: str):
             while True:
                 msg = json.loads(await ws.recv())
                 if msg.get("id") == my_id:
