@@ -21,6 +21,7 @@ both instructions. Prints the machine it ran on.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 from pathlib import Path
@@ -51,21 +52,22 @@ class ReorientProbe:
 
     def act(self, obs: dict, instruction: str) -> np.ndarray:
         if instruction in self.instructions.values():
-            # The gripper logic inside predict() keeps state, so it is put back after the counterfactual
-            # call; predict() caches one (observation, instruction), and the commanded one is asked last,
-            # so the action below comes from the cache: the rollout is the unprobed policy's.
-            other = next(i for i in self.instructions.values() if i != instruction)
-            gripper_state = (self.policy._closed, self.policy._since_switch)
-            alt = self.policy.predict(obs, other)
-            self.policy._closed, self.policy._since_switch = gripper_state
+            # The counterfactual runs on a shallow copy: the network is shared, but the copy's cached step
+            # and gripper state are its own, so the rollout stays the unprobed policy's.
+            commanded = "vertical" if instruction == self.instructions["vertical"] else "horizontal"
+            other = self.instructions["horizontal" if commanded == "vertical" else "vertical"]
+            alt = copy.copy(self.policy).predict(obs, other)
             out = self.policy.predict(obs, instruction)
-            rot = {instruction: out.action[3:6], other: alt.action[3:6]}
-            h, v = rot[self.instructions["horizontal"]], rot[self.instructions["vertical"]]
+            h, v = (
+                (out.action[3:6], alt.action[3:6])
+                if commanded == "horizontal"
+                else (alt.action[3:6], out.action[3:6])
+            )
             norm = np.linalg.norm(h) * np.linalg.norm(v)
             up = quat_to_matrix(np.asarray(obs["objects"][self.cup][3:7]))[2, 2]
             self.rows.append(
                 {
-                    "commanded": "vertical" if "vertical" in instruction else "horizontal",
+                    "commanded": commanded,
                     "tilt_deg": float(np.degrees(np.arccos(np.clip(up, -1.0, 1.0)))),
                     "tv": float(0.5 * np.abs(out.arm_probs - alt.arm_probs).sum(axis=1).mean()),
                     "cos": float(h @ v / norm) if norm > 1e-9 else None,

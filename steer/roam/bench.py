@@ -67,6 +67,7 @@ def run_bench(
     """
     deploy = deploy or DeployConfig()
     ft = ft or FinetuneConfig()
+    seed_range = range(first_seed, first_seed + seeds)
     t0 = time.perf_counter()
     buffers = [b.buffer for b in bset.behaviors]
     agents = [b.agent for b in bset.behaviors]
@@ -91,7 +92,7 @@ def run_bench(
     for method in methods:
         prepared = prepare(method, bset, ft, finetuned if method == "roam" else None)
         lives = []
-        for s in range(first_seed, first_seed + seeds):
+        for s in seed_range:
             rec = Path(record_dir) / f"{method}_seed{s}" if record_dir is not None else None
             lives.append(run_life(prepared, bset.suite, replace(deploy, seed=s), rec))
             if log:
@@ -109,10 +110,7 @@ def run_bench(
             if agents_b is None:
                 agents_b = finetune_critics(agents, buffers, replace(ft, beta=beta))
             prepared = prepare("roam", bset, ft, agents_b)
-            lives = [
-                run_life(prepared, bset.suite, replace(deploy, seed=s))
-                for s in range(first_seed, first_seed + seeds)
-            ]
+            lives = [run_life(prepared, bset.suite, replace(deploy, seed=s)) for s in seed_range]
             agg = aggregate(lives, deploy.cap)
             agg.pop("lives")
             report["beta_sensitivity"][str(beta)] = {
