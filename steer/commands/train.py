@@ -80,6 +80,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "and validate the average (default 0: off)",
     )
     p.add_argument(
+        "--balance",
+        type=float,
+        default=0.0,
+        metavar="A",
+        help="draw training samples with probability count(kind)**-A, where a kind is the instruction "
+        "without its object ('reorient the {obj} to be vertical'): 0 samples frames uniformly (default), 1 "
+        "gives every kind the same share",
+    )
+    p.add_argument(
         "--midline-y",
         default="0.0",
         metavar="Y|none",
@@ -130,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         name_augment=args.name_augment,
         ema_decay=args.ema_decay,
+        balance=args.balance,
         policy=SteerPolicyConfig(midline_y=midline_y, object_feature_dim=object_feature_dim(midline_y)),
     )
     try:

@@ -404,6 +404,51 @@ def test_weight_average_is_what_is_saved_and_resumes(datasets, cache_dir, tmp_pa
     assert not (tmp_path / "bad").exists()
 
 
+def test_balanced_sampling_gives_each_instruction_kind_its_share():
+    from steer.policies.steer_policy.training import balanced_sample_weights, instruction_kinds
+
+    vocab = [
+        "reorient the pink cup to be vertical",
+        "reorient the red can to be vertical",
+        "lift the pink cup",
+    ]
+    names = ["pink cup", "red can", "cup"]  # "cup" inside "pink cup" must not split it
+    assert instruction_kinds(vocab, names) == ["reorient the {obj} to be vertical"] * 2 + ["lift the {obj}"]
+    # 1 vertical sample for the cup, 1 for the can, 8 lifts: the two kinds are 2 and 8 samples
+    instr = np.array([0, 1] + [2] * 8)
+    assert np.allclose(balanced_sample_weights(instr, vocab, names, 0.0), 0.1)  # uniform over samples
+    w = balanced_sample_weights(instr, vocab, names, 1.0)
+    assert np.isclose(w[:2].sum(), 0.5) and np.isclose(w[2:].sum(), 0.5)  # uniform over kinds
+    half = balanced_sample_weights(instr, vocab, names, 0.5)
+    assert np.isclose(half[:2].sum() / half[2:].sum(), (2 / 8) ** 0.5)
+
+
+def test_balanced_training_draws_other_batches_and_resumes(datasets, cache_dir, tmp_path):
+    import torch
+    from safetensors.torch import load_file
+
+    from steer.policies.steer_policy.errors import TrainingConfigError
+    from steer.policies.steer_policy.training import TRAIN_STATE_FILE, train
+
+    kw = dict(steps=20, save_every=10, eval_every=10, batch_size=32, val_fraction=0.5)
+    plain = train(_cfg(datasets[1], tmp_path / "plain", **kw), progress=False)
+    full = train(_cfg(datasets[1], tmp_path / "full", balance=1.0, **kw), progress=False)
+    assert full.history["train"] != plain.history["train"]
+    assert (
+        torch.load(tmp_path / "plain" / TRAIN_STATE_FILE, weights_only=True)["identity"].get("balance")
+        is None
+    )
+    train(_cfg(datasets[1], tmp_path / "resumed", balance=1.0, **kw), progress=False, stop_at=15)
+    resumed = train(_cfg(datasets[1], tmp_path / "resumed", balance=1.0, resume=True, **kw), progress=False)
+    assert resumed.history["train"] == full.history["train"]
+    a = load_file(str(tmp_path / "full" / "model.safetensors"))
+    b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(TrainingConfigError, match="balance"):
+        train(_cfg(datasets[1], tmp_path / "bad", balance=2.0, **kw), progress=False)
+    assert not (tmp_path / "bad").exists()
+
+
 def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
     from steer.cli import main
 

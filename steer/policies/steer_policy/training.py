@@ -90,6 +90,10 @@ class TrainConfig:
         ema_decay: keep an exponential moving average of the weights with this decay per step (the
             effective decay ramps up as ``min(ema_decay, (1 + step) / (10 + step))``); validation and the
             saved inference weights are the average, ``train_state.pt`` keeps both. 0 turns it off.
+        balance: rebalance the batches over instruction *kinds* (the instruction with its object's name
+            taken out, :func:`instruction_kinds`: "reorient the {obj} to be vertical"): each training sample is
+            drawn with probability proportional to ``count(kind) ** -balance``. 0 is the plain uniform
+            sampler over samples; 1 gives every kind the same share of the batches.
         policy: network sizes (the action range and feature sizes are filled in from the data).
     """
 
@@ -108,6 +112,7 @@ class TrainConfig:
     resume: bool = False
     name_augment: float = 0.3
     ema_decay: float = 0.0
+    balance: float = 0.0
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
 
     def identity(self) -> dict[str, Any]:
@@ -115,8 +120,9 @@ class TrainConfig:
         d = asdict(self)
         for k in ("steps", "resume", "out", "eval_every", "save_every"):
             d.pop(k)
-        if not d["ema_decay"]:
-            d.pop("ema_decay")  # runs from before the option resume
+        for key in ("ema_decay", "balance"):
+            if not d[key]:
+                d.pop(key)  # runs from before the option resume
         roots = self.dataset_roots()
         d["dataset"] = roots[0] if len(roots) == 1 else roots  # one root stays a string: older runs resume
         return json.loads(json.dumps(d))
@@ -377,6 +383,34 @@ def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> t
     return texts, table
 
 
+def instruction_kinds(vocabulary: list[str], object_names: list[str]) -> list[str]:
+    """The kind of each instruction: its text with the object names replaced by ``{obj}``.
+
+    "reorient the pink cup to be vertical" and "reorient the red can to be vertical" are one kind; "place the
+    pink cup near the blue bowl" is "place the {obj} near the {obj}". Longer names are replaced first, so a
+    name inside another never splits it.
+    """
+    names = sorted(object_names, key=len, reverse=True)
+    pattern = re.compile("|".join(re.escape(n) for n in names)) if names else None
+    return [pattern.sub("{obj}", t) if pattern else t for t in vocabulary]
+
+
+def balanced_sample_weights(
+    sample_instr: np.ndarray, vocabulary: list[str], object_names: list[str], balance: float
+) -> np.ndarray:
+    """``(S,)`` sampling probabilities of the samples: ``count(kind) ** -balance``, normalized.
+
+    ``sample_instr`` indexes ``vocabulary``; counts are over the samples given (the training split).
+    """
+    kinds = instruction_kinds(vocabulary, object_names)
+    kind_ids = {k: i for i, k in enumerate(dict.fromkeys(kinds))}
+    of_instr = np.array([kind_ids[k] for k in kinds], dtype=np.int64)
+    sample_kind = of_instr[sample_instr]
+    counts = np.bincount(sample_kind, minlength=len(kind_ids)).astype(np.float64)
+    w = counts[sample_kind] ** -balance
+    return w / w.sum()
+
+
 def lr_at(step: int, cfg: TrainConfig) -> float:
     """Linear warmup to ``lr``, then cosine decay to ``0.1 * lr`` at ``steps``."""
     if step < cfg.warmup:
@@ -549,6 +583,11 @@ def train(
     from steer.policies.steer_policy.embeddings import TextEmbedder
     from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel, save_pretrained
 
+    if not 0.0 <= cfg.balance <= 1.0:
+        raise TrainingConfigError(
+            f"balance must be in [0, 1] (0: uniform over samples, 1: uniform over instruction kinds), got "
+            f"{cfg.balance}"
+        )
     if not 0.0 <= cfg.ema_decay < 1.0:
         raise TrainingConfigError(
             f"ema_decay must be in [0, 1) (0 turns the weight average off), got {cfg.ema_decay}"
@@ -587,6 +626,12 @@ def train(
     aug_table_t = torch.from_numpy(aug_table)
     names_emb = torch.from_numpy(embedder.embed(data.object_names))
     tensors = _Tensors(data, policy_cfg, instr_emb)
+    sample_weights = None
+    if cfg.balance > 0:
+        w = balanced_sample_weights(
+            data.sample_instr[train_idx.numpy()], data.vocabulary, data.object_names, cfg.balance
+        )
+        sample_weights = torch.from_numpy(w)
 
     torch.manual_seed(cfg.seed)
     model = SteerPolicyModel(policy_cfg)
@@ -670,7 +715,10 @@ def train(
                 return TrainResult(out, step, history, time.perf_counter() - t_start, 0.0, True)
             for g in opt.param_groups:
                 g["lr"] = lr_at(step, cfg)
-            pick = torch.randint(0, train_idx.numel(), (cfg.batch_size,), generator=gen)
+            if sample_weights is None:
+                pick = torch.randint(0, train_idx.numel(), (cfg.batch_size,), generator=gen)
+            else:
+                pick = torch.multinomial(sample_weights, cfg.batch_size, replacement=True, generator=gen)
             batch_idx = train_idx[pick]
             instr = tensors.instr[batch_idx]
             if cfg.name_augment > 0:
