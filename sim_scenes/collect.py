@@ -48,6 +48,8 @@ class CollectConfig:
         repo_id: the LeRobot repo id written into the metadata.
         rollin: a :class:`sim_scenes.demonstrators.RollIn` (picklable: it travels to the workers) to start
             primitives with a learner, DAgger-style; None (default): the scripted expert alone.
+        press_prob: chance that a place pushes the object onto the table before letting go, labeled "open"
+            (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): never.
     """
 
     out: Path
@@ -62,6 +64,7 @@ class CollectConfig:
     overwrite: bool = False
     repo_id: str = "local/steer_sim"
     rollin: Any = None
+    press_prob: float = 0.0
 
 
 @dataclass
@@ -98,11 +101,15 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 
 _ENV = None
 _ROLLIN = None
+_PRESS_PROB = 0.0
 
 
-def _init_worker(scene: str, cameras: tuple[str, ...], image_size: int, rollin: Any = None) -> None:
-    global _ENV, _ROLLIN
+def _init_worker(
+    scene: str, cameras: tuple[str, ...], image_size: int, rollin: Any = None, press_prob: float = 0.0
+) -> None:
+    global _ENV, _ROLLIN, _PRESS_PROB
     _ROLLIN = rollin
+    _PRESS_PROB = press_prob
     os.environ.setdefault("MUJOCO_GL", "egl")
     from sim_scenes.tabletop import TabletopEnv, scene_config
 
@@ -120,7 +127,9 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
     attempts = 0
     for attempt in range(MAX_ATTEMPTS):
         attempts += 1
-        demo = run_demo(env, task, seed=episode_seed(seed, index, attempt), rollin=_ROLLIN)
+        demo = run_demo(
+            env, task, seed=episode_seed(seed, index, attempt), rollin=_ROLLIN, press_prob=_PRESS_PROB
+        )
         if demo.truth.success or keep_failures:
             break
     obs = demo.observations
@@ -148,13 +157,15 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
 
 def _iter_episodes(cfg: CollectConfig, jobs: list) -> Iterator[dict[str, Any]]:
     if cfg.workers <= 1:
-        _init_worker(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin)
+        _init_worker(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin, cfg.press_prob)
         for job in jobs:
             yield _record_episode(job)
         return
     ctx = mp.get_context("spawn")  # MuJoCo/EGL state must not be forked
     with ctx.Pool(
-        cfg.workers, initializer=_init_worker, initargs=(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin)
+        cfg.workers,
+        initializer=_init_worker,
+        initargs=(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin, cfg.press_prob),
     ) as pool:
         yield from pool.imap(_record_episode, jobs, chunksize=1)
 

@@ -331,6 +331,7 @@ def run_demo(
     record: bool = True,
     max_steps: int = 900,
     rollin: RollIn | None = None,
+    press_prob: float = 0.0,
 ) -> Demo:
     """Reset ``env`` with ``seed`` and execute ``task``; returns the demo (check ``demo.truth.success``).
 
@@ -340,6 +341,9 @@ def run_demo(
         record: keep per-frame observations (False saves memory when only success matters).
         rollin: let a learner start the primitives first (:class:`RollIn`); its steps are not recorded and
             the ground truth lists them per segment (``rollin_steps``). None: the expert alone.
+        press_prob: chance that a place pushes the held object onto the table before letting go
+            (:func:`sim_scenes.scripted.press`, labeled "open"), drawn from its own stream: everything before
+            a pressed place is the demonstration without presses. 0: never.
     """
     validate_task(task, env.specs)
     rng = np.random.default_rng([seed, 7])  # decorrelated from the scene's placement stream
@@ -347,6 +351,9 @@ def run_demo(
     obs = env.reset(seed=seed, options=options)
     approach = approach or choose_approach(task, env, rng)
     style = style or Style.sample(rng)
+    if press_prob:
+        style.press_prob = press_prob
+        style.press_rng = np.random.default_rng([seed, 13])
     truth = GroundTruth(
         task=task.text,
         kind=task.kind,

@@ -54,6 +54,8 @@ class Style:
         close_label: label the final grasp approach "close" from within a centimetre of the grasp pose on
             (see :func:`close_enough`). Off in :meth:`sample`.
         rng: random generator for noise and corrections.
+        press_rng: random generator of the press decisions, when they should not draw from ``rng`` (then a
+            dataset collected with presses differs from one without only in its pressed places); None: ``rng``.
         last_label: the noise-free action, towards the true target, behind the last action :func:`servo`
             yielded (None after a :func:`hold` or once read). Demonstrations record it as the action (DART:
             execute the perturbed action, label the clean one), so the data show how to recover from the
@@ -68,6 +70,7 @@ class Style:
     press_prob: float = 0.0
     close_label: bool = False
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    press_rng: np.random.Generator | None = field(default=None, repr=False, compare=False)
     last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
     _noise_state: np.ndarray = field(default_factory=lambda: np.zeros(6), repr=False, compare=False)
 
@@ -576,8 +579,9 @@ def place(env: TabletopEnv, name: str, style: Style, at_xy: np.ndarray | None = 
     target = env.last_obs["eef_pos"].copy()
     target[2] = rest_center_z + offset[2] + 0.008
     yield from servo(env, target, rot, 1.0, style, pos_tol=0.006, speed=min(style.speed, 0.6))
-    if style.press_prob and style.rng.random() < style.press_prob:
-        yield from press(style, int(style.rng.integers(3, 9)))
+    press_rng = style.press_rng or style.rng
+    if style.press_prob and press_rng.random() < style.press_prob:
+        yield from press(style, int(press_rng.integers(3, 9)))
     yield from hold(env, -1.0, 8)
     retreat = env.last_obs["eef_pos"] - rot[:, 2] * 0.08
     retreat[2] = max(retreat[2], env.last_obs["eef_pos"][2]) + 0.08

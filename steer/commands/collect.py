@@ -61,6 +61,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--rollin-prob", type=float, default=0.5, help="chance of a roll-in per primitive (0.5)")
     p.add_argument("--rollin-steps", type=int, default=60, help="longest roll-in of lift/reorient/place (60)")
     p.add_argument("--rollin-grasp-steps", type=int, default=150, help="longest roll-in of a grasp (150)")
+    p.add_argument(
+        "--press-prob",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="chance that a place pushes the held object onto the table for 3-8 steps before letting go, "
+        "labeled 'open' (shows a policy that set an object down too low to let go); drawn from its own "
+        "stream, so the rest of each demonstration is unchanged (default 0: never)",
+    )
     return p
 
 
@@ -94,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
             max_steps=args.rollin_steps,
             max_grasp_steps=args.rollin_grasp_steps,
         )
+    if not 0.0 <= args.press_prob <= 1.0:
+        print(f"steer collect: error: --press-prob must be in [0, 1], got {args.press_prob}", file=sys.stderr)
+        return 2
     cfg = CollectConfig(
         out=Path(args.out),
         tasks=list(args.tasks),
@@ -107,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         repo_id=args.repo_id,
         rollin=rollin,
+        press_prob=args.press_prob,
     )
     try:
         with tqdm(total=cfg.episodes, desc="collect", unit="episode") as bar:

@@ -195,6 +195,21 @@ def test_a_pressed_place_is_labeled_open_while_the_closed_hand_pushes_down(env):
     assert np.abs(moves).max() == 0.0  # labeled: stay and open
 
 
+def test_press_prob_presses_places_on_their_own_stream(env):
+    """run_demo(press_prob=1): the pressed place's demonstration equals the plain one up to the release."""
+    task = Task("place_upright", "pink cup")
+    plain = run_demo(env, task, seed=5)
+    pressed = run_demo(env, task, seed=5, press_prob=1.0)
+    assert plain.truth.success and pressed.truth.success
+    a, b = np.array(plain.actions), np.array(pressed.actions)
+    release = plain.truth.release_frames[0]
+    assert pressed.truth.release_frames[0] == release  # the label opens where the plain script let go ...
+    assert np.array_equal(a[:release], b[:release])  # ... and everything before is the same demonstration
+    # ... and the press is labeled "stay and open" while the executed hand pushes on (the test above)
+    assert np.abs(b[release : release + 3, :6]).max() == 0.0 and (b[release : release + 3, 6] < 0).all()
+    assert len(b) > len(a)
+
+
 def test_primitive_detector_follows_the_scripted_pour(env):
     """The state-based termination: each primitive's goal is reached by the script's end, not at its start."""
     from sim_scenes.checkers import PrimitiveDetector
