@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -351,9 +351,8 @@ def run_demo(
     obs = env.reset(seed=seed, options=options)
     approach = approach or choose_approach(task, env, rng)
     style = style or Style.sample(rng)
-    if press_prob:
-        style.press_prob = press_prob
-        style.press_rng = np.random.default_rng([seed, 13])
+    if press_prob:  # a copy: a style the caller passed in stays as it was
+        style = replace(style, press_prob=press_prob, press_rng=np.random.default_rng([seed, 13]))
     truth = GroundTruth(
         task=task.text,
         kind=task.kind,

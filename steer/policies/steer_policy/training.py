@@ -390,9 +390,12 @@ def instruction_kinds(vocabulary: list[str], object_names: list[str]) -> list[st
     pink cup near the blue bowl" is "place the {obj} near the {obj}". Longer names are replaced first, so a
     name inside another never splits it.
     """
+    if not object_names:
+        return list(vocabulary)
     names = sorted(object_names, key=len, reverse=True)
-    pattern = re.compile("|".join(re.escape(n) for n in names)) if names else None
-    return [pattern.sub("{obj}", t) if pattern else t for t in vocabulary]
+    # whole words only, as name_augmentation_table matches them
+    pattern = re.compile(r"\b(?:" + "|".join(re.escape(n) for n in names) + r")\b")
+    return [pattern.sub("{obj}", t) for t in vocabulary]
 
 
 def balanced_sample_weights(
