@@ -95,6 +95,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="world y of the robot's midline, for the object side feature (which way a side grasp comes "
         "from depends on it); default 0.0, the base of our tabletop scenes; 'none' leaves the feature out",
     )
+    p.add_argument(
+        "--bearing",
+        action="store_true",
+        help="add each object's bearing from the robot's base (a horizontal unit vector) to its features: "
+        "the yaw of side and diagonal grasps follows from it (off by default)",
+    )
+    p.add_argument(
+        "--arm-modes",
+        type=int,
+        default=1,
+        metavar="K",
+        help="components of the arm action head: 1 (default) is one bin distribution per dimension; K > 1 "
+        "a mixture of K joint ones, so that two different motions are not averaged into one",
+    )
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -121,6 +135,15 @@ def run(args: argparse.Namespace) -> int:
             )
             return 2
 
+    if args.arm_modes < 1:
+        print(f"steer train: --arm-modes must be 1 or more, got {args.arm_modes}", file=sys.stderr)
+        return 2
+    bearing_from = None
+    if args.bearing:
+        from sim_scenes.tabletop import ROBOT_BASE_XY
+
+        bearing_from = [float(v) for v in ROBOT_BASE_XY]
+
     if args.threads:
         import torch
 
@@ -140,7 +163,12 @@ def run(args: argparse.Namespace) -> int:
         name_augment=args.name_augment,
         ema_decay=args.ema_decay,
         balance=args.balance,
-        policy=SteerPolicyConfig(midline_y=midline_y, object_feature_dim=object_feature_dim(midline_y)),
+        policy=SteerPolicyConfig(
+            midline_y=midline_y,
+            bearing_from=bearing_from,
+            arm_modes=args.arm_modes,
+            object_feature_dim=object_feature_dim(midline_y, bearing_from),
+        ),
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))

@@ -449,12 +449,53 @@ def test_balanced_training_draws_other_batches_and_resumes(datasets, cache_dir, 
     assert not (tmp_path / "bad").exists()
 
 
+def test_bearing_and_mixture_training_records_them_and_resumes(datasets, cache_dir, tmp_path):
+    import torch
+    from safetensors.torch import load_file
+
+    from sim_scenes.tabletop import ROBOT_BASE_XY
+    from steer import load_policy
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.features import object_feature_dim
+    from steer.policies.steer_policy.training import TRAIN_STATE_FILE, train
+
+    base = [float(v) for v in ROBOT_BASE_XY]
+    small = SteerPolicyConfig(
+        d_model=64,
+        n_bins=31,
+        midline_y=0.0,
+        bearing_from=base,
+        object_feature_dim=object_feature_dim(0.0, base),
+        arm_modes=2,
+    )
+    kw = dict(steps=16, save_every=8, eval_every=8, batch_size=32, val_fraction=0.5, policy=small)
+    full = train(_cfg(datasets[1], tmp_path / "full", **kw), progress=False)
+    train(_cfg(datasets[1], tmp_path / "resumed", **kw), progress=False, stop_at=8)
+    resumed = train(_cfg(datasets[1], tmp_path / "resumed", resume=True, **kw), progress=False)
+    assert resumed.history["train"] == full.history["train"]
+    a = load_file(str(tmp_path / "full" / "model.safetensors"))
+    b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    loaded = load_policy(tmp_path / "full")
+    assert loaded.config.bearing_from == base and loaded.config.arm_modes == 2
+    assert loaded.model.mode_head is not None
+    identity = torch.load(tmp_path / "full" / TRAIN_STATE_FILE, weights_only=True)["identity"]
+    assert identity["policy"]["bearing_from"] == base and identity["policy"]["arm_modes"] == 2
+    # runs without the feature keep their old identity (no bearing_from key), so they resume
+    plain = train(_cfg(datasets[1], tmp_path / "plain", steps=2, val_fraction=0.5), progress=False)
+    assert plain.history["train"]
+    identity = torch.load(tmp_path / "plain" / TRAIN_STATE_FILE, weights_only=True)["identity"]
+    assert "bearing_from" not in identity["policy"] and "arm_modes" not in identity["policy"]
+
+
 def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
     from steer.cli import main
 
     src, _ = datasets
     assert main(["train", "--dataset", str(src), "--out", str(tmp_path / "x"), "--no-progress"]) == 1
     assert main(["train", "--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "y")]) == 1
+    bad = ["train", "--dataset", str(src), "--out", str(tmp_path / "m"), "--arm-modes", "0"]
+    assert main(bad) == 2 and not (tmp_path / "m").exists()
     # several datasets: each is checked; the unusable second one is named, and nothing is written
     _, steer_ds = datasets
     out = tmp_path / "z"
@@ -544,6 +585,75 @@ def test_midline_side_feature_says_which_side_and_must_fit_the_config():
     with pytest.raises(CheckpointError, match="midline"):
         SteerPolicyConfig(midline_y=0.0)  # 17 object features do not fit a midline config
     assert SteerPolicyConfig(midline_y=0.0, object_feature_dim=18).midline_y == 0.0
+
+
+def test_mixture_arm_head_scores_whole_actions_and_acts_with_the_likeliest_component():
+    import torch
+    import torch.nn.functional as F
+
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.errors import CheckpointError
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel
+    from steer.policies.steer_policy.training import arm_nll
+
+    n = 9
+    up, down = torch.full((1, 6), 7), torch.full((1, 6), 1)  # every dimension up, or every one down
+    bins = torch.cat([up, down])
+    sure = torch.full((2, 6, n), -50.0)
+    sure[0].scatter_(-1, up.T, 50.0)
+    sure[1].scatter_(-1, down.T, 50.0)
+    # two components, each sure of one of the two motions, weighted 0.3 / 0.7
+    arm_modes = torch.stack([sure[0], sure[1]])[None].expand(2, -1, -1, -1)
+    mode = torch.log(torch.tensor([[0.3, 0.7]] * 2))
+    loss = arm_nll({"arm_modes": arm_modes, "mode": mode, "arm": sure}, bins)
+    np.testing.assert_allclose(loss.numpy(), [-np.log(0.3) / 6, -np.log(0.7) / 6], rtol=1e-5)
+    # one component can only give each dimension half its mass on "up" and half on "down": log 2 per sample,
+    # where the mixture of the two joint motions costs log 2 / 6 (it never mixes up and down dimensions)
+    half = torch.full((2, 6, n), -50.0)
+    half[..., 7] = half[..., 1] = 0.0
+    np.testing.assert_allclose(arm_nll({"arm": half}, bins).numpy(), [np.log(2)] * 2, rtol=1e-5)
+    even = torch.log(torch.tensor([[0.5, 0.5]] * 2))
+    mixed = arm_nll({"arm_modes": arm_modes, "mode": even, "arm": sure}, bins)
+    np.testing.assert_allclose(mixed.numpy(), [np.log(2) / 6] * 2, rtol=1e-5)
+    # with one component the mixture formula is the per-dimension cross-entropy
+    logits = torch.randn(2, 6, n)
+    single = arm_nll({"arm_modes": logits[:, None], "mode": torch.zeros(2, 1), "arm": logits}, bins)
+    expected = F.cross_entropy(logits.transpose(1, 2), bins, reduction="none").mean(1)
+    np.testing.assert_allclose(single.numpy(), expected.numpy(), rtol=1e-5)
+
+    torch.manual_seed(0)
+    model = SteerPolicyModel(SteerPolicyConfig(d_model=32, n_bins=n, arm_modes=3)).eval()
+    out = model(torch.randn(4, 10), torch.randn(4, 2, 17), torch.randn(2, 384), torch.randn(4, 384))
+    assert out["arm_modes"].shape == (4, 3, 6, n) and out["mode"].shape == (4, 3)
+    best = out["mode"].argmax(-1)
+    assert torch.equal(out["arm"], out["arm_modes"][torch.arange(4), best])
+    with pytest.raises(CheckpointError, match="arm_modes"):
+        SteerPolicyConfig(arm_modes=0)
+
+
+def test_bearing_feature_is_the_direction_from_the_base_and_must_fit_the_config():
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.errors import CheckpointError
+    from steer.policies.steer_policy.features import object_feature_dim, object_features
+
+    base = [-0.5, 0.0]
+    state = np.array([[0.0, 0.0, 1.0, 0, 0, 0, 1, 0.02, -0.02]] * 2)
+    objs = np.zeros((2, 2, 7))
+    objs[..., 6] = 1.0
+    objs[:, 0, :2] = [0.0, 0.5]  # 45 degrees to the left of the base
+    objs[:, 1, :2] = [0.5, 0.0]  # straight ahead
+    objs[1, 1, :2] = [1.5, 0.0]  # twice as far, same bearing: a direction, not a position
+    feats = object_features(state, objs, midline_y=0.0, bearing_from=base)
+    assert feats.shape == (2, 2, object_feature_dim(0.0, base)) == (2, 2, 20)
+    np.testing.assert_allclose(feats[0, 0, -2:], [np.sqrt(0.5), np.sqrt(0.5)], atol=1e-6)
+    np.testing.assert_allclose(feats[:, 1, -2:], [[1.0, 0.0], [1.0, 0.0]], atol=1e-6)
+    np.testing.assert_allclose(feats[..., :18], object_features(state, objs, midline_y=0.0))
+    with pytest.raises(CheckpointError, match="bearing"):
+        SteerPolicyConfig(midline_y=0.0, bearing_from=base, object_feature_dim=18)
+    with pytest.raises(CheckpointError, match="bearing_from is a world"):
+        SteerPolicyConfig(bearing_from=[0.0], object_feature_dim=19)
+    cfg = SteerPolicyConfig(midline_y=0.0, bearing_from=base, object_feature_dim=20)
+    assert SteerPolicyConfig.from_dict(cfg.to_dict()) == cfg
 
 
 def test_gripper_closes_on_a_weak_close_signal_and_holds_with_hysteresis():

@@ -16,6 +16,13 @@ it (the scripted operator approaches from the midline outwards), and nothing rel
 it reliably once the gripper has moved; saturating at +-1 a few centimetres off the midline, it says the side
 without giving the network a position to memorize.
 
+Optionally (:attr:`SteerPolicyConfig.bearing_from`), two more (after the side feature, if any): the horizontal
+unit vector from a fixed point, the robot's base, to the object, its *bearing*. Side and diagonal grasps point
+the hand along the tangent to it, so the wrist's target yaw is a function of it alone; without it the network
+has no way to tell that yaw (no feature holds the object's world position, and the gripper's position is only
+known relative to the object), and a side grasp came in 15 degrees off its yaw and never closed (pouring seed
+1003). It is a direction, not a position: objects at the same bearing but different distances look the same.
+
 No feature holds a horizontal *world* position: what the demonstrator does depends on where things are
 relative to the gripper, and absolute x/y let the network memorize training trajectories instead (measured:
 validation loss rose while training loss fell, and rollouts drifted to where training objects had been). The object's *name* is not a feature here: the model adds the MiniLM
@@ -37,9 +44,9 @@ OBJECT_FEATURE_DIM = 17
 MIDLINE_WIDTH = 0.05
 
 
-def object_feature_dim(midline_y: float | None) -> int:
-    """Object feature width: 17, or 18 with the midline side feature."""
-    return OBJECT_FEATURE_DIM + (midline_y is not None)
+def object_feature_dim(midline_y: float | None, bearing_from: object = None) -> int:
+    """Object feature width: 17, plus 1 with the midline side feature and 2 with the bearing."""
+    return OBJECT_FEATURE_DIM + (midline_y is not None) + 2 * (bearing_from is not None)
 
 
 def _rot6d(m: np.ndarray) -> np.ndarray:
@@ -59,16 +66,22 @@ def robot_features(state: np.ndarray) -> np.ndarray:
     return np.concatenate([state[:, 2:3], _rot6d(rot), state[:, 7:9], width], axis=1).astype(np.float32)
 
 
-def object_features(state: np.ndarray, objects: np.ndarray, midline_y: float | None = None) -> np.ndarray:
+def object_features(
+    state: np.ndarray,
+    objects: np.ndarray,
+    midline_y: float | None = None,
+    bearing_from: tuple[float, float] | list[float] | None = None,
+) -> np.ndarray:
     """Per-object features relative to the end effector.
 
     Args:
         state: ``(N, 9)`` robot state (see :func:`robot_features`).
         objects: ``(N, K, 7)`` each object's world position and xyzw quaternion.
         midline_y: world y of the robot's midline, for the side feature; None leaves it out.
+        bearing_from: world ``(x, y)`` the bearing is measured from (the robot's base); None leaves it out.
 
     Returns:
-        ``(N, K, 17)`` float32 features, ``(N, K, 18)`` with ``midline_y`` (see the module docstring).
+        ``(N, K, F)`` float32 features, ``F = object_feature_dim(midline_y, bearing_from)`` (module docstring).
     """
     state = np.asarray(state, dtype=np.float64)
     objects = np.asarray(objects, dtype=np.float64)
@@ -85,6 +98,9 @@ def object_features(state: np.ndarray, objects: np.ndarray, midline_y: float | N
     parts = [rel_eef, rel_world, objects[..., 2:3], _rot6d(r_rel), up, dist]
     if midline_y is not None:
         parts.append(np.tanh((objects[..., 1:2] - midline_y) / MIDLINE_WIDTH))
+    if bearing_from is not None:
+        radial = objects[..., :2] - np.asarray(bearing_from, dtype=np.float64)
+        parts.append(radial / np.maximum(np.linalg.norm(radial, axis=-1, keepdims=True), 1e-9))
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
 

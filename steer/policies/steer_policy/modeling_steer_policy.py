@@ -13,7 +13,9 @@ Architecture (:class:`SteerPolicyModel`), sized for CPU inference at batch 1:
 - **heads** (read from the robot and instruction tokens): RT-1-style discretized actions, ``n_bins`` classes
   for each of the 6 arm dimensions trained with cross-entropy (so multimodal demonstrations are not averaged),
   a separate 2-class gripper head (open/close), and a termination head: the probability that the primitive
-  named by the instruction is finished in the current state.
+  named by the instruction is finished in the current state. With ``arm_modes`` K > 1 the arm head is a
+  mixture of K such joint distributions (and a K-way mixture weight), so that two distinct motions stay two
+  components instead of being mixed per dimension; the policy acts with the most likely component.
 
 :class:`SteerPolicy` wraps a trained model for the skill API: ``act(obs, instruction)`` -> ``(7,)`` action and
 ``done(obs, instruction)`` -> bool, from live :class:`sim_scenes.tabletop.TabletopEnv` observations. Its
@@ -91,7 +93,8 @@ class SteerPolicyModel(nn.Module):
         self.point_k = nn.Linear(config.text_dim, config.pointer_dim)
         self.target_in = _mlp(config.object_feature_dim, d, d)
         self.trunk = _mlp(3 * d, 2 * d, d)
-        self.arm_head = nn.Linear(d, 6 * config.n_bins)
+        self.arm_head = nn.Linear(d, config.arm_modes * 6 * config.n_bins)
+        self.mode_head = nn.Linear(d, config.arm_modes) if config.arm_modes > 1 else None
         self.gripper_head = nn.Linear(d, 2)
         self.done_head = nn.Linear(d, 1)
         self.register_buffer("robot_mean", torch.zeros(config.robot_feature_dim))
@@ -127,7 +130,9 @@ class SteerPolicyModel(nn.Module):
 
         Returns:
             ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits, and ``pointer``
-            ``(B, K)``: the target pointer's weights over the objects.
+            ``(B, K)``: the target pointer's weights over the objects. With ``arm_modes`` M > 1 also
+            ``arm_modes`` ``(B, M, 6, n_bins)`` (every component's bin logits) and ``mode`` ``(B, M)`` (mixture
+            logits); ``arm`` is then the most likely component's.
         """
         b, k = objects.shape[0], objects.shape[1]
         if names.dim() == 2:
@@ -153,12 +158,19 @@ class SteerPolicyModel(nn.Module):
         pointer = torch.softmax(score, dim=-1)  # (B, K)
         target = self.target_in((pointer.unsqueeze(-1) * obj_n).sum(1))
         h = self.trunk(torch.cat([x[:, 1], x[:, 0], target], dim=-1))
-        return {
-            "arm": self.arm_head(h).view(b, 6, self.config.n_bins),
+        out = {
             "gripper": self.gripper_head(h),
             "done": self.done_head(h).squeeze(-1),
             "pointer": pointer,
         }
+        if self.mode_head is None:
+            out["arm"] = self.arm_head(h).view(b, 6, self.config.n_bins)
+            return out
+        arms = self.arm_head(h).view(b, self.config.arm_modes, 6, self.config.n_bins)
+        mode = self.mode_head(h)
+        out["arm_modes"], out["mode"] = arms, mode
+        out["arm"] = arms[torch.arange(b), mode.argmax(-1)]
+        return out
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -391,7 +403,9 @@ class SteerPolicy:
             return self._last[2]
         state, objects, names = observation_arrays(obs)
         robot = torch.from_numpy(robot_features(state))
-        objs = torch.from_numpy(object_features(state, objects, self.config.midline_y))
+        objs = torch.from_numpy(
+            object_features(state, objects, self.config.midline_y, self.config.bearing_from)
+        )
         instr = torch.from_numpy(self.embedder.embed([instruction]))
         out = self.model(robot, objs, self._names(names), instr)
         arm = torch.softmax(out["arm"][0], dim=-1).numpy()

@@ -123,6 +123,10 @@ class TrainConfig:
         for key in ("ema_decay", "balance"):
             if not d[key]:
                 d.pop(key)  # runs from before the option resume
+        if d["policy"].get("bearing_from") is None:
+            d["policy"].pop("bearing_from", None)  # likewise for the bearing feature
+        if d["policy"].get("arm_modes") == 1:
+            d["policy"].pop("arm_modes", None)  # and the mixture arm head
         roots = self.dataset_roots()
         d["dataset"] = roots[0] if len(roots) == 1 else roots  # one root stays a string: older runs resume
         return json.loads(json.dumps(d))
@@ -177,7 +181,11 @@ def _original_tasks(root: Path) -> dict[int, str] | None:
 
 
 def load_training_data(
-    dataset: str | Path, labels: str, done_window: int = 2, midline_y: float | None = None
+    dataset: str | Path,
+    labels: str,
+    done_window: int = 2,
+    midline_y: float | None = None,
+    bearing_from: list[float] | None = None,
 ) -> TrainingData:
     """Read a dataset's columns and build the samples for ``labels`` (module docstring).
 
@@ -243,7 +251,7 @@ def load_training_data(
     state = arr["observation.state"].astype(np.float64)
     objects = split_environment_state(arr["observation.environment_state"], len(names))
     robot = robot_features(state)
-    objs = object_features(state, objects, midline_y)
+    objs = object_features(state, objects, midline_y, bearing_from)
 
     s_frame, s_instr, s_done, s_act = [], [], [], []
     _, starts, stops = episode_bounds(episode)
@@ -462,10 +470,31 @@ class _Tensors:
         self.instr_emb = torch.from_numpy(embeddings)
 
 
+def arm_nll(out: dict[str, Any], bins: Any) -> Any:
+    """``(B,)`` arm loss of each sample: the negative log-likelihood of its ``(B, 6)`` target ``bins``, over 6.
+
+    One component (``out`` without ``mode``): the mean over the 6 dimensions of each one's cross-entropy.
+    A mixture: ``-log sum_k pi_k prod_d p_kd(bin_d) / 6``, the whole action's likelihood on the same scale
+    (with one component the two are equal).
+    """
+    import torch
+    import torch.nn.functional as F
+
+    if "mode" not in out:
+        return F.cross_entropy(out["arm"].transpose(1, 2), bins, reduction="none").mean(1)
+    logp = torch.log_softmax(out["arm_modes"], dim=-1)  # (B, M, 6, n_bins)
+    target = bins[:, None, :, None].expand(-1, logp.shape[1], -1, 1)
+    joint = logp.gather(-1, target).squeeze(-1).sum(-1)  # (B, M): log prod_d p_kd(bin_d)
+    return -torch.logsumexp(torch.log_softmax(out["mode"], dim=-1) + joint, dim=-1) / bins.shape[1]
+
+
 def compute_loss(
     model: Any, t: _Tensors, names: Any, idx: Any, instr: Any = None
 ) -> tuple[Any, dict[str, float]]:
     """Loss of samples ``idx``: arm-bin cross-entropy + gripper cross-entropy (action samples) + termination BCE.
+
+    With a mixture arm head (``arm_modes`` > 1) the arm term is the negative log-likelihood of the whole 6-D
+    bin vector under the mixture, divided by 6 (with one component it equals the per-dimension cross-entropy).
 
     ``instr`` overrides the samples' instruction indices (name augmentation); default: their own.
 
@@ -480,7 +509,7 @@ def compute_loss(
     out = model(t.robot[fr], t.objects[fr], names, t.instr_emb[instr])
     act = t.act[idx]
     n_act = act.sum().clamp_min(1)
-    arm_ce = F.cross_entropy(out["arm"].transpose(1, 2), t.bins[fr], reduction="none").mean(1)
+    arm_ce = arm_nll(out, t.bins[fr])
     grip_ce = F.cross_entropy(out["gripper"], t.gripper[fr], reduction="none")
     arm = (arm_ce * act).sum() / n_act
     grip = (grip_ce * act).sum() / n_act
@@ -600,7 +629,12 @@ def train(
     t_start = time.perf_counter()
     roots = cfg.dataset_roots()
     data = merge_training_data(
-        [load_training_data(r, cfg.labels, cfg.policy.done_window, cfg.policy.midline_y) for r in roots],
+        [
+            load_training_data(
+                r, cfg.labels, cfg.policy.done_window, cfg.policy.midline_y, cfg.policy.bearing_from
+            )
+            for r in roots
+        ],
         roots,
     )
     train_eps, val_eps = split_episodes(data.episode, cfg.val_fraction, cfg.seed)
