@@ -36,8 +36,31 @@ def summarize_steerability(rows: list[dict]) -> dict[str, Any]:
     }
 
 
+def command_stages(rows: list[dict]) -> list[dict[str, Any]]:
+    """Where the episodes of one program break: per command, how many episodes reached it and finished it.
+
+    A command is *reached* when every command before it finished by itself (rather than at its step cap),
+    and *finished* when it did too; so ``finished / reached`` of each command is its own success rate on the
+    states the earlier ones left, and the first command whose rate is low is where the program breaks.
+    ``rows`` are episodes of one case (the same program); each entry gives the command's ``instruction``.
+    """
+    stages: list[dict[str, Any]] = []
+    for r in rows:
+        ok = True
+        for i, c in enumerate(r.get("commands", [])):
+            if i == len(stages):
+                stages.append({"instruction": c["instruction"], "reached": 0, "finished": 0})
+            if not ok:
+                break
+            stages[i]["reached"] += 1
+            ok = bool(c["finished"])
+            stages[i]["finished"] += ok
+    return stages
+
+
 def summarize_outcomes(rows: list[dict]) -> dict[str, Any]:
-    """Success and partial-success rates overall and per case (new objects, pouring, naming)."""
+    """Success and partial-success rates overall and per case (new objects, pouring, naming), and per case
+    the :func:`command_stages` of its program."""
     cases: dict[str, list[dict]] = defaultdict(list)
     for r in rows:
         cases[r["case"]].append(r)
@@ -46,7 +69,12 @@ def summarize_outcomes(rows: list[dict]) -> dict[str, Any]:
         "success_rate": _rate(rows, "success"),
         "partial_rate": _rate(rows, "partial"),
         "per_case": {
-            c: {"success_rate": _rate(rs, "success"), "partial_rate": _rate(rs, "partial"), "n": len(rs)}
+            c: {
+                "success_rate": _rate(rs, "success"),
+                "partial_rate": _rate(rs, "partial"),
+                "n": len(rs),
+                "stages": command_stages(rs),
+            }
             for c, rs in cases.items()
         },
     }
@@ -84,6 +112,27 @@ def summarize(rows: list[dict]) -> dict[str, dict[str, Any]]:
     for r in rows:
         by_suite[r["suite"]].append(r)
     return {s: SUMMARIZERS[s](rs) for s, rs in by_suite.items()}
+
+
+def _stage_rows(lines: list[str], row: Any, case: str, stages: list[list[dict[str, Any]]]) -> None:
+    """Table rows of :func:`command_stages` for one case: one block if every method ran the same program
+    (STEER against STEER), else one block per method (a baseline's coarse program has other commands)."""
+    programs = [[st["instruction"] for st in s] for s in stages]
+    groups = (
+        [list(range(len(stages)))]
+        if all(p == programs[0] for p in programs)
+        else [[i] for i in range(len(stages))]
+    )
+    for group in groups:
+        if not any(stages[m] for m in group):
+            continue
+        lines.append(f"  {case}: commands finished / reached (where the program breaks)")
+        for i, text in enumerate(programs[group[0]]):
+            cells = [
+                f"{stages[m][i]['finished']}/{stages[m][i]['reached']}" if m in group else ""
+                for m in range(len(stages))
+            ]
+            row(f"    {i + 1}. {text[:31]}", cells)
 
 
 def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
@@ -145,5 +194,9 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
                     )
             if suite == "pouring":
                 row("balls left in the cup (mean)", [str(d.get("mean_balls_left", "-")) for d in get])
+                for c in sorted({c for d in get for c in d.get("per_case", {})}):
+                    _stage_rows(
+                        lines, row, c, [d.get("per_case", {}).get(c, {}).get("stages", []) for d in get]
+                    )
         lines.append("")
     return "\n".join(lines)

@@ -79,6 +79,45 @@ def test_oracle_pours_with_the_dense_program():
     json.dumps(summarize([dense]))  # the --json figures are plain data
 
 
+def test_pouring_report_says_where_each_program_breaks():
+    from steer.evaluation.report import command_stages
+
+    def row(finished: list[bool], program: str = "dense") -> dict:
+        texts = POUR_TEXTS if program == "dense" else ["knock pink cup over", "place pink cup upright"]
+        commands = [
+            {"instruction": t, "steps": 5, "finished": f} for t, f in zip(texts, finished, strict=True)
+        ]
+        return {
+            "suite": "pouring",
+            "case": "pink cup",
+            "success": all(finished),
+            "partial": True,
+            "balls_left": 0,
+            "commands": commands,
+        }
+
+    steer = [row([True] * 5), row([False] + [True] * 4), row([True, True, True, False, True])]
+    stages = command_stages(steer)
+    # a command after one that ran to its cap is not reached, even if it then "finished"
+    assert [(s["reached"], s["finished"]) for s in stages] == [(3, 2), (2, 2), (2, 2), (2, 1), (1, 1)]
+    assert [s["instruction"] for s in stages] == POUR_TEXTS
+    baseline = [row([True, False], "original"), row([False, True], "original")]
+    table = format_table({"steer": summarize(steer), "baseline": summarize(baseline)})
+    assert "4. reorient the pink cup to be ver" in table and "1/2" in table
+    # the coarse program gets its own block, not the dense program's labels
+    assert "1. knock pink cup over" in table and table.count("where the program breaks") == 2
+    json.dumps(summarize(steer))
+
+
+POUR_TEXTS = [
+    "grasp the pink cup from the side",
+    "lift the pink cup",
+    "reorient the pink cup to be horizontal",
+    "reorient the pink cup to be vertical",
+    "place the pink cup",
+]
+
+
 def test_executed_approach_is_none_without_a_close():
     class Idle:
         name = "idle"
