@@ -79,6 +79,15 @@ def test_oracle_pours_with_the_dense_program():
     json.dumps(summarize([dense]))  # the --json figures are plain data
 
 
+POUR_TEXTS = [
+    "grasp the pink cup from the side",
+    "lift the pink cup",
+    "reorient the pink cup to be horizontal",
+    "reorient the pink cup to be vertical",
+    "place the pink cup",
+]
+
+
 def test_pouring_report_says_where_each_program_breaks():
     from steer.evaluation.report import command_stages
 
@@ -107,15 +116,6 @@ def test_pouring_report_says_where_each_program_breaks():
     # the coarse program gets its own block, not the dense program's labels
     assert "1. knock pink cup over" in table and table.count("where the program breaks") == 2
     json.dumps(summarize(steer))
-
-
-POUR_TEXTS = [
-    "grasp the pink cup from the side",
-    "lift the pink cup",
-    "reorient the pink cup to be horizontal",
-    "reorient the pink cup to be vertical",
-    "place the pink cup",
-]
 
 
 def test_executed_approach_is_none_without_a_close():

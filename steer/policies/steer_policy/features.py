@@ -44,7 +44,9 @@ OBJECT_FEATURE_DIM = 17
 MIDLINE_WIDTH = 0.05
 
 
-def object_feature_dim(midline_y: float | None, bearing_from: object = None) -> int:
+def object_feature_dim(
+    midline_y: float | None, bearing_from: tuple[float, float] | list[float] | None = None
+) -> int:
     """Object feature width: 17, plus 1 with the midline side feature and 2 with the bearing."""
     return OBJECT_FEATURE_DIM + (midline_y is not None) + 2 * (bearing_from is not None)
 

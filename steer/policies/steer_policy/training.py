@@ -120,13 +120,13 @@ class TrainConfig:
         d = asdict(self)
         for k in ("steps", "resume", "out", "eval_every", "save_every"):
             d.pop(k)
+        # options added after runs were saved are left out at their defaults, so those runs resume
         for key in ("ema_decay", "balance"):
             if not d[key]:
-                d.pop(key)  # runs from before the option resume
-        if d["policy"].get("bearing_from") is None:
-            d["policy"].pop("bearing_from", None)  # likewise for the bearing feature
-        if d["policy"].get("arm_modes") == 1:
-            d["policy"].pop("arm_modes", None)  # and the mixture arm head
+                d.pop(key)
+        for key, default in (("bearing_from", None), ("arm_modes", 1)):
+            if d["policy"].get(key) == default:
+                d["policy"].pop(key, None)
         roots = self.dataset_roots()
         d["dataset"] = roots[0] if len(roots) == 1 else roots  # one root stays a string: older runs resume
         return json.loads(json.dumps(d))
