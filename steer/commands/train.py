@@ -25,7 +25,8 @@ Examples::
     steer train --dataset data/sim_steer data/rollin_steer --out ckpt/dagger --steps 5000   # aggregated
 
 Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 1 when the dataset or the resume
-state is unusable (the message names the problem and the fix).
+state is unusable (the message names the problem and the fix), 2 on an option out of range (``--midline-y``
+not a number, ``--arm-modes`` below 1).
 """
 
 from __future__ import annotations
