@@ -26,7 +26,8 @@ Examples::
 
 Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 1 when the dataset or the resume
 state is unusable (the message names the problem and the fix), 2 on an option out of range (``--midline-y``
-not a number, ``--arm-modes`` below 1).
+not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk`` with ``--arm-modes``, a negative
+``--chunk-decay``).
 """
 
 from __future__ import annotations
@@ -110,6 +111,22 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="components of the arm action head: 1 (default) is one bin distribution per dimension; K > 1 "
         "a mixture of K joint ones, so that two different motions are not averaged into one",
     )
+    p.add_argument(
+        "--chunk",
+        type=int,
+        default=1,
+        metavar="H",
+        help="action chunking: predict the current and the next H-1 arm actions of the instruction and act "
+        "on the temporal ensemble of the last H predictions (default 1: the current action only)",
+    )
+    p.add_argument(
+        "--chunk-decay",
+        type=float,
+        default=0.25,
+        metavar="K",
+        help="with --chunk: a prediction made n steps ago weighs exp(-K*n) in the temporal ensemble "
+        "(default 0.25; 0 weighs all equally)",
+    )
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -138,6 +155,17 @@ def run(args: argparse.Namespace) -> int:
 
     if args.arm_modes < 1:
         print(f"steer train: --arm-modes must be 1 or more, got {args.arm_modes}", file=sys.stderr)
+        return 2
+    if args.chunk < 1:
+        print(f"steer train: --chunk must be 1 or more, got {args.chunk}", file=sys.stderr)
+        return 2
+    if args.chunk > 1 and args.arm_modes > 1:
+        print(
+            "steer train: --chunk needs --arm-modes 1 (a chunked mixture head is not built)", file=sys.stderr
+        )
+        return 2
+    if args.chunk_decay < 0:
+        print(f"steer train: --chunk-decay must be >= 0, got {args.chunk_decay}", file=sys.stderr)
         return 2
     bearing_from = None
     if args.bearing:
@@ -168,6 +196,8 @@ def run(args: argparse.Namespace) -> int:
             midline_y=midline_y,
             bearing_from=bearing_from,
             arm_modes=args.arm_modes,
+            chunk=args.chunk,
+            chunk_decay=args.chunk_decay,
             object_feature_dim=object_feature_dim(midline_y, bearing_from),
         ),
     )

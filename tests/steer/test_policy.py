@@ -485,7 +485,37 @@ def test_bearing_and_mixture_training_records_them_and_resumes(datasets, cache_d
     plain = train(_cfg(datasets[1], tmp_path / "plain", steps=2, val_fraction=0.5), progress=False)
     assert plain.history["train"]
     identity = torch.load(tmp_path / "plain" / TRAIN_STATE_FILE, weights_only=True)["identity"]
-    assert "bearing_from" not in identity["policy"] and "arm_modes" not in identity["policy"]
+    assert not {"bearing_from", "arm_modes", "chunk", "chunk_decay"} & set(identity["policy"])
+
+
+def test_chunked_training_records_the_chunk_and_resumes(datasets, cache_dir, tmp_path):
+    import torch
+    from safetensors.torch import load_file
+
+    from steer import load_policy
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.training import TRAIN_STATE_FILE, train
+
+    small = SteerPolicyConfig(d_model=64, n_bins=31, chunk=4, chunk_decay=0.5)
+    kw = dict(steps=16, save_every=8, eval_every=8, batch_size=32, val_fraction=0.5, policy=small)
+    full = train(_cfg(datasets[1], tmp_path / "full", **kw), progress=False)
+    train(_cfg(datasets[1], tmp_path / "resumed", **kw), progress=False, stop_at=8)
+    resumed = train(_cfg(datasets[1], tmp_path / "resumed", resume=True, **kw), progress=False)
+    assert resumed.history["train"] == full.history["train"]
+    a = load_file(str(tmp_path / "full" / "model.safetensors"))
+    b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert a["arm_head.weight"].shape[0] == 4 * 6 * 31
+    loaded = load_policy(tmp_path / "full")
+    assert (loaded.config.chunk, loaded.config.chunk_decay) == (4, 0.5)
+    obs, task = _frame_obs(datasets[1], 5)
+    assert loaded.act(obs, task).shape == (7,) and len(loaded._chunks) == 1
+    identity = torch.load(tmp_path / "full" / TRAIN_STATE_FILE, weights_only=True)["identity"]
+    assert identity["policy"]["chunk"] == 4 and "chunk_decay" not in identity["policy"]
+    # the temporal ensemble's weighting is inference only: a run resumes under another chunk_decay
+    other = SteerPolicyConfig(d_model=64, n_bins=31, chunk=4, chunk_decay=0.0)
+    more = kw | {"steps": 20, "policy": other}
+    assert train(_cfg(datasets[1], tmp_path / "full", resume=True, **more), progress=False).steps == 20
 
 
 def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
@@ -496,6 +526,12 @@ def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
     assert main(["train", "--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "y")]) == 1
     bad = ["train", "--dataset", str(src), "--out", str(tmp_path / "m"), "--arm-modes", "0"]
     assert main(bad) == 2 and not (tmp_path / "m").exists()
+    for opts in (
+        ["--chunk", "0"],
+        ["--chunk", "4", "--arm-modes", "2"],
+        ["--chunk", "4", "--chunk-decay", "-1"],
+    ):
+        assert main(bad[:-2] + opts) == 2 and not (tmp_path / "m").exists()
     # several datasets: each is checked; the unusable second one is named, and nothing is written
     _, steer_ds = datasets
     out = tmp_path / "z"
@@ -629,6 +665,86 @@ def test_mixture_arm_head_scores_whole_actions_and_acts_with_the_likeliest_compo
     assert torch.equal(out["arm"], out["arm_modes"][torch.arange(4), best])
     with pytest.raises(CheckpointError, match="arm_modes"):
         SteerPolicyConfig(arm_modes=0)
+
+
+def test_chunk_targets_stay_inside_their_instruction_run():
+    """Action chunking predicts a primitive's own next actions: never past its instruction run's end, never
+    into the next episode; the loss averages over the steps that exist."""
+    import torch
+    import torch.nn.functional as F
+
+    from steer.policies.steer_policy.training import TrainingData, chunk_frames, chunk_nll
+
+    # episode 0: instruction 0 for frames 0-2, instruction 1 for 3-4; episode 1: instruction 1 for 5-6.
+    # Frames 2 and 3 are also paired with the instruction before them (done samples, actions not trained).
+    data = TrainingData(
+        robot=np.zeros((7, 10)),
+        objects=np.zeros((7, 1, 17)),
+        actions=np.zeros((7, 7)),
+        episode=np.array([0, 0, 0, 0, 0, 1, 1]),
+        object_names=["cup"],
+        vocabulary=["a", "b"],
+        sample_frame=np.array([0, 1, 2, 3, 4, 3, 5, 6]),
+        sample_instr=np.array([0, 0, 0, 1, 1, 0, 1, 1]),
+        sample_done=np.zeros(8, dtype=np.float32),
+        sample_act=np.array([True, True, True, True, True, False, True, True]),
+    )
+    fut = chunk_frames(data, 3)
+    expected = [[0, 1, 2], [1, 2, -1], [2, -1, -1], [3, 4, -1], [4, -1, -1], [5, 6, -1], [6, -1, -1]]
+    assert fut.tolist() == expected
+    assert chunk_frames(data, 1).tolist() == [[i] for i in range(7)]
+
+    n = 5
+    logits = torch.randn(2, 3, 6, n)
+    bins = torch.randint(0, n, (7, 6))
+    future = torch.from_numpy(fut[[0, 2]])
+    loss = chunk_nll(logits, bins, future)
+    per_step = [F.cross_entropy(logits[0, j], bins[j]) for j in range(3)]
+    np.testing.assert_allclose(float(loss[0]), float(sum(per_step) / 3), rtol=1e-5)
+    # frame 2 ends its run: only its own action counts, whatever the other steps' logits say
+    np.testing.assert_allclose(float(loss[1]), float(F.cross_entropy(logits[1, 0], bins[2])), rtol=1e-5)
+
+
+def test_chunked_policy_acts_on_the_temporal_ensemble():
+    """With ``chunk`` H the arm head gives H steps of bin logits (``arm`` is the first); acting averages what
+    the last H predictions said about the current step, weighted by age, and a new primitive or instruction
+    starts afresh."""
+    import torch
+
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.errors import CheckpointError
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicy, SteerPolicyModel
+
+    n = 5
+    cfg = SteerPolicyConfig(d_model=32, n_bins=n, chunk=3, chunk_decay=np.log(2.0))
+    model = SteerPolicyModel(cfg).eval()
+    out = model(torch.randn(4, 10), torch.randn(4, 2, 17), torch.randn(2, 384), torch.randn(4, 384))
+    assert out["arm_chunk"].shape == (4, 3, 6, n) and torch.equal(out["arm"], out["arm_chunk"][:, 0])
+
+    def chunk(*bins: int) -> np.ndarray:  # a prediction sure of bin `bins[j]` for step j, every dimension
+        p = np.zeros((3, 6, n))
+        for j, b in enumerate(bins):
+            p[j, :, b] = 1.0
+        return p
+
+    policy = SteerPolicy(model, embedder=None)
+    first = policy._temporal_ensemble(chunk(0, 1, 2), "lift")
+    np.testing.assert_allclose(first[0], np.eye(n)[0])  # nothing older: the newest prediction alone
+    second = policy._temporal_ensemble(chunk(4, 4, 4), "lift")
+    # the older prediction's step-1 entry (bin 1) at weight 1/2, the newest's step 0 (bin 4) at weight 1
+    np.testing.assert_allclose(second[0], [0, 1 / 3, 0, 0, 2 / 3])
+    third = policy._temporal_ensemble(chunk(3, 3, 3), "lift")
+    np.testing.assert_allclose(third[0], [0.0, 0.0, 1 / 7, 4 / 7, 2 / 7])
+    fourth = policy._temporal_ensemble(chunk(0, 0, 0), "lift")  # the first prediction has aged out
+    np.testing.assert_allclose(fourth[0], [4 / 7, 0.0, 0.0, 2 / 7, 1 / 7])
+    again = policy._temporal_ensemble(chunk(2, 2, 2), "place")  # another instruction: afresh
+    np.testing.assert_allclose(again[0], np.eye(n)[2])
+    policy._temporal_ensemble(chunk(1, 1, 1), "place")
+    policy.reset()  # a new primitive: afresh
+    np.testing.assert_allclose(policy._temporal_ensemble(chunk(3, 3, 3), "place")[0], np.eye(n)[3])
+    for bad in ({"chunk": 0}, {"chunk": 2, "arm_modes": 2}, {"chunk_decay": -1.0}):
+        with pytest.raises(CheckpointError, match="chunk"):
+            SteerPolicyConfig(**bad)
 
 
 def test_bearing_feature_is_the_direction_from_the_base_and_must_fit_the_config():

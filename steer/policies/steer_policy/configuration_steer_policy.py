@@ -101,6 +101,14 @@ class SteerPolicyConfig:
             are mixed dimension by dimension, and the mean decoder averages them into a motion neither
             made. K > 1: a mixture of K such joint distributions with mixture weights, trained on the
             likelihood of the whole 6-D action; the policy acts with the most likely component only.
+        chunk: arm actions predicted per step (action chunking, as in ACT): the current one and the next
+            ``chunk - 1`` of the same instruction run, each its own bin distributions, all trained. 1
+            (default) predicts the current action only. With ``chunk`` H > 1 the policy acts on a temporal
+            ensemble: the bin probabilities that the last H forward passes gave for the current step,
+            averaged (see ``chunk_decay``), so that one step's prediction cannot turn the arm around on its
+            own. Needs ``arm_modes`` 1.
+        chunk_decay: weight ``exp(-chunk_decay * age)`` of a prediction made ``age`` steps ago in the temporal
+            ensemble (0: all H equal; larger: the newest counts more). Inference only.
         object_names: object names seen in training (names of unseen objects still work through MiniLM).
     """
 
@@ -132,6 +140,8 @@ class SteerPolicyConfig:
     decode: str = "mean"
     decode_window: int = 3
     arm_modes: int = 1
+    chunk: int = 1
+    chunk_decay: float = 0.25
     labels: str = "dense"
     dataset: str = ""
     seed: int = 0
@@ -164,6 +174,12 @@ class SteerPolicyConfig:
                 raise CheckpointError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.arm_modes < 1:
             raise CheckpointError(f"arm_modes must be >= 1, got {self.arm_modes}")
+        if self.chunk < 1:
+            raise CheckpointError(f"chunk must be >= 1, got {self.chunk}")
+        if self.chunk > 1 and self.arm_modes > 1:
+            raise CheckpointError("chunk > 1 needs arm_modes 1 (a chunked mixture head is not implemented)")
+        if self.chunk_decay < 0:
+            raise CheckpointError(f"chunk_decay must be >= 0, got {self.chunk_decay}")
         if self.d_model % self.n_heads:
             raise CheckpointError(f"d_model {self.d_model} is not divisible by n_heads {self.n_heads}")
 

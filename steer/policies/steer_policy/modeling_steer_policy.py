@@ -15,7 +15,9 @@ Architecture (:class:`SteerPolicyModel`), sized for CPU inference at batch 1:
   a separate 2-class gripper head (open/close), and a termination head: the probability that the primitive
   named by the instruction is finished in the current state. With ``arm_modes`` K > 1 the arm head is a
   mixture of K such joint distributions (and a K-way mixture weight), so that two distinct motions stay two
-  components instead of being mixed per dimension; the policy acts with the most likely component.
+  components instead of being mixed per dimension; the policy acts with the most likely component. With
+  ``chunk`` H > 1 the arm head predicts the next H actions (action chunking) and the policy acts on the
+  temporal ensemble of the last H predictions of the current step.
 
 :class:`SteerPolicy` wraps a trained model for the skill API: ``act(obs, instruction)`` -> ``(7,)`` action and
 ``done(obs, instruction)`` -> bool, from live :class:`sim_scenes.tabletop.TabletopEnv` observations. Its
@@ -93,7 +95,7 @@ class SteerPolicyModel(nn.Module):
         self.point_k = nn.Linear(config.text_dim, config.pointer_dim)
         self.target_in = _mlp(config.object_feature_dim, d, d)
         self.trunk = _mlp(3 * d, 2 * d, d)
-        self.arm_head = nn.Linear(d, config.arm_modes * 6 * config.n_bins)
+        self.arm_head = nn.Linear(d, config.chunk * config.arm_modes * 6 * config.n_bins)
         self.mode_head = nn.Linear(d, config.arm_modes) if config.arm_modes > 1 else None
         self.gripper_head = nn.Linear(d, 2)
         self.done_head = nn.Linear(d, 1)
@@ -132,7 +134,8 @@ class SteerPolicyModel(nn.Module):
             ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits, and ``pointer``
             ``(B, K)``: the target pointer's weights over the objects. With ``arm_modes`` M > 1 also
             ``arm_modes`` ``(B, M, 6, n_bins)`` (every component's bin logits) and ``mode`` ``(B, M)`` (mixture
-            logits); ``arm`` is then the most likely component's.
+            logits); ``arm`` is then the most likely component's. With ``chunk`` H > 1 also ``arm_chunk``
+            ``(B, H, 6, n_bins)``: the logits of the current and the next H - 1 actions (``arm`` is the first).
         """
         b, k = objects.shape[0], objects.shape[1]
         if names.dim() == 2:
@@ -163,6 +166,10 @@ class SteerPolicyModel(nn.Module):
             "done": self.done_head(h).squeeze(-1),
             "pointer": pointer,
         }
+        if self.config.chunk > 1:
+            chunk = self.arm_head(h).view(b, self.config.chunk, 6, self.config.n_bins)
+            out["arm_chunk"], out["arm"] = chunk, chunk[:, 0]
+            return out
         if self.mode_head is None:
             out["arm"] = self.arm_head(h).view(b, 6, self.config.n_bins)
             return out
@@ -353,6 +360,8 @@ class SteerPolicy:
         self._last: tuple[Any, str, PolicyOutput] | None = None
         self._closed: bool | None = None  # gripper state this policy commanded; None: read it off the fingers
         self._since_switch = 0  # steps since this policy last switched the gripper command
+        self._chunks: list[np.ndarray] = []  # the last `chunk` predictions (H, 6, n_bins), newest last
+        self._chunks_instruction: str | None = None
         self._names_key: tuple[str, ...] | None = None
         self._names_emb: torch.Tensor | None = None
 
@@ -370,6 +379,7 @@ class SteerPolicy:
         self._last = None
         self._closed = None
         self._since_switch = 0
+        self._chunks = []
 
     def _gripper(self, close_prob: float, state: np.ndarray) -> float:
         """The gripper command (+1 close / -1 open) for one step: an open gripper closes above
@@ -408,7 +418,10 @@ class SteerPolicy:
         )
         instr = torch.from_numpy(self.embedder.embed([instruction]))
         out = self.model(robot, objs, self._names(names), instr)
-        arm = torch.softmax(out["arm"][0], dim=-1).numpy()
+        if self.config.chunk > 1:
+            arm = self._temporal_ensemble(torch.softmax(out["arm_chunk"][0], dim=-1).numpy(), instruction)
+        else:
+            arm = torch.softmax(out["arm"][0], dim=-1).numpy()
         grip = float(torch.softmax(out["gripper"][0], dim=-1)[1])
         done = float(torch.sigmoid(out["done"][0]))
         action = np.empty(7)
@@ -425,6 +438,19 @@ class SteerPolicy:
         result = PolicyOutput(action=action, arm_probs=arm, gripper_close=grip, done=done)
         self._last = (obs, instruction, result)
         return result
+
+    def _temporal_ensemble(self, chunk_probs: np.ndarray, instruction: str) -> np.ndarray:
+        """``(6, n_bins)`` probabilities of the current action: the weighted mean of what each of the last
+        ``chunk`` predictions said about this step (a prediction ``age`` steps old offers its entry ``age``,
+        weighted ``exp(-chunk_decay * age)``). A new instruction starts the ensemble afresh."""
+        if instruction != self._chunks_instruction:
+            self._chunks, self._chunks_instruction = [], instruction
+        self._chunks.append(chunk_probs)
+        del self._chunks[: -self.config.chunk]
+        ages = np.arange(len(self._chunks))
+        entries = np.stack([self._chunks[-1 - a][a] for a in ages])  # (n, 6, n_bins)
+        w = np.exp(-self.config.chunk_decay * ages)
+        return np.tensordot(w / w.sum(), entries, axes=1)
 
     def act(self, obs: dict[str, Any], instruction: str) -> np.ndarray:
         """``(7,)`` action for ``obs`` under ``instruction``."""

@@ -124,9 +124,10 @@ class TrainConfig:
         for key in ("ema_decay", "balance"):
             if not d[key]:
                 d.pop(key)
-        for key, default in (("bearing_from", None), ("arm_modes", 1)):
+        for key, default in (("bearing_from", None), ("arm_modes", 1), ("chunk", 1)):
             if d["policy"].get(key) == default:
                 d["policy"].pop(key, None)
+        d["policy"].pop("chunk_decay", None)  # inference only: a resumed run may act differently
         roots = self.dataset_roots()
         d["dataset"] = roots[0] if len(roots) == 1 else roots  # one root stays a string: older runs resume
         return json.loads(json.dumps(d))
@@ -468,6 +469,27 @@ class _Tensors:
         self.done = torch.from_numpy(data.sample_done)
         self.act = torch.from_numpy(data.sample_act)
         self.instr_emb = torch.from_numpy(embeddings)
+        self.future = torch.from_numpy(chunk_frames(data, policy.chunk)) if policy.chunk > 1 else None
+
+
+def chunk_frames(data: TrainingData, chunk: int) -> np.ndarray:
+    """``(F, chunk)`` int64: for every frame, the frames of its next ``chunk`` actions (itself first), or -1
+    past the end of its instruction run (the same instruction, contiguous, in the same episode).
+
+    The action-chunking targets: a primitive's policy predicts its own future only, never the next
+    primitive's motion.
+    """
+    n = data.episode.size
+    instr = np.full(n, -1, dtype=np.int64)
+    acted = data.sample_act
+    instr[data.sample_frame[acted]] = data.sample_instr[acted]
+    change = np.ones(n, dtype=bool)
+    change[1:] = (np.diff(data.episode) != 0) | (np.diff(instr) != 0)
+    run = np.cumsum(change)
+    ahead = np.arange(n)[:, None] + np.arange(chunk)[None, :]
+    inside = ahead < n
+    ahead = np.where(inside, ahead, n - 1)
+    return np.where(inside & (run[ahead] == run[:, None]), ahead, -1)
 
 
 def arm_nll(out: dict[str, Any], bins: Any) -> Any:
@@ -488,6 +510,21 @@ def arm_nll(out: dict[str, Any], bins: Any) -> Any:
     return -torch.logsumexp(torch.log_softmax(out["mode"], dim=-1) + joint, dim=-1) / bins.shape[1]
 
 
+def chunk_nll(chunk_logits: Any, bins: Any, future: Any) -> Any:
+    """``(B,)`` arm loss with action chunking: the per-dimension cross-entropy of each predicted step,
+    averaged over the steps that exist (``future`` ``(B, H)`` frame indices, -1 past the run's end; the
+    first, the current frame, always exists) and the 6 dimensions.
+
+    ``chunk_logits``: ``(B, H, 6, n_bins)``; ``bins``: ``(F, 6)`` every frame's target bins.
+    """
+    import torch.nn.functional as F
+
+    valid = (future >= 0).float()
+    target = bins[future.clamp_min(0)]  # (B, H, 6)
+    ce = F.cross_entropy(chunk_logits.permute(0, 3, 1, 2), target, reduction="none").mean(-1)  # (B, H)
+    return (ce * valid).sum(1) / valid.sum(1)
+
+
 def compute_loss(
     model: Any, t: _Tensors, names: Any, idx: Any, instr: Any = None
 ) -> tuple[Any, dict[str, float]]:
@@ -495,6 +532,7 @@ def compute_loss(
 
     With a mixture arm head (``arm_modes`` > 1) the arm term is the negative log-likelihood of the whole 6-D
     bin vector under the mixture, divided by 6 (with one component it equals the per-dimension cross-entropy).
+    With action chunking (``chunk`` > 1) it is the cross-entropy averaged over the chunk (:func:`chunk_nll`).
 
     ``instr`` overrides the samples' instruction indices (name augmentation); default: their own.
 
@@ -509,7 +547,10 @@ def compute_loss(
     out = model(t.robot[fr], t.objects[fr], names, t.instr_emb[instr])
     act = t.act[idx]
     n_act = act.sum().clamp_min(1)
-    arm_ce = arm_nll(out, t.bins[fr])
+    if t.future is None:
+        arm_ce = arm_nll(out, t.bins[fr])
+    else:
+        arm_ce = chunk_nll(out["arm_chunk"], t.bins, t.future[fr])
     grip_ce = F.cross_entropy(out["gripper"], t.gripper[fr], reduction="none")
     arm = (arm_ce * act).sum() / n_act
     grip = (grip_ce * act).sum() / n_act
