@@ -449,9 +449,26 @@ def test_balanced_training_draws_other_batches_and_resumes(datasets, cache_dir, 
     assert not (tmp_path / "bad").exists()
 
 
-def test_bearing_and_mixture_training_records_them_and_resumes(datasets, cache_dir, tmp_path):
+def _train_interrupted_and_resumed(dataset: Path, tmp_path: Path, **kw) -> dict:
+    """Train ``tmp_path/full`` straight through and ``tmp_path/resumed`` stopped at step 8 then resumed;
+    assert both give the same loss history and weights; return the weights."""
     import torch
     from safetensors.torch import load_file
+
+    from steer.policies.steer_policy.training import train
+
+    full = train(_cfg(dataset, tmp_path / "full", **kw), progress=False)
+    train(_cfg(dataset, tmp_path / "resumed", **kw), progress=False, stop_at=8)
+    resumed = train(_cfg(dataset, tmp_path / "resumed", resume=True, **kw), progress=False)
+    assert resumed.history["train"] == full.history["train"]
+    a = load_file(str(tmp_path / "full" / "model.safetensors"))
+    b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    return a
+
+
+def test_bearing_and_mixture_training_records_them_and_resumes(datasets, cache_dir, tmp_path):
+    import torch
 
     from sim_scenes.tabletop import ROBOT_BASE_XY
     from steer import load_policy
@@ -469,13 +486,7 @@ def test_bearing_and_mixture_training_records_them_and_resumes(datasets, cache_d
         arm_modes=2,
     )
     kw = dict(steps=16, save_every=8, eval_every=8, batch_size=32, val_fraction=0.5, policy=small)
-    full = train(_cfg(datasets[1], tmp_path / "full", **kw), progress=False)
-    train(_cfg(datasets[1], tmp_path / "resumed", **kw), progress=False, stop_at=8)
-    resumed = train(_cfg(datasets[1], tmp_path / "resumed", resume=True, **kw), progress=False)
-    assert resumed.history["train"] == full.history["train"]
-    a = load_file(str(tmp_path / "full" / "model.safetensors"))
-    b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    _train_interrupted_and_resumed(datasets[1], tmp_path, **kw)
     loaded = load_policy(tmp_path / "full")
     assert loaded.config.bearing_from == base and loaded.config.arm_modes == 2
     assert loaded.model.mode_head is not None
@@ -490,7 +501,6 @@ def test_bearing_and_mixture_training_records_them_and_resumes(datasets, cache_d
 
 def test_chunked_training_records_the_chunk_and_resumes(datasets, cache_dir, tmp_path):
     import torch
-    from safetensors.torch import load_file
 
     from steer import load_policy
     from steer.policies.steer_policy import SteerPolicyConfig
@@ -498,13 +508,7 @@ def test_chunked_training_records_the_chunk_and_resumes(datasets, cache_dir, tmp
 
     small = SteerPolicyConfig(d_model=64, n_bins=31, chunk=4, chunk_decay=0.5)
     kw = dict(steps=16, save_every=8, eval_every=8, batch_size=32, val_fraction=0.5, policy=small)
-    full = train(_cfg(datasets[1], tmp_path / "full", **kw), progress=False)
-    train(_cfg(datasets[1], tmp_path / "resumed", **kw), progress=False, stop_at=8)
-    resumed = train(_cfg(datasets[1], tmp_path / "resumed", resume=True, **kw), progress=False)
-    assert resumed.history["train"] == full.history["train"]
-    a = load_file(str(tmp_path / "full" / "model.safetensors"))
-    b = load_file(str(tmp_path / "resumed" / "model.safetensors"))
-    assert all(torch.equal(a[k], b[k]) for k in a)
+    a = _train_interrupted_and_resumed(datasets[1], tmp_path, **kw)
     assert a["arm_head.weight"].shape[0] == 4 * 6 * 31
     loaded = load_policy(tmp_path / "full")
     assert (loaded.config.chunk, loaded.config.chunk_decay) == (4, 0.5)
