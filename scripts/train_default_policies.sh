@@ -3,14 +3,16 @@
 #
 #   bash scripts/train_default_policies.sh [WORKDIR]      # default WORKDIR: data/default_policies
 #
-# 1. collect 480 scripted demonstrations (seed 3; the 8 default tasks x 60), 2. relabel them with STEER's
-# primitives, 3. train the STEER policy (dense labels) and the RT-1-style baseline (the same frames with their
-# original coarse tasks) side by side, one torch thread each, 4. evaluate both on every suite (steerability
-# also on the seeds from 2000 and the held-out seeds from 3000; the scripted oracle beside them on pouring and
-# the held-out steerability seeds). Commands end on the state-based success detector (steer eval's default
-# --termination state). Each step is skipped when its output exists, so
-# an interrupted run continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints
-# (without train_state.pt) into steer/assets/policies/ to ship them.
+# 1. collect 1440 scripted demonstrations, half their places pressed onto the table (three collections of the
+# 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
+# 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
+# baseline (the same frames with their original coarse tasks) on all four as one, side by side, one torch
+# thread each, 4. evaluate both on every suite (steerability also on the seeds from 2000 and the held-out
+# seeds from 3000 and 6000, pouring also on the seeds from 4000 and 5000; the scripted oracle beside them on
+# pouring and the held-out steerability seeds). Commands end on the state-based success detector (steer
+# eval's default --termination state). Each step is skipped when its output exists, so an interrupted run
+# continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints (without
+# train_state.pt) into steer/assets/policies/ to ship them. About 2 h on 2 cores, 80 min of it collecting.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-data/default_policies}
@@ -18,14 +20,24 @@ STEER=${STEER:-.venv/bin/steer}
 export HF_HUB_OFFLINE=1
 mkdir -p "$WORK"
 
-[ -f "$WORK/sim/meta/info.json" ] || "$STEER" collect --episodes 480 --workers 2 --out "$WORK/sim" --seed 3
-[ -f "$WORK/sim_steer/meta/info.json" ] || "$STEER" relabel "$WORK/sim" "$WORK/sim_steer" --score "$WORK/sim/groundtruth.jsonl"
+collect() {  # collect NAME SEED [steer collect options...]
+  local name=$1 seed=$2
+  shift 2
+  [ -f "$WORK/$name/meta/info.json" ] || "$STEER" collect --workers 2 --out "$WORK/$name" --seed "$seed" "$@"
+  [ -f "$WORK/${name}_steer/meta/info.json" ] ||
+    "$STEER" relabel "$WORK/$name" "$WORK/${name}_steer" --score "$WORK/$name/groundtruth.jsonl"
+}
+collect sim3 3 --episodes 480 --press-prob 0.5
+collect sim5 5 --episodes 480 --press-prob 0.5
+collect sim7 7 --episodes 480 --press-prob 0.5
+collect sim_picks 9 --episodes 120 --press-prob 0.5 --tasks "pick blue bowl" "pick green block"
+DATA=("$WORK/sim3_steer" "$WORK/sim5_steer" "$WORK/sim7_steer" "$WORK/sim_picks_steer")
 
 train() {  # train OUT LABELS
   local resume=()
   [ -f "$WORK/$1/train_state.pt" ] && resume=(--resume)
-  "$STEER" train --dataset "$WORK/sim_steer" --out "$WORK/$1" --labels "$2" --steps 5000 --seed 1 --threads 1 \
-    --no-progress "${resume[@]}"
+  "$STEER" train --dataset "${DATA[@]}" --out "$WORK/$1" --labels "$2" --steps 10000 --balance 0.5 \
+    --seed 2 --threads 1 --no-progress "${resume[@]}"
 }
 train steer dense > "$WORK/train_steer.log" 2>&1 &
 train rt1_baseline original > "$WORK/train_rt1.log" 2>&1 &
@@ -40,6 +52,13 @@ for suite in steerability new_objects naming; do
 done
 "$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 1000 \
   --oracle --workers 2 --no-progress --json "$WORK/eval_pouring.json"
-# held out: run once, after every choice was made on the seeds above
+# the recipe and the training seed were chosen on these and on the pouring seeds from 1000 above
 "$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 3000 \
   --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_3000.json"
+"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 4000 \
+  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring_4000.json"
+# held out: run once, after every choice was made on the seeds above
+"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 6000 \
+  --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_6000.json"
+"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 5000 \
+  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring_5000.json"
