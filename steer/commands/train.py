@@ -27,7 +27,7 @@ Examples::
 Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 1 when the dataset or the resume
 state is unusable (the message names the problem and the fix), 2 on an option out of range (``--midline-y``
 not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk`` with ``--arm-modes``, a negative
-``--chunk-decay``).
+``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside [0, 1)); nothing is written then.
 """
 
 from __future__ import annotations
@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
-    from steer.policies.steer_policy.errors import PolicyError
+    from steer.policies.steer_policy.errors import CheckpointError, PolicyError, TrainingConfigError
     from steer.policies.steer_policy.features import object_feature_dim
     from steer.policies.steer_policy.training import TrainConfig, train
 
@@ -153,20 +153,6 @@ def run(args: argparse.Namespace) -> int:
             )
             return 2
 
-    if args.arm_modes < 1:
-        print(f"steer train: --arm-modes must be 1 or more, got {args.arm_modes}", file=sys.stderr)
-        return 2
-    if args.chunk < 1:
-        print(f"steer train: --chunk must be 1 or more, got {args.chunk}", file=sys.stderr)
-        return 2
-    if args.chunk > 1 and args.arm_modes > 1:
-        print(
-            "steer train: --chunk needs --arm-modes 1 (a chunked mixture head is not built)", file=sys.stderr
-        )
-        return 2
-    if args.chunk_decay < 0:
-        print(f"steer train: --chunk-decay must be >= 0, got {args.chunk_decay}", file=sys.stderr)
-        return 2
     bearing_from = None
     if args.bearing:
         from sim_scenes.tabletop import ROBOT_BASE_XY
@@ -177,6 +163,18 @@ def run(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
+    try:
+        policy = SteerPolicyConfig(
+            midline_y=midline_y,
+            bearing_from=bearing_from,
+            arm_modes=args.arm_modes,
+            chunk=args.chunk,
+            chunk_decay=args.chunk_decay,
+            object_feature_dim=object_feature_dim(midline_y, bearing_from),
+        )
+    except CheckpointError as exc:  # the config checks its own ranges; name the options, not the fields
+        print(f"steer train: error: {_as_options(exc)}", file=sys.stderr)
+        return 2
     cfg = TrainConfig(
         dataset=[Path(d) for d in args.dataset],  # one root keeps the single-dataset identity (TrainConfig)
         out=Path(args.out),
@@ -192,17 +190,13 @@ def run(args: argparse.Namespace) -> int:
         name_augment=args.name_augment,
         ema_decay=args.ema_decay,
         balance=args.balance,
-        policy=SteerPolicyConfig(
-            midline_y=midline_y,
-            bearing_from=bearing_from,
-            arm_modes=args.arm_modes,
-            chunk=args.chunk,
-            chunk_decay=args.chunk_decay,
-            object_feature_dim=object_feature_dim(midline_y, bearing_from),
-        ),
+        policy=policy,
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
+    except TrainingConfigError as exc:
+        print(f"steer train: error: {_as_options(exc)}", file=sys.stderr)
+        return 2
     except PolicyError as exc:
         print(f"steer train: error: {exc}", file=sys.stderr)
         return 1
@@ -225,3 +219,20 @@ def run(args: argparse.Namespace) -> int:
         )
     print(f"curve: {Path(result.out) / 'training_curve.png'}")
     return 0
+
+
+_OPTION_OF_FIELD = {
+    "arm_modes": "--arm-modes",
+    "chunk": "--chunk",
+    "chunk_decay": "--chunk-decay",
+    "balance": "--balance",
+    "ema_decay": "--ema-decay",
+}
+
+
+def _as_options(exc: Exception) -> str:
+    """The config's error message with its field names spelled as this command's options."""
+    import re
+
+    fields = r"\b(" + "|".join(_OPTION_OF_FIELD) + r")\b"  # whole words: "chunk" not in "chunk_decay"
+    return re.sub(fields, lambda m: _OPTION_OF_FIELD[m[1]], str(exc))

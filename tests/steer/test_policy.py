@@ -529,11 +529,15 @@ def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
     assert main(["train", "--dataset", str(src), "--out", str(tmp_path / "x"), "--no-progress"]) == 1
     assert main(["train", "--dataset", str(tmp_path / "missing"), "--out", str(tmp_path / "y")]) == 1
     bad = ["train", "--dataset", str(src), "--out", str(tmp_path / "m"), "--arm-modes", "0"]
+    capsys.readouterr()
     assert main(bad) == 2 and not (tmp_path / "m").exists()
+    assert "--arm-modes must be >= 1" in capsys.readouterr().err  # the option's name, not the config field's
     for opts in (
         ["--chunk", "0"],
         ["--chunk", "4", "--arm-modes", "2"],
         ["--chunk", "4", "--chunk-decay", "-1"],
+        ["--balance", "2"],
+        ["--ema-decay", "1"],
     ):
         assert main(bad[:-2] + opts) == 2 and not (tmp_path / "m").exists()
     # several datasets: each is checked; the unusable second one is named, and nothing is written
