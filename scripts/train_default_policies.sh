@@ -7,9 +7,9 @@
 # 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, side by side, one torch
-# thread each, 4. evaluate both on every suite (steerability also on the seeds from 2000 and the held-out
-# seeds from 3000 and 6000, pouring also on the seeds from 4000 and 5000; the scripted oracle beside them on
-# pouring and the held-out steerability seeds). Commands end on the state-based success detector (steer
+# thread each, 4. evaluate both on every suite (steerability also on the seeds from 2000 and 3000 and the
+# held-out seeds from 6000, pouring also on the seeds from 4000 and the held-out ones from 5000; the scripted
+# oracle beside them on pouring and the steerability seeds from 3000 and 6000). Commands end on the state-based success detector (steer
 # eval's default --termination state). Each step is skipped when its output exists, so an interrupted run
 # continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints (without
 # train_state.pt) into steer/assets/policies/ to ship them. About 2 h on 2 cores, 80 min of it collecting.

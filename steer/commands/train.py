@@ -159,10 +159,6 @@ def run(args: argparse.Namespace) -> int:
 
         bearing_from = [float(v) for v in ROBOT_BASE_XY]
 
-    if args.threads:
-        import torch
-
-        torch.set_num_threads(args.threads)
     try:
         policy = SteerPolicyConfig(
             midline_y=midline_y,
@@ -175,6 +171,10 @@ def run(args: argparse.Namespace) -> int:
     except CheckpointError as exc:  # the config checks its own ranges; name the options, not the fields
         print(f"steer train: error: {_as_options(exc)}", file=sys.stderr)
         return 2
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     cfg = TrainConfig(
         dataset=[Path(d) for d in args.dataset],  # one root keeps the single-dataset identity (TrainConfig)
         out=Path(args.out),
