@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import contextlib
 import io
 import json
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import tempfile
+import threading
 import time
 import urllib.request
 from collections.abc import Callable
@@ -54,6 +58,7 @@ class Shot:
 
 
 CALL_GRACE_S = 30.0  # how long past the shot's deadline one DevTools call may take before the test gives up
+SESSION_GRACE_S = 90.0  # how long past it the whole session may run before the browser is killed and retried
 
 
 def _free_port() -> int:
@@ -68,22 +73,39 @@ def screenshot(
     settle_s: float = 1.0,
     timeout_s: float = 40.0,
     until: Callable[[np.ndarray], bool] | None = None,
+    attempts: int = 2,
 ) -> Shot:
     """Open ``url`` in headless Chromium, wait until ``wait_js`` is truthy (polled), ``settle_s`` more, and shoot.
 
     With ``until``, shots are retaken (software WebGL fades the scene in over a few seconds) until
     ``until(image)`` holds or ``timeout_s`` is reached; the last shot is returned either way.
 
+    A session that stops answering (a renderer starved of CPU on a loaded 2-core machine once held a CI run
+    for its whole time limit) is abandoned after ``timeout_s + SESSION_GRACE_S``: the whole Chromium process
+    group is killed and a fresh browser tries again, up to ``attempts`` times in all.
+
     Raises:
         ChromiumMissing: no ``chromium`` on PATH.
+        RuntimeError: every attempt hung or failed (the message names the last reason).
     """
-    from PIL import Image
-
     exe = shutil.which("chromium")
     if exe is None:
         raise ChromiumMissing("Debian's chromium is not installed; run `bash scripts/setup.sh`")
+    reasons = []
+    for _ in range(attempts):
+        try:
+            return _one_session(exe, url, wait_js, settle_s, timeout_s, until)
+        except RuntimeError as err:
+            reasons.append(str(err))
+    raise RuntimeError(f"chromium failed {attempts} times: {'; '.join(reasons)}")
+
+
+def _one_session(exe: str, url: str, wait_js: str, settle_s: float, timeout_s: float, until) -> Shot:
+    from PIL import Image
+
     profile = tempfile.mkdtemp(prefix="steer-chromium-")
     port = _free_port()
+    # Its own process group, so the renderer, GPU and zygote children die with the browser.
     proc = subprocess.Popen(
         [
             exe,
@@ -95,6 +117,7 @@ def screenshot(
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        start_new_session=True,
     )
     try:
         deadline = time.monotonic() + timeout_s
@@ -108,14 +131,40 @@ def screenshot(
                 time.sleep(0.2)
         if ws_url is None:
             raise RuntimeError(f"chromium's DevTools endpoint on port {port} never came up")
-        return asyncio.run(_drive(ws_url, url, wait_js, settle_s, deadline, until, Image))
+        # The DevTools session runs in a daemon thread joined with a hard limit: whatever blocks in it (a
+        # call, the websocket's close, the event loop's shutdown) cannot hold the test past that limit.
+        result: dict = {}
+
+        def drive() -> None:
+            try:
+                result["shot"] = asyncio.run(_drive(ws_url, url, wait_js, settle_s, deadline, until, Image))
+            except BaseException as err:  # handed to the caller's thread below
+                result["error"] = err
+
+        worker = threading.Thread(target=drive, name="chromium-devtools", daemon=True)
+        worker.start()
+        worker.join(timeout_s + SESSION_GRACE_S)
+        if worker.is_alive():
+            raise RuntimeError(f"the chromium session hung for {timeout_s + SESSION_GRACE_S:.0f} s")
+        if "error" in result:
+            err = result["error"]
+            raise err if isinstance(err, RuntimeError) else RuntimeError(f"chromium session: {err!r}")
+        return result["shot"]
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _kill_group(proc)
         shutil.rmtree(profile, ignore_errors=True)
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """Terminate Chromium's whole process group; kill whatever is left (the browser after 10 s, its children)."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGTERM)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        proc.wait(timeout=10)
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        proc.wait(timeout=5)
 
 
 async def _drive(ws_url, url, wait_js, settle_s, deadline, until, Image) -> Shot:
