@@ -23,11 +23,13 @@ Examples::
     steer train --dataset data/sim_steer --out ckpt/rt1 --labels original --steps 3000 --seed 0
     steer train --dataset data/sim_steer --out ckpt/steer --steps 3000 --seed 0 --resume
     steer train --dataset data/sim_steer data/rollin_steer --out ckpt/dagger --steps 5000   # aggregated
+    steer train --dataset data/more_steer --out ckpt/more --init steer/assets/policies/steer --lr 3e-4
 
 Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 1 when the dataset or the resume
 state is unusable (the message names the problem and the fix), 2 on an option out of range (``--midline-y``
 not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk`` with ``--arm-modes``, a negative
-``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside [0, 1)); nothing is written then.
+``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside [0, 1), an ``--init`` checkpoint
+that is missing or trained with other labels or feature/head options); nothing is written then.
 """
 
 from __future__ import annotations
@@ -60,6 +62,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--steps", type=int, default=3000, help="optimizer steps in total (default 3000)")
     p.add_argument("--seed", type=int, default=0, help="seed of split, init, sampling, dropout (default 0)")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
+    p.add_argument(
+        "--init",
+        metavar="CKPT",
+        default=None,
+        help="warm start from this checkpoint's weights, action bins and normalization (e.g. a shipped "
+        "policy continued on new demonstrations); its --labels and feature/head options must match",
+    )
     p.add_argument("--batch-size", type=int, default=128, help="samples per step (default 128)")
     p.add_argument("--lr", type=float, default=1e-3, help="peak learning rate (default 1e-3)")
     p.add_argument("--val-fraction", type=float, default=0.15, help="episodes held out (default 0.15)")
@@ -191,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
         ema_decay=args.ema_decay,
         balance=args.balance,
         policy=policy,
+        init=Path(args.init) if args.init else None,
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
@@ -227,6 +237,7 @@ _OPTION_OF_FIELD = {
     "chunk_decay": "--chunk-decay",
     "balance": "--balance",
     "ema_decay": "--ema-decay",
+    "init": "--init",
 }
 
 

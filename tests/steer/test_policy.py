@@ -374,6 +374,46 @@ def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_warm_start_continues_the_checkpoint_and_checks_its_options(trained, datasets, cache_dir, tmp_path):
+    """``init``: the run starts from the checkpoint's weights (its first loss is the trained one, far below a
+    fresh network's), keeps its bins and normalization, counts its steps, resumes, and refuses a checkpoint
+    trained with other labels or feature options before loading any data."""
+    import dataclasses
+
+    import torch
+    from safetensors.torch import load_file
+
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.errors import TrainingConfigError
+    from steer.policies.steer_policy.training import train
+
+    ckpt, history = trained
+    base = SteerPolicyConfig.load(ckpt)
+    kw = dict(steps=20, save_every=10, eval_every=10, batch_size=32, lr=1e-4)
+    fresh = train(_cfg(datasets[1], tmp_path / "fresh", **kw), progress=False)
+    warm = train(_cfg(datasets[1], tmp_path / "warm", init=ckpt, **kw), progress=False)
+    assert warm.history["train"][0] < 0.7 * fresh.history["train"][0]
+    assert warm.history["train"][0] < 1.5 * float(np.mean(history["train"][-20:]))
+    cfg = SteerPolicyConfig.load(tmp_path / "warm")
+    assert cfg.steps == base.steps + 20 and cfg.warm_start == str(ckpt.resolve())
+    assert (cfg.action_low, cfg.action_high) == (base.action_low, base.action_high)
+    w, b = load_file(str(tmp_path / "warm" / "model.safetensors")), load_file(str(ckpt / "model.safetensors"))
+    assert torch.equal(w["robot_mean"], b["robot_mean"]) and torch.equal(w["object_std"], b["object_std"])
+    # interrupted and resumed: the same weights as the uninterrupted warm run
+    train(_cfg(datasets[1], tmp_path / "warm2", init=ckpt, **kw), progress=False, stop_at=15)
+    again = train(_cfg(datasets[1], tmp_path / "warm2", init=ckpt, resume=True, **kw), progress=False)
+    assert again.history["train"] == warm.history["train"]
+    # other labels, or other feature options, are refused before anything is written
+    with pytest.raises(TrainingConfigError, match="labels 'dense'"):
+        train(_cfg(datasets[1], tmp_path / "bad1", init=ckpt, labels="original", **kw), progress=False)
+    other = dataclasses.replace(_cfg(datasets[1], tmp_path).policy, midline_y=0.0, object_feature_dim=18)
+    with pytest.raises(TrainingConfigError, match="midline_y"):
+        train(_cfg(datasets[1], tmp_path / "bad2", init=ckpt, policy=other, **kw), progress=False)
+    with pytest.raises(TrainingConfigError, match="no model.safetensors"):
+        train(_cfg(datasets[1], tmp_path / "bad3", init=tmp_path / "nothing", **kw), progress=False)
+    assert not any((tmp_path / n).exists() for n in ("bad1", "bad2", "bad3"))
+
+
 def test_weight_average_is_what_is_saved_and_resumes(datasets, cache_dir, tmp_path):
     import torch
     from safetensors.torch import load_file
@@ -538,6 +578,7 @@ def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
         ["--chunk", "4", "--chunk-decay", "-1"],
         ["--balance", "2"],
         ["--ema-decay", "1"],
+        ["--init", str(tmp_path / "no_checkpoint")],
     ):
         assert main(bad[:-2] + opts) == 2 and not (tmp_path / "m").exists()
     # several datasets: each is checked; the unusable second one is named, and nothing is written

@@ -87,7 +87,9 @@ class SteerPolicyConfig:
         labels: ``dense`` (relabeled per-frame instructions) or ``original`` (coarse task), provenance only.
         dataset: dataset root the policy was trained on, provenance only.
         seed: training seed, provenance only.
-        steps: optimizer steps the weights have seen.
+        steps: optimizer steps the weights have seen (a warm start's included).
+        warm_start: the checkpoint whose weights the training started from (``steer train --init``; its own
+            ``config.json`` names its data), provenance only; empty when trained from scratch.
         decode: how an arm action is read off its bin distribution: ``mean`` (the expected bin centre, per
             dimension), ``argmax`` (RT-1: the most likely bin's centre) or ``local_mean`` (the
             probability-weighted mean of the bins within ``decode_window`` of the most likely one). ``mean`` is
@@ -146,6 +148,7 @@ class SteerPolicyConfig:
     dataset: str = ""
     seed: int = 0
     steps: int = 0
+    warm_start: str = ""
     object_names: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:

@@ -95,6 +95,10 @@ class TrainConfig:
             drawn with probability proportional to ``count(kind) ** -balance``. 0 is the plain uniform
             sampler over samples; 1 gives every kind the same share of the batches.
         policy: network sizes (the action range and feature sizes are filled in from the data).
+        init: warm start: a checkpoint directory (``steer train``'s ``--out``) whose weights, action bins
+            and input normalization the run starts from and keeps, so more data continues a trained policy
+            instead of training a new one. Its feature options (``midline_y``, ``bearing_from``) and head
+            (``arm_modes``, ``chunk``) must be the ones of ``policy``, and its labels ``labels``.
     """
 
     dataset: Path | list[Path]
@@ -114,6 +118,7 @@ class TrainConfig:
     ema_decay: float = 0.0
     balance: float = 0.0
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
+    init: Path | None = None
 
     def identity(self) -> dict[str, Any]:
         """The fields a resumed run must share with the saved one (everything but ``steps`` and ``resume``)."""
@@ -121,9 +126,11 @@ class TrainConfig:
         for k in ("steps", "resume", "out", "eval_every", "save_every"):
             d.pop(k)
         # options added after runs were saved are left out at their defaults, so those runs resume
-        for key in ("ema_decay", "balance"):
+        for key in ("ema_decay", "balance", "init"):
             if not d[key]:
                 d.pop(key)
+        if "init" in d:
+            d["init"] = str(Path(d["init"]).resolve())
         for key, default in (("bearing_from", None), ("arm_modes", 1), ("chunk", 1)):
             if d["policy"].get(key) == default:
                 d["policy"].pop(key, None)
@@ -592,6 +599,34 @@ def _evaluate(model: Any, t: _Tensors, names: Any, idx: Any, batch: int = 2048) 
     return {k: v / idx.numel() for k, v in sums.items()}
 
 
+def _load_init(cfg: TrainConfig) -> Any:
+    """The warm start's model (:attr:`TrainConfig.init`), checked against the run's options.
+
+    Raises:
+        TrainingConfigError: no checkpoint there, or one whose labels, features or head differ from the run's.
+    """
+    from steer.policies.steer_policy.errors import CheckpointError
+    from steer.policies.steer_policy.modeling_steer_policy import load_pretrained
+
+    try:
+        model, _ = load_pretrained(cfg.init)
+    except CheckpointError as exc:
+        raise TrainingConfigError(f"init: {exc}") from None
+    have, want = model.config, cfg.policy
+    diff = [
+        f"{name} {getattr(have, name)!r} (the run has {getattr(want, name)!r})"
+        for name in ("midline_y", "bearing_from", "arm_modes", "chunk")
+        if getattr(have, name) != getattr(want, name)
+    ]
+    if have.labels != cfg.labels:
+        diff.append(f"labels {have.labels!r} (the run has {cfg.labels!r})")
+    if diff:
+        raise TrainingConfigError(
+            f"init: {cfg.init} was trained with {', '.join(diff)}; pass the same options or train from scratch"
+        )
+    return model
+
+
 def _save_state(out: Path, state: dict[str, Any]) -> None:
     import torch
 
@@ -668,6 +703,7 @@ def train(
     log = log or (lambda s: None)
     out = Path(cfg.out)
     t_start = time.perf_counter()
+    init = _load_init(cfg) if cfg.init is not None else None  # checked before the data load
     roots = cfg.dataset_roots()
     data = merge_training_data(
         [
@@ -683,18 +719,21 @@ def train(
     sample_train = frame_is_train[data.sample_frame]
     train_idx = torch.from_numpy(np.flatnonzero(sample_train))
     val_idx = torch.from_numpy(np.flatnonzero(~sample_train))
-    low, high = action_range(data.actions[frame_is_train])
+    if init is None:
+        low, high = action_range(data.actions[frame_is_train])
+        base = cfg.policy.to_dict() | {"action_low": low, "action_high": high}
+    else:  # the bins the weights were trained on; actions outside them fall in the end bins
+        base = init.config.to_dict() | {"warm_start": str(Path(cfg.init).resolve())}
     policy_cfg = SteerPolicyConfig.from_dict(
-        cfg.policy.to_dict()
+        base
         | {
-            "action_low": low,
-            "action_high": high,
             "labels": cfg.labels,
             "dataset": " + ".join(roots),
             "seed": cfg.seed,
             "object_names": data.object_names,
         }
     )
+    init_steps = init.config.steps if init is not None else 0
     embedder = TextEmbedder()
     if cfg.name_augment > 0:
         texts, aug_table = name_augmentation_table(data.vocabulary, data.object_names)
@@ -714,6 +753,8 @@ def train(
     torch.manual_seed(cfg.seed)
     model = SteerPolicyModel(policy_cfg)
     model.set_normalization(data.robot[frame_is_train], data.objects[frame_is_train])
+    if init is not None:  # its weights and its normalization buffers, which the weights were fitted to
+        model.load_state_dict(init.state_dict())
     decay = [p for n, p in model.named_parameters() if p.dim() >= 2 and "type_emb" not in n]
     no_decay = [p for n, p in model.named_parameters() if p.dim() < 2 or "type_emb" in n]
     opt = torch.optim.AdamW(
@@ -754,7 +795,7 @@ def train(
         raise TrainingResumeError(f"{out} already holds a training run; pass --resume or choose a new --out")
 
     def checkpoint(step: int) -> None:
-        model.config.steps = served.config.steps = step
+        model.config.steps = served.config.steps = init_steps + step
         save_pretrained(out, served, embedder.vocabulary)
         _save_state(
             out,
