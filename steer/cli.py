@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 
 #: Subcommand modules under ``steer.commands``, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = ("collect", "relabel", "train", "eval", "run", "serve", "demo", "view", "roam")
@@ -29,13 +31,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    # SIGTERM's default action ends this process at once and orphans its worker processes (`steer eval
+    # --workers`, `steer collect --workers` go on computing with nobody to report to). As SystemExit it
+    # unwinds instead: the worker pools' context managers terminate the workers, atomic writes clean up.
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_module", None):
         parser.print_help()
         return 2
-    return int(args._module.run(args) or 0)
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm) if in_main_thread else None
+    try:
+        return int(args._module.run(args) or 0)
+    finally:
+        if (
+            in_main_thread and previous is not None
+        ):  # called in-process (tests, notebooks): leave the caller's handler as it was
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
