@@ -8,11 +8,12 @@
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, side by side, one torch
 # thread each, 4. evaluate both on every suite (steerability also on the seeds from 2000 and 3000 and the
-# held-out seeds from 6000, pouring also on the seeds from 4000 and the held-out ones from 5000; the scripted
-# oracle beside them on pouring and the steerability seeds from 3000 and 6000). Commands end on the state-based success detector (steer
-# eval's default --termination state). Each step is skipped when its output exists, so an interrupted run
-# continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints (without
-# train_state.pt) into steer/assets/policies/ to ship them. About 2 h on 2 cores, 80 min of it collecting.
+# held-out seeds from 6000 and 8000, pouring also on the seeds from 4000 and the held-out ones from 5000 and
+# 7000; the scripted oracle beside them on pouring and steerability from 3000). Commands end on the
+# state-based success detector (steer eval's default --termination state). Each collection and training is
+# skipped when its output exists, so an interrupted run continues (`steer train --resume` picks up the last
+# checkpoint). Copy the checkpoints (without train_state.pt) into steer/assets/policies/ to ship them.
+# About 2 h on 2 cores, 80 min of it collecting.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-data/default_policies}
@@ -62,3 +63,8 @@ done
   --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_6000.json"
 "$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 5000 \
   --oracle --workers 2 --no-progress --json "$WORK/eval_pouring_5000.json"
+# held out a second time (session 21, new seeds, run once on the shipped weights)
+"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 8000 \
+  --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_8000.json"
+"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 7000 \
+  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring_7000.json"
