@@ -45,26 +45,23 @@ train rt1_baseline original > "$WORK/train_rt1.log" 2>&1 &
 wait
 tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
 
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 2000 \
-  --workers 2 --no-progress --json "$WORK/eval_steerability_2000.json"
+evaluate() {  # evaluate SUITE EPISODES SEED JSON [steer eval options...]: both checkpoints, side by side
+  local suite=$1 episodes=$2 seed=$3 json=$4
+  shift 4
+  "$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite "$suite" --episodes "$episodes" \
+    --seed "$seed" --workers 2 --no-progress --json "$WORK/$json" "$@"
+}
+evaluate steerability 4 2000 eval_steerability_2000.json
 for suite in steerability new_objects naming; do
-  "$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite "$suite" --episodes 3 --seed 1000 \
-    --workers 2 --no-progress --json "$WORK/eval_$suite.json"
+  evaluate "$suite" 3 1000 "eval_$suite.json"
 done
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 1000 \
-  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring.json"
+evaluate pouring 20 1000 eval_pouring.json --oracle
 # the recipe and the training seed were chosen on these and on the pouring seeds from 1000 above
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 3000 \
-  --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_3000.json"
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 4000 \
-  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring_4000.json"
+evaluate steerability 4 3000 eval_steerability_3000.json --oracle
+evaluate pouring 20 4000 eval_pouring_4000.json --oracle
 # held out: run once, after every choice was made on the seeds above
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 6000 \
-  --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_6000.json"
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 5000 \
-  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring_5000.json"
+evaluate steerability 4 6000 eval_steerability_6000.json --oracle
+evaluate pouring 20 5000 eval_pouring_5000.json --oracle
 # held out a second time (session 21, new seeds, run once on the shipped weights)
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite steerability --episodes 4 --seed 8000 \
-  --oracle --workers 2 --no-progress --json "$WORK/eval_steerability_8000.json"
-"$STEER" eval --policy "$WORK/steer" --baseline "$WORK/rt1_baseline" --suite pouring --episodes 20 --seed 7000 \
-  --oracle --workers 2 --no-progress --json "$WORK/eval_pouring_7000.json"
+evaluate steerability 4 8000 eval_steerability_8000.json --oracle
+evaluate pouring 20 7000 eval_pouring_7000.json --oracle
