@@ -44,14 +44,15 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_module", None):
         parser.print_help()
         return 2
-    in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _exit_on_sigterm) if in_main_thread else None
+    # signal handlers can only be set from the main thread; called in-process (tests, notebooks), the
+    # caller's handler is put back afterwards
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
         return int(args._module.run(args) or 0)
     finally:
-        if (
-            in_main_thread and previous is not None
-        ):  # called in-process (tests, notebooks): leave the caller's handler as it was
+        if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 
 
