@@ -100,6 +100,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "gives every kind the same share",
     )
     p.add_argument(
+        "--close-radius",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="also label 'close' the open frames just before each demonstrated close whose hand is within M "
+        "metres (and 0.1 rad) of where the demonstrator closed, e.g. 0.012: at the grasp pose the recorded "
+        "labels say 'open' a step away from 'close' (default 0: the recorded labels)",
+    )
+    p.add_argument(
         "--midline-y",
         default="0.0",
         metavar="Y|none",
@@ -201,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
         balance=args.balance,
         policy=policy,
         init=Path(args.init) if args.init else None,
+        close_radius=args.close_radius,
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
@@ -238,6 +248,7 @@ _OPTION_OF_FIELD = {
     "balance": "--balance",
     "ema_decay": "--ema-decay",
     "init": "--init",
+    "close_radius": "--close-radius",
 }
 
 

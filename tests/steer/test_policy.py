@@ -579,6 +579,7 @@ def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
         ["--balance", "2"],
         ["--ema-decay", "1"],
         ["--init", str(tmp_path / "no_checkpoint")],
+        ["--close-radius", "0.5"],
     ):
         assert main(bad[:-2] + opts) == 2 and not (tmp_path / "m").exists()
     # several datasets: each is checked; the unusable second one is named, and nothing is written
@@ -590,6 +591,50 @@ def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
     assert main(argv) == 1
     assert "missing2" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_close_labels_extend_back_to_the_frames_at_the_closing_pose():
+    """``--close-radius``: the open frames just before a close whose hand is within the radius (and 0.1 rad)
+    of the closing pose become "close"; the walk back stops at the first frame outside, at a turned wrist,
+    at the instruction run's start and at the episode's start; the arm labels never change."""
+    from steer.policies.steer_policy.training import extend_close_labels
+    from steer_common.rotations import axis_angle_to_matrix, matrix_to_quat
+
+    level = [0.0, 0.0, 0.0, 1.0]  # xyzw identity
+    turned = matrix_to_quat(axis_angle_to_matrix(np.array([0.0, 0.0, 0.3]))).tolist()
+    # (episode, instruction, x of the hand, quaternion, gripper label)
+    frames = [
+        (0, 0, 0.050, level, -1),  # 4 cm out: stays open, and ends the walk back from frame 4
+        (0, 0, 0.020, level, -1),  # 2 cm out: outside a 1.2 cm radius
+        (0, 0, 0.010, level, -1),  # relabeled
+        (0, 0, 0.004, level, -1),  # relabeled
+        (0, 0, 0.000, level, 1),  # the demonstrated close
+        (0, 0, 0.000, level, 1),
+        (0, 1, 0.005, level, -1),  # next instruction run (a place): open again
+        (1, 0, 0.003, turned, -1),  # episode 1: the wrist 0.3 rad off the closing pose: stays open
+        (1, 0, 0.001, level, -1),  # relabeled
+        (1, 0, 0.000, level, 1),
+        (2, 0, 0.000, level, -1),  # episode 2 opens at the closing pose: nothing before it to relabel
+        (2, 1, 0.000, level, 1),  # a close at the first frame of a run: the run before is not touched
+    ]
+    episode = np.array([f[0] for f in frames])
+    instr = np.array([f[1] for f in frames])
+    state = np.zeros((len(frames), 9))
+    state[:, 0] = [f[2] for f in frames]
+    state[:, 3:7] = [f[3] for f in frames]
+    actions = np.zeros((len(frames), 7))
+    actions[:, :6] = np.arange(len(frames) * 6).reshape(-1, 6)
+    actions[:, 6] = [f[4] for f in frames]
+
+    new, n = extend_close_labels(actions, state, episode, instr, radius=0.012)
+    assert new[:, 6].tolist() == [-1, -1, 1, 1, 1, 1, -1, -1, 1, 1, -1, 1]
+    assert n == 3
+    np.testing.assert_array_equal(new[:, :6], actions[:, :6])
+    assert actions[2, 6] == -1  # the input is not modified
+    same, n0 = extend_close_labels(actions, state, episode, instr, radius=0.0)
+    assert n0 == 0 and np.array_equal(same, actions)
+    wide, _ = extend_close_labels(actions, state, episode, instr, radius=0.03)
+    assert wide[:, 6].tolist()[:4] == [-1, 1, 1, 1]
 
 
 def test_name_augmentation_table_paraphrases_only_the_object():

@@ -58,6 +58,7 @@ from steer.policies.steer_policy.features import (
 )
 from steer_common.errors import DatasetIOError
 from steer_common.lerobot_io import episode_bounds, open_layout, read_columns
+from steer_common.rotations import quat_to_matrix
 
 TRAIN_STATE_FILE = "train_state.pt"
 CURVE_FILE = "training_curve.png"
@@ -99,6 +100,10 @@ class TrainConfig:
             and input normalization the run starts from and keeps, so more data continues a trained policy
             instead of training a new one. Its feature options (``midline_y``, ``bearing_from``) and head
             (``arm_modes``, ``chunk``) must be the ones of ``policy``, and its labels ``labels``.
+        close_radius: extend every gripper close backwards in time (:func:`extend_close_labels`): the
+            open-labeled frames just before a close whose hand is within this many metres (and
+            :data:`CLOSE_TURN` radians) of where the demonstrator closed are labeled "close" too. 0 (default)
+            keeps the recorded labels.
     """
 
     dataset: Path | list[Path]
@@ -119,6 +124,7 @@ class TrainConfig:
     balance: float = 0.0
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
     init: Path | None = None
+    close_radius: float = 0.0
 
     def identity(self) -> dict[str, Any]:
         """The fields a resumed run must share with the saved one (everything but ``steps`` and ``resume``)."""
@@ -126,7 +132,7 @@ class TrainConfig:
         for k in ("steps", "resume", "out", "eval_every", "save_every"):
             d.pop(k)
         # options added after runs were saved are left out at their defaults, so those runs resume
-        for key in ("ema_decay", "balance", "init"):
+        for key in ("ema_decay", "balance", "init", "close_radius"):
             if not d[key]:
                 d.pop(key)
         if "init" in d:
@@ -188,14 +194,71 @@ def _original_tasks(root: Path) -> dict[int, str] | None:
     return out
 
 
+#: Turn (radians) within which a frame before a close counts as at the closing pose (:func:`extend_close_labels`);
+#: the demonstrator's own "near enough to close" tolerance (``sim_scenes.scripted.close_enough``).
+CLOSE_TURN = 0.1
+
+
+def extend_close_labels(
+    actions: np.ndarray,
+    state: np.ndarray,
+    episode: np.ndarray,
+    instr: np.ndarray,
+    radius: float,
+    turn: float = CLOSE_TURN,
+    gripper_threshold: float = 0.0,
+) -> tuple[np.ndarray, int]:
+    """Label "close" the open frames just before each close whose hand is already at the closing pose.
+
+    The demonstrator moves in at a few millimetres per step and closes the moment it is within 4 mm of its
+    grasp point, so at the grasp pose one frame says "close" and the frames a step or two away say "open and
+    advance": the network's close probability there is about 0.3, and a hand that stops a centimetre off, or
+    a little past the point (never demonstrated), is told to keep its fingers open (pouring seeds 1011 and
+    4009: the hand at the grasp point for 250 steps, p(close) 0.03). Walking back from each open-to-close
+    label change, within the episode and the instruction run, every frame whose end effector is within
+    ``radius`` metres and ``turn`` radians of its pose at the close gets the close label; the walk stops at
+    the first frame outside. The arm labels are unchanged (the hand still advances while the fingers close).
+
+    Args:
+        actions: ``(F, 7)`` recorded actions; column 6 is the gripper (``> gripper_threshold`` is close).
+        state: ``(F, 9)`` robot state (eef position, xyzw quaternion, fingers).
+        episode, instr: ``(F,)`` episode and instruction index per frame.
+        radius: metres; 0 returns the actions unchanged.
+
+    Returns:
+        ``(actions with the extended labels (a copy), frames relabeled)``.
+    """
+    actions = np.array(actions, copy=True)
+    if radius <= 0:
+        return actions, 0
+    closed = actions[:, 6] > gripper_threshold
+    onsets = np.flatnonzero(closed[1:] & ~closed[:-1] & (episode[1:] == episode[:-1])) + 1
+    rot = quat_to_matrix(state[:, 3:7])
+    close_value = float(actions[closed, 6].max()) if closed.any() else 1.0
+    relabeled = 0
+    for i in onsets.tolist():
+        j = i - 1
+        while j >= 0 and episode[j] == episode[i] and instr[j] == instr[i] and not closed[j]:
+            near = np.linalg.norm(state[j, :3] - state[i, :3]) <= radius
+            cos = (np.trace(rot[j].T @ rot[i]) - 1.0) / 2.0
+            if not (near and np.arccos(np.clip(cos, -1.0, 1.0)) <= turn):
+                break
+            actions[j, 6] = close_value
+            relabeled += 1
+            j -= 1
+    return actions, relabeled
+
+
 def load_training_data(
     dataset: str | Path,
     labels: str,
     done_window: int = 2,
     midline_y: float | None = None,
     bearing_from: list[float] | None = None,
+    close_radius: float = 0.0,
 ) -> TrainingData:
-    """Read a dataset's columns and build the samples for ``labels`` (module docstring).
+    """Read a dataset's columns and build the samples for ``labels`` (module docstring); ``close_radius``
+    extends the gripper's close labels backwards (:func:`extend_close_labels`).
 
     Raises:
         TrainingDataError: the dataset is missing or incomplete, lacks a needed column, is not relabeled
@@ -284,7 +347,7 @@ def load_training_data(
     return TrainingData(
         robot=robot,
         objects=objs,
-        actions=arr["action"].astype(np.float32),
+        actions=extend_close_labels(arr["action"], state, episode, instr, close_radius)[0].astype(np.float32),
         episode=episode,
         object_names=names,
         vocabulary=vocabulary,
@@ -696,6 +759,11 @@ def train(
             f"balance must be in [0, 1] (0: uniform over samples, 1: uniform over instruction kinds), got "
             f"{cfg.balance}"
         )
+    if not 0.0 <= cfg.close_radius <= 0.05:
+        raise TrainingConfigError(
+            f"close_radius must be in [0, 0.05] metres (0 keeps the recorded gripper labels), got "
+            f"{cfg.close_radius}"
+        )
     if not 0.0 <= cfg.ema_decay < 1.0:
         raise TrainingConfigError(
             f"ema_decay must be in [0, 1) (0 turns the weight average off), got {cfg.ema_decay}"
@@ -708,7 +776,12 @@ def train(
     data = merge_training_data(
         [
             load_training_data(
-                r, cfg.labels, cfg.policy.done_window, cfg.policy.midline_y, cfg.policy.bearing_from
+                r,
+                cfg.labels,
+                cfg.policy.done_window,
+                cfg.policy.midline_y,
+                cfg.policy.bearing_from,
+                cfg.close_radius,
             )
             for r in roots
         ],
@@ -897,6 +970,7 @@ def train(
         "steps": step,
         "labels": cfg.labels,
         "dataset": roots[0] if len(roots) == 1 else roots,
+        "options": identity,
         "train_episodes": train_eps.tolist(),
         "val_episodes": val_eps.tolist(),
         "vocabulary": data.vocabulary,
