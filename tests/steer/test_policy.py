@@ -399,6 +399,19 @@ def test_warm_start_continues_the_checkpoint_and_checks_its_options(trained, dat
     assert (cfg.action_low, cfg.action_high) == (base.action_low, base.action_high)
     w, b = load_file(str(tmp_path / "warm" / "model.safetensors")), load_file(str(ckpt / "model.safetensors"))
     assert torch.equal(w["robot_mean"], b["robot_mean"]) and torch.equal(w["object_std"], b["object_std"])
+    # the checkpoint's cached instruction embeddings are saved on, also those of instructions the new data lacks
+    import shutil
+
+    from steer.policies.steer_policy.modeling_steer_policy import load_pretrained, save_pretrained
+
+    model, vocabulary = load_pretrained(ckpt)
+    extra = tmp_path / "init_extra"
+    shutil.copytree(ckpt, extra)
+    save_pretrained(extra, model, vocabulary | {"wave at the camera": np.ones(model.config.text_dim)})
+    train(_cfg(datasets[1], tmp_path / "warm_extra", init=extra, **(kw | {"steps": 2})), progress=False)
+    saved = load_pretrained(tmp_path / "warm_extra")[1]
+    assert set(vocabulary) | {"wave at the camera"} <= set(saved)
+    np.testing.assert_array_equal(saved["wave at the camera"], np.ones(model.config.text_dim))
     # interrupted and resumed: the same weights as the uninterrupted warm run
     train(_cfg(datasets[1], tmp_path / "warm2", init=ckpt, **kw), progress=False, stop_at=15)
     again = train(_cfg(datasets[1], tmp_path / "warm2", init=ckpt, resume=True, **kw), progress=False)

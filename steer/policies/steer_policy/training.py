@@ -662,8 +662,9 @@ def _evaluate(model: Any, t: _Tensors, names: Any, idx: Any, batch: int = 2048) 
     return {k: v / idx.numel() for k, v in sums.items()}
 
 
-def _load_init(cfg: TrainConfig) -> Any:
-    """The warm start's model (:attr:`TrainConfig.init`), checked against the run's options.
+def _load_init(cfg: TrainConfig) -> tuple[Any, dict[str, np.ndarray]]:
+    """The warm start's model (:attr:`TrainConfig.init`), checked against the run's options, and its cached
+    instruction embeddings (saved on with the run's, so that its instructions need no MiniLM either).
 
     Raises:
         TrainingConfigError: no checkpoint there, or one whose labels, features or head differ from the run's.
@@ -672,7 +673,7 @@ def _load_init(cfg: TrainConfig) -> Any:
     from steer.policies.steer_policy.modeling_steer_policy import load_pretrained
 
     try:
-        model, _ = load_pretrained(cfg.init)
+        model, vocabulary = load_pretrained(cfg.init)
     except CheckpointError as exc:
         raise TrainingConfigError(f"init: {exc}") from None
     have, want = model.config, cfg.policy
@@ -687,7 +688,7 @@ def _load_init(cfg: TrainConfig) -> Any:
         raise TrainingConfigError(
             f"init: {cfg.init} was trained with {', '.join(diff)}; pass the same options or train from scratch"
         )
-    return model
+    return model, vocabulary
 
 
 def _save_state(out: Path, state: dict[str, Any]) -> None:
@@ -771,7 +772,7 @@ def train(
     log = log or (lambda s: None)
     out = Path(cfg.out)
     t_start = time.perf_counter()
-    init = _load_init(cfg) if cfg.init is not None else None  # checked before the data load
+    init, init_vocabulary = _load_init(cfg) if cfg.init is not None else (None, {})  # before the data load
     roots = cfg.dataset_roots()
     data = merge_training_data(
         [
@@ -869,7 +870,7 @@ def train(
 
     def checkpoint(step: int) -> None:
         model.config.steps = served.config.steps = init_steps + step
-        save_pretrained(out, served, embedder.vocabulary)
+        save_pretrained(out, served, init_vocabulary | embedder.vocabulary)
         _save_state(
             out,
             {
