@@ -7,13 +7,16 @@
 # 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, side by side, one torch
-# thread each, 4. evaluate both on every suite (steerability also on the seeds from 2000 and 3000 and the
-# held-out seeds from 6000 and 8000, pouring also on the seeds from 4000 and the held-out ones from 5000 and
-# 7000; the scripted oracle beside them on pouring and steerability from 3000). Commands end on the
-# state-based success detector (steer eval's default --termination state). Each collection and training is
-# skipped when its output exists, so an interrupted run continues (`steer train --resume` picks up the last
-# checkpoint). Copy the checkpoints (without train_state.pt) into steer/assets/policies/ to ship them.
-# About 2 h on 2 cores, 80 min of it collecting.
+# thread each (the checkpoints shipped in session 19: steer_s19, rt1_s19), 4. collect 720 more (240 picks of
+# the pink cup and the red can, 480 of the 8 default tasks; seed 11) and continue both checkpoints on them
+# for 4000 steps (`--init`), each demonstrated close extended back over the frames already at the closing
+# pose (`--close-radius 0.012`): the shipped steer and rt1_baseline (session 22), 5. evaluate those on every
+# suite (steerability also on the seeds from 2000 and 3000 and the held-out seeds from 6000 and 8000, pouring
+# also on the seeds from 4000 and the held-out ones from 5000 and 7000; the scripted oracle beside them on
+# pouring and steerability from 3000). Commands end on the state-based success detector (steer eval's default
+# --termination state). Each collection and training is skipped when its output exists, so an interrupted run
+# continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints (without
+# train_state.pt) into steer/assets/policies/ to ship them. About 3 h on 2 cores, 2 h of it collecting.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-data/default_policies}
@@ -34,14 +37,26 @@ collect sim7 7 --episodes 480 --press-prob 0.5
 collect sim_picks 9 --episodes 120 --press-prob 0.5 --tasks "pick blue bowl" "pick green block"
 DATA=("$WORK/sim3_steer" "$WORK/sim5_steer" "$WORK/sim7_steer" "$WORK/sim_picks_steer")
 
-train() {  # train OUT LABELS
-  local resume=()
-  [ -f "$WORK/$1/train_state.pt" ] && resume=(--resume)
-  "$STEER" train --dataset "${DATA[@]}" --out "$WORK/$1" --labels "$2" --steps 10000 --balance 0.5 \
-    --seed 2 --threads 1 --no-progress "${resume[@]}"
+train() {  # train OUT LABELS [steer train options...]
+  local out=$1 labels=$2 resume=()
+  shift 2
+  [ -f "$WORK/$out/train_state.pt" ] && resume=(--resume)
+  "$STEER" train --dataset "${DATA[@]}" --out "$WORK/$out" --labels "$labels" --balance 0.5 \
+    --seed 2 --threads 1 --no-progress "${resume[@]}" "$@"
 }
-train steer dense > "$WORK/train_steer.log" 2>&1 &
-train rt1_baseline original > "$WORK/train_rt1.log" 2>&1 &
+train steer_s19 dense --steps 10000 > "$WORK/train_steer_s19.log" 2>&1 &
+train rt1_s19 original --steps 10000 > "$WORK/train_rt1_s19.log" 2>&1 &
+wait
+tail -n 4 "$WORK/train_steer_s19.log" "$WORK/train_rt1_s19.log"
+
+collect cupcan 11 --episodes 240 --press-prob 0.5 --tasks "pick pink cup" "pick red can"
+collect sim11 11 --episodes 480 --press-prob 0.5
+DATA=("$WORK/cupcan_steer" "$WORK/sim11_steer")
+# 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say 14,000)
+train steer dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
+  > "$WORK/train_steer.log" 2>&1 &
+train rt1_baseline original --init "$WORK/rt1_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
+  > "$WORK/train_rt1.log" 2>&1 &
 wait
 tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
 
@@ -62,6 +77,6 @@ evaluate pouring 20 4000 eval_pouring_4000.json --oracle
 # held out: run once, after every choice was made on the seeds above
 evaluate steerability 4 6000 eval_steerability_6000.json --oracle
 evaluate pouring 20 5000 eval_pouring_5000.json --oracle
-# held out a second time (session 21, new seeds, run once on the shipped weights)
+# held out a second time (session 21, new seeds, run once on the session-19 weights)
 evaluate steerability 4 8000 eval_steerability_8000.json --oracle
 evaluate pouring 20 7000 eval_pouring_7000.json --oracle
