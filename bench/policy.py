@@ -9,8 +9,9 @@
   ``--dataset`` (a relabeled dataset; default: the shipped checkpoint's record of its training run when the
   dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead).
 - **Default training wall-clock** (target at most 20 minutes on 2 cores): read from the shipped
-  checkpoint's ``train_log.json`` (``steps_per_second`` and ``seconds`` of the run that produced it), and
-  projected from this run's throughput for the default step count.
+  checkpoint's ``train_log.json`` (``steps_per_second`` and ``seconds`` of the run that produced it, plus,
+  for a warm start, ``init_steps`` and ``init_seconds`` of the runs before it), and projected from this run's
+  throughput for the default step count.
 
 Prints the machine it ran on; the load average matters on shared machines.
 """
@@ -142,10 +143,17 @@ def main() -> int:
     if record:
         wall = record.get("seconds")
         wall_s = f"{wall / 60:.1f} min" if wall else "not recorded"
-        print(
+        line = (
             f"default training run (from {log_path}): {default_steps} steps at "
-            f"{record.get('steps_per_second', float('nan')):.1f} steps/s, wall-clock {wall_s} (target <= 20 min)"
+            f"{record.get('steps_per_second', float('nan')):.1f} steps/s, wall-clock {wall_s}"
         )
+        if record.get("init_seconds"):  # a warm start: what produced its starting checkpoint counts too
+            total = (wall or 0.0) + record["init_seconds"]
+            line += (
+                f", continuing a checkpoint trained {record['init_steps']} steps in "
+                f"{record['init_seconds'] / 60:.1f} min: {total / 60:.1f} min in all"
+            )
+        print(line + " (target <= 20 min)")
     if sps and default_steps:
         print(
             f"  projected from this run's throughput: {default_steps / sps / 60:.1f} min for {default_steps} steps"

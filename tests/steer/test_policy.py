@@ -396,6 +396,13 @@ def test_warm_start_continues_the_checkpoint_and_checks_its_options(trained, dat
     assert warm.history["train"][0] < 1.5 * float(np.mean(history["train"][-20:]))
     cfg = SteerPolicyConfig.load(tmp_path / "warm")
     assert cfg.steps == base.steps + 20 and cfg.warm_start == str(ckpt.resolve())
+    # its log says what the starting checkpoint cost (bench/policy.py adds it to the run's own wall-clock)
+    import json
+
+    init_log = json.loads((ckpt / "train_log.json").read_text())
+    warm_log = json.loads((tmp_path / "warm" / "train_log.json").read_text())
+    assert warm_log["init_steps"] == init_log["steps"] and warm_log["init_seconds"] == init_log["seconds"]
+    assert "init_steps" not in json.loads((tmp_path / "fresh" / "train_log.json").read_text())
     assert (cfg.action_low, cfg.action_high) == (base.action_low, base.action_high)
     w, b = load_file(str(tmp_path / "warm" / "model.safetensors")), load_file(str(ckpt / "model.safetensors"))
     assert torch.equal(w["robot_mean"], b["robot_mean"]) and torch.equal(w["object_std"], b["object_std"])

@@ -691,6 +691,22 @@ def _load_init(cfg: TrainConfig) -> tuple[Any, dict[str, np.ndarray]]:
     return model, vocabulary
 
 
+def _init_lineage(cfg: TrainConfig) -> dict[str, Any]:
+    """For a warm start, the steps and wall-clock seconds that produced its starting checkpoint (from that
+    checkpoint's own ``train_log.json``, its own starts included), so the log says what the weights cost in
+    all; empty for a run from scratch or a start whose log is missing."""
+    if cfg.init is None:
+        return {}
+    path = Path(cfg.init) / LOG_FILE
+    try:
+        record = json.loads(path.read_text())
+        steps = int(record["steps"]) + int(record.get("init_steps", 0))
+        seconds = float(record["seconds"]) + float(record.get("init_seconds", 0.0))
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    return {"init_steps": steps, "init_seconds": seconds}
+
+
 def _save_state(out: Path, state: dict[str, Any]) -> None:
     import torch
 
@@ -980,6 +996,7 @@ def train(
         "first_train_loss": history["train"][0] if history["train"] else None,
         "last_train_loss": float(np.mean(history["train"][-50:])) if history["train"] else None,
         "val": history["val"],
+        **_init_lineage(cfg),
     }
     _atomic_write(out / LOG_FILE, lambda p: Path(p).write_text(json.dumps(summary, indent=2)))
     return result
