@@ -12,7 +12,7 @@ training and validation sets; the checkpoint directory receives, every ``--save-
   recall, throughput).
 
 Every file is written to a temporary name and moved into place, so an interrupted run leaves the last complete
-checkpoint. Ctrl-C saves after the current step. ``--resume`` continues a run to the same result as an
+checkpoint. Ctrl-C or SIGTERM saves after the current step. ``--resume`` continues a run to the same result as an
 uninterrupted one with the same options.
 
 Examples::
@@ -25,11 +25,12 @@ Examples::
     steer train --dataset data/sim_steer data/rollin_steer --out ckpt/dagger --steps 5000   # aggregated
     steer train --dataset data/more_steer --out ckpt/more --init steer/assets/policies/steer --lr 3e-4
 
-Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 1 when the dataset or the resume
-state is unusable (the message names the problem and the fix), 2 on an option out of range (``--midline-y``
-not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk`` with ``--arm-modes``, a negative
-``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside [0, 1), an ``--init`` checkpoint
-that is missing or trained with other labels or feature/head options); nothing is written then.
+Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 143 after SIGTERM (saved
+too), 1 when the dataset or the resume state is unusable (the message names the problem and the fix), 2 on
+an option out of range (``--midline-y`` not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk``
+with ``--arm-modes``, a negative ``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside
+[0, 1), ``--close-radius`` outside [0, 0.05], an ``--init`` checkpoint that is missing or trained with
+other labels or feature/head options); nothing is written then.
 """
 
 from __future__ import annotations
@@ -151,6 +152,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
+    import signal
     import sys
     from pathlib import Path
 
@@ -238,6 +240,8 @@ def run(args: argparse.Namespace) -> int:
             f"recall {v['done_recall']:.2f}"
         )
     print(f"curve: {Path(result.out) / 'training_curve.png'}")
+    if result.stop_signal == signal.SIGTERM:  # saved and resumable, but stopped: say so to the supervisor
+        return 128 + signal.SIGTERM
     return 0
 
 

@@ -657,6 +657,38 @@ def test_close_labels_extend_back_to_the_frames_at_the_closing_pose():
     assert wide[:, 6].tolist()[:4] == [-1, 1, 1, 1]
 
 
+def test_sigterm_saves_the_run_and_exits_143(datasets, cache_dir, tmp_path):
+    """``steer train`` stopped by SIGTERM (a supervisor, a session's end) saves after the current step, as
+    Ctrl-C does, and says it was stopped (exit 143); the saved state is the step it reports."""
+    import signal
+    import time
+
+    import torch
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "steer.cli", "train", "--dataset", str(datasets[1]), "--out", str(out)]
+    cmd += ["--steps", "100000", "--eval-every", "5", "--save-every", "100000", "--threads", "1"]
+    cmd += ["--no-progress", "--val-fraction", "0.5"]
+    env = os.environ | {"HF_HUB_OFFLINE": "1", "STEER_CACHE_DIR": str(cache_dir)}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        for line in proc.stderr:  # training has started once the first validation line is out
+            if line.startswith("step 5:") or time.monotonic() > deadline:
+                break
+        proc.send_signal(signal.SIGTERM)
+        rest, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert "interrupted" in rest
+    state = torch.load(out / "train_state.pt", weights_only=False)
+    assert 5 <= state["step"] < 100000
+    assert f"steps: {state['step']}" in rest
+
+
 def test_name_augmentation_table_paraphrases_only_the_object():
     from relabel.templates import EVAL_ADJECTIVE
     from steer.policies.steer_policy.training import name_augmentation_table

@@ -22,7 +22,7 @@ instruction, are extra "done" samples (their actions are not trained).
 
 Runs are seeded and deterministic: the episode split, the batch sampler (its own ``torch.Generator``),
 initialization and dropout all derive from ``seed``. Every ``save_every`` steps (and at the end, or on Ctrl-C
-after the current step) the checkpoint directory gets the inference files (:func:`save_pretrained`) and one
+or SIGTERM after the current step) the checkpoint directory gets the inference files (:func:`save_pretrained`) and one
 ``train_state.pt`` with model, optimizer, RNG states and history, each written to a temporary file and moved
 into place with ``os.replace``. ``resume`` continues from ``train_state.pt``; the result is bit-identical to a
 run that was never interrupted.
@@ -511,7 +511,8 @@ class TrainResult:
         history: ``train`` (per-step loss) and ``val`` (list of ``{step, loss, ...}``) records.
         seconds: wall-clock of this invocation.
         steps_per_second: training throughput of this invocation.
-        interrupted: stopped early (Ctrl-C or ``stop_at``), after saving.
+        interrupted: stopped early (Ctrl-C, SIGTERM or ``stop_at``), after saving.
+        stop_signal: the signal that stopped it (``SIGINT`` or ``SIGTERM``), None otherwise.
     """
 
     out: Path
@@ -520,6 +521,7 @@ class TrainResult:
     seconds: float
     steps_per_second: float
     interrupted: bool = False
+    stop_signal: int | None = None
 
 
 class _Tensors:
@@ -905,10 +907,18 @@ def train(
 
     if start == 0 and not history["val"] and val_idx.numel():
         history["val"].append({"step": 0, **_evaluate(served, tensors, names_emb, val_idx)})
+    # Ctrl-C and SIGTERM (a supervisor, a session's end) both stop after the current step and save, so the
+    # run resumes from there; handlers can only be set from the main thread.
     stop = threading.Event()
-    old_handler = None
+    stop_signal: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop_signal.append(signum)
+        stop.set()
+
+    old_handlers: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
-        old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
+        old_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     bar = None
     if progress:
         from tqdm import tqdm
@@ -969,8 +979,8 @@ def train(
     finally:
         if bar is not None:
             bar.close()
-        if old_handler is not None:
-            signal.signal(signal.SIGINT, old_handler)
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
     loop_s = time.perf_counter() - t_loop
     done_steps = step - start
     result = TrainResult(
@@ -980,6 +990,7 @@ def train(
         seconds=time.perf_counter() - t_start,
         steps_per_second=done_steps / loop_s if loop_s > 0 else 0.0,
         interrupted=interrupted,
+        stop_signal=stop_signal[0] if interrupted and stop_signal else None,
     )
     from steer.policies.steer_policy.modeling_steer_policy import _atomic_write
 
