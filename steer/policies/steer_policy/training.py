@@ -58,7 +58,7 @@ from steer.policies.steer_policy.features import (
 )
 from steer_common.errors import DatasetIOError
 from steer_common.lerobot_io import episode_bounds, open_layout, read_columns
-from steer_common.rotations import quat_to_matrix
+from steer_common.rotations import matrix_to_axis_angle, quat_to_matrix
 
 TRAIN_STATE_FILE = "train_state.pt"
 CURVE_FILE = "training_curve.png"
@@ -240,8 +240,7 @@ def extend_close_labels(
         j = i - 1
         while j >= 0 and episode[j] == episode[i] and instr[j] == instr[i] and not closed[j]:
             near = np.linalg.norm(state[j, :3] - state[i, :3]) <= radius
-            cos = (np.trace(rot[j].T @ rot[i]) - 1.0) / 2.0
-            if not (near and np.arccos(np.clip(cos, -1.0, 1.0)) <= turn):
+            if not (near and np.linalg.norm(matrix_to_axis_angle(rot[j].T @ rot[i])) <= turn):
                 break
             actions[j, 6] = close_value
             relabeled += 1
