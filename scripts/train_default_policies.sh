@@ -7,8 +7,9 @@
 # 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, side by side, one torch
-# thread each (the checkpoints shipped in session 19: steer_s19, rt1_s19), 4. collect 720 more (240 picks of
-# the pink cup and the red can, 480 of the 8 default tasks; seed 11) and continue both checkpoints on them
+# thread each (the checkpoints shipped in session 19: steer_s19, rt1_s19), 4. collect 920 more (240 picks of
+# the pink cup and the red can, 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and the can,
+# three in four lying with the top towards the midline, seed 13) and continue both checkpoints on them
 # for 4000 steps (`--init`), each demonstrated close extended back over the frames already at the closing
 # pose (`--close-radius 0.012`): the shipped steer and rt1_baseline (session 22), 5. evaluate those on every
 # suite (steerability also on the seeds from 2000 and 3000 and the held-out seeds from 6000 and 8000, pouring
@@ -51,7 +52,10 @@ tail -n 4 "$WORK/train_steer_s19.log" "$WORK/train_rt1_s19.log"
 
 collect cupcan 11 --episodes 240 --press-prob 0.5 --tasks "pick pink cup" "pick red can"
 collect sim11 11 --episodes 480 --press-prob 0.5
-DATA=("$WORK/cupcan_steer" "$WORK/sim11_steer")
+# 200 stand-ups, three in four of a cup or can lying with its top towards the midline (session 23)
+collect upright13 13 --episodes 200 --press-prob 0.5 --lying-inward 0.75 \
+  --tasks "place pink cup upright" "place red can upright"
+DATA=("$WORK/cupcan_steer" "$WORK/sim11_steer" "$WORK/upright13_steer")
 # 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say 14,000)
 train steer dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
   > "$WORK/train_steer.log" 2>&1 &

@@ -50,6 +50,8 @@ class CollectConfig:
             primitives with a learner, DAgger-style; None (default): the scripted expert alone.
         press_prob: chance that a place pushes the object onto the table before letting go, labeled "open"
             (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): never.
+        lying_inward: chance that a place-upright task's object lies with its top towards the robot's
+            midline (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): always away from it.
     """
 
     out: Path
@@ -65,6 +67,7 @@ class CollectConfig:
     repo_id: str = "local/steer_sim"
     rollin: Any = None
     press_prob: float = 0.0
+    lying_inward: float = 0.0
 
 
 @dataclass
@@ -100,16 +103,14 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 # Worker side: one environment per process.
 
 _ENV = None
-_ROLLIN = None
-_PRESS_PROB = 0.0
+_DEMO_OPTIONS: dict[str, Any] = {}  # run_demo keywords: rollin, press_prob, lying_inward
 
 
 def _init_worker(
-    scene: str, cameras: tuple[str, ...], image_size: int, rollin: Any = None, press_prob: float = 0.0
+    scene: str, cameras: tuple[str, ...], image_size: int, demo_options: dict[str, Any] | None = None
 ) -> None:
-    global _ENV, _ROLLIN, _PRESS_PROB
-    _ROLLIN = rollin
-    _PRESS_PROB = press_prob
+    global _ENV, _DEMO_OPTIONS
+    _DEMO_OPTIONS = dict(demo_options or {})
     os.environ.setdefault("MUJOCO_GL", "egl")
     from sim_scenes.tabletop import TabletopEnv, scene_config
 
@@ -127,9 +128,7 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
     attempts = 0
     for attempt in range(MAX_ATTEMPTS):
         attempts += 1
-        demo = run_demo(
-            env, task, seed=episode_seed(seed, index, attempt), rollin=_ROLLIN, press_prob=_PRESS_PROB
-        )
+        demo = run_demo(env, task, seed=episode_seed(seed, index, attempt), **_DEMO_OPTIONS)
         if demo.truth.success or keep_failures:
             break
     obs = demo.observations
@@ -155,9 +154,13 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
     }
 
 
+def _demo_options(cfg: CollectConfig) -> dict[str, Any]:
+    return {"rollin": cfg.rollin, "press_prob": cfg.press_prob, "lying_inward": cfg.lying_inward}
+
+
 def _iter_episodes(cfg: CollectConfig, jobs: list) -> Iterator[dict[str, Any]]:
     if cfg.workers <= 1:
-        _init_worker(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin, cfg.press_prob)
+        _init_worker(cfg.scene, cfg.cameras, cfg.image_size, _demo_options(cfg))
         for job in jobs:
             yield _record_episode(job)
         return
@@ -165,7 +168,7 @@ def _iter_episodes(cfg: CollectConfig, jobs: list) -> Iterator[dict[str, Any]]:
     with ctx.Pool(
         cfg.workers,
         initializer=_init_worker,
-        initargs=(cfg.scene, cfg.cameras, cfg.image_size, cfg.rollin, cfg.press_prob),
+        initargs=(cfg.scene, cfg.cameras, cfg.image_size, _demo_options(cfg)),
     ) as pool:
         yield from pool.imap(_record_episode, jobs, chunksize=1)
 

@@ -332,6 +332,7 @@ def run_demo(
     max_steps: int = 900,
     rollin: RollIn | None = None,
     press_prob: float = 0.0,
+    lying_inward: float = 0.0,
 ) -> Demo:
     """Reset ``env`` with ``seed`` and execute ``task``; returns the demo (check ``demo.truth.success``).
 
@@ -344,10 +345,16 @@ def run_demo(
         press_prob: chance that a place pushes the held object onto the table before letting go
             (:func:`sim_scenes.scripted.press`, labeled "open"), drawn from its own stream: everything before
             a pressed place is the demonstration without presses. 0: never.
+        lying_inward: chance that a place-upright task's object lies with its top towards the robot's
+            midline instead of away from it (drawn from its own stream). Standing it up then ends in a side
+            grasp from the far side, the grasp a side-grasped cup tipped over in the hand is held by. 0: never.
     """
     validate_task(task, env.specs)
     rng = np.random.default_rng([seed, 7])  # decorrelated from the scene's placement stream
-    options = {"lying": [task.obj]} if task.kind == "place_upright" else {}
+    options: dict = {}
+    if task.kind == "place_upright":
+        inward = lying_inward > 0 and np.random.default_rng([seed, 17]).random() < lying_inward
+        options = {"lying": [task.obj], "lying_top": "inward" if inward else "outward"}
     obs = env.reset(seed=seed, options=options)
     approach = approach or choose_approach(task, env, rng)
     style = style or Style.sample(rng)

@@ -27,6 +27,10 @@ from steer_common.rotations import quat_to_matrix, quat_wxyz_to_xyzw
 TABLE_TOP_Z = 0.8
 TABLE_SIZE = (0.9, 1.0, 0.05)
 ROBOT_BASE_XY = np.array([-0.56, 0.0])
+
+#: Where a lying object's top points at reset (``TabletopEnv.reset(options={"lying_top": ...})``).
+LYING_TOPS: tuple[str, ...] = ("outward", "inward")
+
 #: Reachable, uncluttered region where objects are placed (x, y ranges in world coordinates).
 PLACEMENT_X = (-0.18, 0.04)
 PLACEMENT_Y = (-0.24, 0.24)
@@ -239,7 +243,9 @@ class TabletopEnv:
         """Reset the robot and place every object; returns the first observation.
 
         Options:
-            lying: names of objects to lay on their side (top pointing away from the robot's midline).
+            lying: names of objects to lay on their side.
+            lying_top: where a lying object's top points: ``outward`` (away from the robot's midline, the
+                default) or ``inward`` (towards it).
             positions: ``{name: (x, y)}`` to pin objects instead of sampling them.
         """
         options = options or {}
@@ -252,7 +258,10 @@ class TabletopEnv:
                 f"unknown objects {sorted(unknown)}; scene objects: {', '.join(self.object_names)}"
             )
         self._env.reset()
-        layout = self._sample_layout(lying, options.get("positions", {}))
+        lying_top = options.get("lying_top", "outward")
+        if lying_top not in LYING_TOPS:
+            raise SceneError(f"unknown lying_top {lying_top!r}; valid: {', '.join(LYING_TOPS)}")
+        layout = self._sample_layout(lying, options.get("positions", {}), inward=lying_top == "inward")
         for name, (pos, quat_wxyz) in layout.items():
             self.sim.data.set_joint_qpos(self._joint_names[name], np.concatenate([pos, quat_wxyz]))
         self._place_balls(layout)
@@ -283,8 +292,13 @@ class TabletopEnv:
         self._env.close()
 
     # ----------------------------------------------------------------------------------------------------
-    def _sample_layout(self, lying: set[str], pinned: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Rejection-sample non-overlapping positions; clutter goes in a ring around its centre object."""
+    def _sample_layout(
+        self, lying: set[str], pinned: dict, inward: bool = False
+    ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Rejection-sample non-overlapping positions; clutter goes in a ring around its centre object.
+
+        ``inward``: lying objects point their top towards the robot's midline instead of away from it.
+        """
         rng = self._rng
         placed: dict[str, tuple[np.ndarray, float]] = {}
         layout = {}
@@ -318,11 +332,12 @@ class TabletopEnv:
             placed[name] = (xy, footprint)
             yaw = rng.uniform(-np.pi, np.pi)
             if name in lying:
-                # Lay it down with its top pointing away from the robot's midline, so that standing it up from a
-                # top-down grasp ends in a side grasp the arm can reach (see sim_scenes.scripted).
+                # Lay it down with its top pointing across the workspace, away from the robot's midline (or
+                # towards it), so that standing it up from a top-down grasp ends in a side grasp the arm can
+                # reach (see sim_scenes.scripted).
                 radial = np.arctan2(xy[1] - ROBOT_BASE_XY[1], xy[0] - ROBOT_BASE_XY[0])
                 outward = radial + (np.pi / 2 if xy[1] >= ROBOT_BASE_XY[1] else -np.pi / 2)
-                q = _quat_wxyz_lying(outward + rng.uniform(-0.3, 0.3))
+                q = _quat_wxyz_lying(outward + (np.pi if inward else 0.0) + rng.uniform(-0.3, 0.3))
                 z = TABLE_TOP_Z + geom.radius
             else:
                 if spec.kind == "kettle":

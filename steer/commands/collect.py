@@ -70,6 +70,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "labeled 'open' (shows a policy that set an object down too low to let go); drawn from its own "
         "stream, so the rest of each demonstration is unchanged (default 0: never)",
     )
+    p.add_argument(
+        "--lying-inward",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="chance that a 'place X upright' task's object lies with its top towards the robot's midline "
+        "instead of away from it; standing it up then ends in a side grasp from the far side, the grasp "
+        "of a cup tipped over in the hand after a side grasp from there (a pour's 'reorient vertical'); "
+        "drawn from its own stream (default 0: always away)",
+    )
     return p
 
 
@@ -103,9 +113,10 @@ def run(args: argparse.Namespace) -> int:
             max_steps=args.rollin_steps,
             max_grasp_steps=args.rollin_grasp_steps,
         )
-    if not 0.0 <= args.press_prob <= 1.0:
-        print(f"steer collect: error: --press-prob must be in [0, 1], got {args.press_prob}", file=sys.stderr)
-        return 2
+    for flag, value in (("--press-prob", args.press_prob), ("--lying-inward", args.lying_inward)):
+        if not 0.0 <= value <= 1.0:
+            print(f"steer collect: error: {flag} must be in [0, 1], got {value}", file=sys.stderr)
+            return 2
     cfg = CollectConfig(
         out=Path(args.out),
         tasks=list(args.tasks),
@@ -120,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         repo_id=args.repo_id,
         rollin=rollin,
         press_prob=args.press_prob,
+        lying_inward=args.lying_inward,
     )
     try:
         with tqdm(total=cfg.episodes, desc="collect", unit="episode") as bar:

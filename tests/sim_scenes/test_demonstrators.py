@@ -210,6 +210,24 @@ def test_press_prob_presses_places_on_their_own_stream(env):
     assert len(b) > len(a)
 
 
+def test_lying_inward_stands_up_a_cup_lying_with_its_top_towards_the_midline(env):
+    """run_demo(lying_inward=1): the cup starts with its top towards y = 0, and the script still stands it up."""
+    from steer_common.rotations import quat_to_matrix
+
+    task = Task("place_upright", "pink cup")
+    for seed in (5, 6):
+        for lying_inward, side in ((1.0, -1), (0.0, 1)):
+            demo = run_demo(env, task, seed=seed, lying_inward=lying_inward)
+            assert demo.truth.success, (seed, lying_inward)
+            start = demo.observations[0]["objects"]["pink cup"]
+            away = np.sign(start[1])  # the direction away from the midline
+            assert quat_to_matrix(start[3:])[1, 2] * away * side > 0.5, (seed, lying_inward)
+            # Stood up, the cup is held in a side grasp: from the midline outwards when it lay pointing away
+            # from it, from the far side inwards (the hand pointing back across) when it lay pointing in.
+            stood = demo.observations[demo.truth.segments[2].start]
+            assert quat_to_matrix(stood["eef_quat"])[1, 2] * away * side > 0.5, (seed, lying_inward)
+
+
 def test_primitive_detector_follows_the_scripted_pour(env):
     """The state-based termination: each primitive's goal is reached by the script's end, not at its start."""
     from sim_scenes.checkers import PrimitiveDetector

@@ -65,6 +65,21 @@ def test_lying_option_lays_the_object_down(env):
     assert is_lying(env, "red can")
 
 
+@pytest.mark.parametrize("seed", [5, 6, 7])
+def test_lying_top_points_away_from_or_towards_the_midline(env, seed):
+    from sim_scenes.scripted import object_axis
+
+    tops = {}
+    for lying_top in ("outward", "inward"):
+        obs = env.reset(seed=seed, options={"lying": ["pink cup"], "lying_top": lying_top})
+        y = obs["objects"]["pink cup"][1]
+        # The top's sideways component, signed so that positive is away from the midline (y = 0).
+        tops[lying_top] = object_axis(env, "pink cup")[1] * np.sign(y)
+    assert tops["outward"] > 0.5 and tops["inward"] < -0.5
+    with pytest.raises(SceneError, match="valid: outward, inward"):
+        env.reset(seed=seed, options={"lying": ["pink cup"], "lying_top": "up"})
+
+
 def test_camera_images_are_upright_rgb():
     env = TabletopEnv(TabletopConfig(cameras=("agentview",), image_size=64))
     obs = env.reset(seed=0)
