@@ -9,6 +9,6 @@
 Importing this package is cheap; robosuite is imported when a scene is built.
 """
 
-from sim_scenes.errors import DemonstrationFailed, SceneError
+from sim_scenes.errors import DemonstrationFailed, PlacementError, SceneError
 
-__all__ = ["DemonstrationFailed", "SceneError"]
+__all__ = ["DemonstrationFailed", "PlacementError", "SceneError"]

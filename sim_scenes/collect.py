@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from sim_scenes.errors import SceneError
+from sim_scenes.errors import PlacementError, SceneError
 from steer_common import sim_layout
 
 MAX_ATTEMPTS = 6
@@ -128,7 +128,13 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
     attempts = 0
     for attempt in range(MAX_ATTEMPTS):
         attempts += 1
-        demo = run_demo(env, task, seed=episode_seed(seed, index, attempt), **_DEMO_OPTIONS)
+        try:
+            demo = run_demo(env, task, seed=episode_seed(seed, index, attempt), **_DEMO_OPTIONS)
+        except PlacementError:
+            # A crowded seed (a lying object takes more room): the next attempt's seed lays the table anew.
+            if attempt == MAX_ATTEMPTS - 1 and demo is None:
+                raise
+            continue
         if demo.truth.success or keep_failures:
             break
     obs = demo.observations

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from sim_scenes.errors import SceneError
+from sim_scenes.errors import PlacementError, SceneError
 from sim_scenes.objects import Geometry, ObjectSpec, object_geoms
 from steer_common.rotations import quat_to_matrix, quat_wxyz_to_xyzw
 
@@ -328,7 +328,10 @@ class TabletopEnv:
                 ):
                     break
             else:
-                raise SceneError(f"could not place {name!r} without overlap; use fewer or smaller objects")
+                raise PlacementError(
+                    f"could not place {name!r} without overlap in 500 tries; try another seed, or use fewer or "
+                    "smaller objects"
+                )
             placed[name] = (xy, footprint)
             yaw = rng.uniform(-np.pi, np.pi)
             if name in lying:

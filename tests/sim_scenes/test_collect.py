@@ -99,3 +99,24 @@ def test_same_seed_gives_the_same_dataset_with_any_worker_count(dataset, tmp_pat
     for col in ("observation.state", "action", "episode_index", "task_index"):
         np.testing.assert_array_equal(np.array(a[col].to_pylist()), np.array(b[col].to_pylist()))
     assert (dataset / "groundtruth.jsonl").read_text() == (again / "groundtruth.jsonl").read_text()
+
+
+def test_a_seed_whose_layout_cannot_be_placed_is_a_failed_attempt(tmp_path, monkeypatch):
+    """A PlacementError at reset (a crowded random layout) moves on to the next attempt's seed."""
+    from sim_scenes import PlacementError
+    from sim_scenes.collect import episode_seed
+    from sim_scenes.tabletop import TabletopEnv
+
+    seeds = []
+    reset = TabletopEnv.reset
+
+    def crowded_once(self, seed=None, options=None):
+        seeds.append(seed)
+        if len(seeds) == 1:
+            raise PlacementError("could not place 'red can' without overlap in 500 tries")
+        return reset(self, seed=seed, options=options)
+
+    monkeypatch.setattr(TabletopEnv, "reset", crowded_once)
+    summary = collect(CollectConfig(out=tmp_path / "ds", tasks=["pick red can"], episodes=1, seed=5))
+    assert summary.episodes == 1
+    assert seeds[:2] == [episode_seed(5, 0, 0), episode_seed(5, 0, 1)]
