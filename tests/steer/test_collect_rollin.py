@@ -21,6 +21,14 @@ def test_a_checkpoint_that_is_not_one_is_refused_before_anything_is_written(tmp_
     assert not out.exists()
 
 
+def test_a_probability_outside_0_1_is_refused_naming_the_flag(tmp_path: Path, capsys):
+    out = tmp_path / "sim"
+    for flag in ("--press-prob", "--lying-inward"):
+        assert main(["collect", "--episodes", "1", "--out", str(out), flag, "1.5"]) == 2
+        assert f"{flag} must be in [0, 1], got 1.5" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_the_learner_pickles_without_its_weights_and_acts_on_the_dense_instruction():
     learner = PolicyLearner(str(steer.DEFAULT_POLICY))
     from sim_scenes.tabletop import TabletopEnv
