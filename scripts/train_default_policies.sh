@@ -11,13 +11,13 @@
 # the pink cup and the red can, 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and the can,
 # three in four lying with the top towards the midline, seed 13) and continue both checkpoints on them
 # for 4000 steps (`--init`), each demonstrated close extended back over the frames already at the closing
-# pose (`--close-radius 0.012`): the shipped steer and rt1_baseline (session 22), 5. evaluate those on every
+# pose (`--close-radius 0.012`): the shipped steer and rt1_baseline (session 23), 5. evaluate those on every
 # suite (steerability also on the seeds from 2000 and 3000 and the held-out seeds from 6000 and 8000, pouring
 # also on the seeds from 4000 and the held-out ones from 5000 and 7000; the scripted oracle beside them on
 # pouring and steerability from 3000). Commands end on the state-based success detector (steer eval's default
 # --termination state). Each collection and training is skipped when its output exists, so an interrupted run
 # continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints (without
-# train_state.pt) into steer/assets/policies/ to ship them. About 3 h on 2 cores, 2 h of it collecting.
+# train_state.pt) into steer/assets/policies/ to ship them. About 3.2 h on 2 cores, 2.2 h of it collecting.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-data/default_policies}
