@@ -257,10 +257,10 @@ class TabletopEnv:
             raise SceneError(
                 f"unknown objects {sorted(unknown)}; scene objects: {', '.join(self.object_names)}"
             )
-        self._env.reset()
         lying_top = options.get("lying_top", "outward")
         if lying_top not in LYING_TOPS:
             raise SceneError(f"unknown lying_top {lying_top!r}; valid: {', '.join(LYING_TOPS)}")
+        self._env.reset()
         layout = self._sample_layout(lying, options.get("positions", {}), inward=lying_top == "inward")
         for name, (pos, quat_wxyz) in layout.items():
             self.sim.data.set_joint_qpos(self._joint_names[name], np.concatenate([pos, quat_wxyz]))
