@@ -58,14 +58,29 @@ def _rot6d(m: np.ndarray) -> np.ndarray:
 
 def robot_features(state: np.ndarray) -> np.ndarray:
     """``(N, 9)`` robot state (eef pos, eef quat xyzw, 2 finger positions) -> ``(N, 10)`` token features."""
+    state = _checked_state(state)
+    return _robot_features(state, quat_to_matrix(state[:, 3:7]))
+
+
+def _checked_state(state: np.ndarray) -> np.ndarray:
     state = np.asarray(state, dtype=np.float64)
     if state.ndim != 2 or state.shape[1] != 9:
         raise ObservationError(
             f"robot state must be (N, 9) (eef pos, quat xyzw, 2 fingers), got {state.shape}"
         )
-    rot = quat_to_matrix(state[:, 3:7])
+    return state
+
+
+def _checked_objects(objects: np.ndarray, n: int) -> np.ndarray:
+    objects = np.asarray(objects, dtype=np.float64)
+    if objects.ndim != 3 or objects.shape[2] != 7 or objects.shape[0] != n:
+        raise ObservationError(f"objects must be (N, K, 7) with N={n}, got {objects.shape}")
+    return objects
+
+
+def _robot_features(state: np.ndarray, r_eef: np.ndarray) -> np.ndarray:
     width = np.abs(state[:, 7:8]) + np.abs(state[:, 8:9])
-    return np.concatenate([state[:, 2:3], _rot6d(rot), state[:, 7:9], width], axis=1).astype(np.float32)
+    return np.concatenate([state[:, 2:3], _rot6d(r_eef), state[:, 7:9], width], axis=1).astype(np.float32)
 
 
 def object_features(
@@ -85,13 +100,39 @@ def object_features(
     Returns:
         ``(N, K, F)`` float32 features, ``F = object_feature_dim(midline_y, bearing_from)`` (module docstring).
     """
-    state = np.asarray(state, dtype=np.float64)
-    objects = np.asarray(objects, dtype=np.float64)
-    if objects.ndim != 3 or objects.shape[2] != 7 or objects.shape[0] != state.shape[0]:
-        raise ObservationError(f"objects must be (N, K, 7) with N={state.shape[0]}, got {objects.shape}")
-    eef_pos = state[:, None, :3]
+    state = _checked_state(state)
+    objects = _checked_objects(objects, state.shape[0])
     r_eef = quat_to_matrix(state[:, 3:7])  # (N, 3, 3)
     r_obj = quat_to_matrix(objects[..., 3:7])  # (N, K, 3, 3)
+    return _object_features(state, objects, r_eef, r_obj, midline_y, bearing_from)
+
+
+def token_features(
+    state: np.ndarray,
+    objects: np.ndarray,
+    midline_y: float | None = None,
+    bearing_from: tuple[float, float] | list[float] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(robot_features(state), object_features(state, objects, ...))``, the same values, with every
+    rotation matrix computed in one call (what the policy runs at every step; see :func:`object_features`)."""
+    state = _checked_state(state)
+    objects = _checked_objects(objects, state.shape[0])
+    rots = quat_to_matrix(np.concatenate([state[:, None, 3:7], objects[..., 3:7]], axis=1))
+    r_eef, r_obj = rots[:, 0], rots[:, 1:]
+    return _robot_features(state, r_eef), _object_features(
+        state, objects, r_eef, r_obj, midline_y, bearing_from
+    )
+
+
+def _object_features(
+    state: np.ndarray,
+    objects: np.ndarray,
+    r_eef: np.ndarray,
+    r_obj: np.ndarray,
+    midline_y: float | None,
+    bearing_from: tuple[float, float] | list[float] | None,
+) -> np.ndarray:
+    eef_pos = state[:, None, :3]
     rel_world = objects[..., :3] - eef_pos
     rel_eef = np.einsum("nji,nkj->nki", r_eef, rel_world)  # R_eef^T (p_obj - p_eef)
     r_rel = np.einsum("nji,nkjl->nkil", r_eef, r_obj)  # R_eef^T R_obj

@@ -41,7 +41,7 @@ from torch import nn
 from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
 from steer.policies.steer_policy.embeddings import TextEmbedder
 from steer.policies.steer_policy.errors import CheckpointError
-from steer.policies.steer_policy.features import object_features, observation_arrays, robot_features
+from steer.policies.steer_policy.features import observation_arrays, token_features
 
 WEIGHTS_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
@@ -50,6 +50,23 @@ EMBEDDINGS_FILE = "embeddings.safetensors"
 
 def _mlp(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(d_in, d_hidden), nn.GELU(), nn.Linear(d_hidden, d_out))
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """What :meth:`SteerPolicyModel.condition` computes from the names and the instruction alone.
+
+    Attributes:
+        names: ``(B, K, d_model)`` projected name embeddings (added to the object tokens).
+        instruction: ``(B, d_model)`` the instruction token.
+        films: per encoder layer, the FiLM ``(gamma, beta)``, each ``(B, d_model)``.
+        pointer: ``(B, K)`` the target pointer's weights over the objects.
+    """
+
+    names: torch.Tensor
+    instruction: torch.Tensor
+    films: tuple[tuple[torch.Tensor, torch.Tensor], ...]
+    pointer: torch.Tensor
 
 
 class SteerPolicyModel(nn.Module):
@@ -113,22 +130,57 @@ class SteerPolicyModel(nn.Module):
         self.object_mean.copy_(o.mean(0))
         self.object_std.copy_(o.std(0).clamp_min(1e-3))
 
+    def condition(
+        self, names: torch.Tensor, instruction: torch.Tensor, object_mask: torch.Tensor | None = None
+    ) -> Conditioning:
+        """The part of :meth:`forward` that depends only on the object names and the instruction.
+
+        Within one primitive neither changes, so :class:`SteerPolicy` computes this once and passes it to
+        every step's forward (about a third of the network's small matrix products at batch 1).
+
+        Args:
+            names: ``(K, text_dim)`` or ``(B, K, text_dim)`` name embeddings.
+            instruction: ``(B, text_dim)`` instruction embeddings.
+            object_mask: optional ``(B, K)`` bool, True where an object slot is padding.
+        """
+        b = instruction.shape[0]
+        if names.dim() == 2:
+            names = names.unsqueeze(0).expand(b, names.shape[0], names.shape[-1])
+        score = (self.point_q(instruction).unsqueeze(1) * self.point_k(names)).sum(-1)
+        score = score / self.config.pointer_dim**0.5
+        if object_mask is not None:
+            score = score.masked_fill(object_mask, float("-inf"))
+        films = []
+        for film in self.films:
+            gamma, beta = film(instruction).chunk(2, dim=-1)
+            films.append((gamma, beta))
+        return Conditioning(
+            names=self.name_proj(names),
+            instruction=self.instr_in(instruction) + self.type_emb[0],
+            films=tuple(films),
+            pointer=torch.softmax(score, dim=-1),
+        )
+
     def forward(
         self,
         robot: torch.Tensor,
         objects: torch.Tensor,
-        names: torch.Tensor,
-        instruction: torch.Tensor,
+        names: torch.Tensor | None,
+        instruction: torch.Tensor | None,
         object_mask: torch.Tensor | None = None,
+        conditioning: Conditioning | None = None,
     ) -> dict[str, torch.Tensor]:
         """Logits of every head.
 
         Args:
             robot: ``(B, robot_feature_dim)`` robot features.
             objects: ``(B, K, object_feature_dim)`` object features.
-            names: ``(K, text_dim)`` or ``(B, K, text_dim)`` name embeddings of the objects.
-            instruction: ``(B, text_dim)`` instruction embeddings.
+            names: ``(K, text_dim)`` or ``(B, K, text_dim)`` name embeddings of the objects (None with
+                ``conditioning``).
+            instruction: ``(B, text_dim)`` instruction embeddings (None with ``conditioning``).
             object_mask: optional ``(B, K)`` bool, True where an object slot is padding.
+            conditioning: :meth:`condition` of these ``names`` and ``instruction`` (batch 1, no mask), reused
+                across the steps of a primitive; the outputs are those computed without it.
 
         Returns:
             ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits, and ``pointer``
@@ -137,28 +189,25 @@ class SteerPolicyModel(nn.Module):
             logits); ``arm`` is then the most likely component's. With ``chunk`` H > 1 also ``arm_chunk``
             ``(B, H, 6, n_bins)``: the logits of the current and the next H - 1 actions (``arm`` is the first).
         """
-        b, k = objects.shape[0], objects.shape[1]
-        if names.dim() == 2:
-            names = names.unsqueeze(0).expand(b, k, names.shape[-1])
+        b = objects.shape[0]
+        if conditioning is None:
+            if names is None or instruction is None:
+                raise ValueError("forward needs names and instruction, or their conditioning")
+            conditioning = self.condition(names, instruction, object_mask)
+        c = conditioning
         r = self.robot_in((robot - self.robot_mean) / self.robot_std) + self.type_emb[1]
         obj_n = (objects - self.object_mean) / self.object_std
-        o = self.object_in(obj_n) + self.name_proj(names)
+        o = self.object_in(obj_n) + c.names
         o = o + self.type_emb[2]
-        i = self.instr_in(instruction) + self.type_emb[0]
-        x = torch.cat([i.unsqueeze(1), r.unsqueeze(1), o], dim=1)
+        x = torch.cat([c.instruction.unsqueeze(1), r.unsqueeze(1), o], dim=1)
         pad = None
         if object_mask is not None:
             pad = torch.cat([torch.zeros(b, 2, dtype=torch.bool, device=x.device), object_mask], dim=1)
-        for layer, film in zip(self.layers, self.films, strict=True):
+        for layer, (gamma, beta) in zip(self.layers, c.films, strict=True):
             x = layer(x, src_key_padding_mask=pad)
-            gamma, beta = film(instruction).chunk(2, dim=-1)
             x = x * (1 + gamma.unsqueeze(1)) + beta.unsqueeze(1)
         x = self.norm(x)
-        score = (self.point_q(instruction).unsqueeze(1) * self.point_k(names)).sum(-1)
-        score = score / self.config.pointer_dim**0.5
-        if object_mask is not None:
-            score = score.masked_fill(object_mask, float("-inf"))
-        pointer = torch.softmax(score, dim=-1)  # (B, K)
+        pointer = c.pointer
         target = self.target_in((pointer.unsqueeze(-1) * obj_n).sum(1))
         h = self.trunk(torch.cat([x[:, 1], x[:, 0], target], dim=-1))
         out = {
@@ -362,8 +411,8 @@ class SteerPolicy:
         self._since_switch = 0  # steps since this policy last switched the gripper command
         self._chunks: list[np.ndarray] = []  # the last `chunk` predictions (H, 6, n_bins), newest last
         self._chunks_instruction: str | None = None
-        self._names_key: tuple[str, ...] | None = None
-        self._names_emb: torch.Tensor | None = None
+        self._conditioning_key: tuple[str, ...] | None = None
+        self._conditioning_value: Conditioning | None = None
 
     @classmethod
     def from_pretrained(cls, path: str | os.PathLike[str], **kwargs: Any) -> SteerPolicy:
@@ -398,13 +447,17 @@ class SteerPolicy:
         self._since_switch += 1
         return 1.0 if self._closed else -1.0
 
-    def _names(self, names: list[str]) -> torch.Tensor:
-        key = tuple(names)
-        if key != self._names_key:
-            self._names_emb = torch.from_numpy(self.embedder.embed(names))
-            self._names_key = key
-        assert self._names_emb is not None
-        return self._names_emb
+    def _conditioning(self, names: list[str], instruction: str) -> Conditioning:
+        """The network's instruction- and name-only part, recomputed when either changes."""
+        key = (instruction, *names)
+        if key != self._conditioning_key:
+            self._conditioning_value = self.model.condition(
+                torch.from_numpy(self.embedder.embed(names)),
+                torch.from_numpy(self.embedder.embed([instruction])),
+            )
+            self._conditioning_key = key
+        assert self._conditioning_value is not None
+        return self._conditioning_value
 
     @torch.inference_mode()
     def predict(self, obs: dict[str, Any], instruction: str) -> PolicyOutput:
@@ -412,12 +465,9 @@ class SteerPolicy:
         if self._last is not None and self._last[0] is obs and self._last[1] == instruction:
             return self._last[2]
         state, objects, names = observation_arrays(obs)
-        robot = torch.from_numpy(robot_features(state))
-        objs = torch.from_numpy(
-            object_features(state, objects, self.config.midline_y, self.config.bearing_from)
-        )
-        instr = torch.from_numpy(self.embedder.embed([instruction]))
-        out = self.model(robot, objs, self._names(names), instr)
+        robot_np, objects_np = token_features(state, objects, self.config.midline_y, self.config.bearing_from)
+        robot, objs = torch.from_numpy(robot_np), torch.from_numpy(objects_np)
+        out = self.model(robot, objs, None, None, conditioning=self._conditioning(names, instruction))
         if self.config.chunk > 1:
             arm = self._temporal_ensemble(torch.softmax(out["arm_chunk"][0], dim=-1).numpy(), instruction)
         else:

@@ -51,10 +51,9 @@ from steer.policies.steer_policy.errors import (
     TrainingResumeError,
 )
 from steer.policies.steer_policy.features import (
-    object_features,
     object_names_from_features,
-    robot_features,
     split_environment_state,
+    token_features,
 )
 from steer_common.errors import DatasetIOError
 from steer_common.lerobot_io import episode_bounds, open_layout, read_columns
@@ -320,8 +319,7 @@ def load_training_data(
 
     state = arr["observation.state"].astype(np.float64)
     objects = split_environment_state(arr["observation.environment_state"], len(names))
-    robot = robot_features(state)
-    objs = object_features(state, objects, midline_y, bearing_from)
+    robot, objs = token_features(state, objects, midline_y, bearing_from)
 
     s_frame, s_instr, s_done, s_act = [], [], [], []
     _, starts, stops = episode_bounds(episode)
