@@ -4,7 +4,9 @@
 
 - **Inference** (target at most 2 ms per step): ``done`` + ``act`` on a live ``TabletopEnv`` observation,
   batch 1, one torch thread (they share one forward), beside the simulator's own control step measured in the
-  same run (the ratio says how much of a rollout step the policy costs).
+  same run (the ratio says how much of a rollout step the policy costs), and the network's forward pass with
+  the instruction- and name-only part computed once per primitive (as the policy does) beside recomputing it
+  every step.
 - **Training throughput**: optimizer steps/s of ``steer train``'s loop at the default batch size on
   ``--dataset`` (a relabeled dataset; default: the shipped checkpoint's record of its training run when the
   dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead).
@@ -40,6 +42,17 @@ def _median_ms(fn, n: int) -> float:
     return 1e3 * statistics.median(out)
 
 
+def _paired_median_ms(fn_a, fn_b, n: int) -> tuple[float, float]:
+    """Median milliseconds of ``fn_a`` and ``fn_b`` timed alternately, so both see the same machine load."""
+    a, b = [], []
+    for _ in range(n):
+        for fn, out in ((fn_a, a), (fn_b, b)):
+            t = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(a), 1e3 * statistics.median(b)
+
+
 def bench_inference(policy_dir: Path, calls: int) -> None:
     import numpy as np
     import torch
@@ -67,6 +80,27 @@ def bench_inference(policy_dir: Path, calls: int) -> None:
     print(f"inference: {policy_ms:.2f} ms per step (done + act, batch 1, 1 thread; target <= 2 ms)")
     print(
         f"  simulator control step (same run): {env_ms:.2f} ms; policy / simulator = {policy_ms / env_ms:.3f}"
+    )
+    # The network alone, with the primitive's instruction- and name-only part reused (what the policy does)
+    # and recomputed at every step (what it did before session 24).
+    from steer.policies.steer_policy.features import observation_arrays, token_features
+
+    state, objects, names = observation_arrays(obs)
+    robot_np, objects_np = token_features(state, objects, policy.config.midline_y, policy.config.bearing_from)
+    robot, objs = torch.from_numpy(robot_np), torch.from_numpy(objects_np)
+    names_t = torch.from_numpy(policy.embedder.embed(names))
+    instr_t = torch.from_numpy(policy.embedder.embed([instruction]))
+    model = policy.model
+    with torch.inference_mode():
+        cond = model.condition(names_t, instr_t)
+        reused_ms, every_ms = _paired_median_ms(
+            lambda: model(robot, objs, None, None, conditioning=cond),
+            lambda: model(robot, objs, names_t, instr_t),
+            calls,
+        )
+    print(
+        f"  network forward: {reused_ms:.2f} ms with the primitive's conditioning reused, {every_ms:.2f} ms "
+        f"recomputing it every step; ratio {every_ms / reused_ms:.2f}"
     )
 
 

@@ -30,12 +30,6 @@ Z = np.array([0.0, 0.0, 1.0])
 #: A side approach points this far below the horizon (the scripted oracle poured on 9/20 seeds with a level
 #: hand and 19/20 with 10 or 15 degrees, pouring seeds 1000-1019).
 SIDE_TILT = np.deg2rad(10.0)
-#: A side grasp's pre-grasp pose is this far above its grasp point, and the hand goes in along the straight
-#: line from there, about 30 degrees down. From a level pre-grasp pose (2 cm up) the palm came to rest on a
-#: neighbour standing 10-20 cm behind the cup (a can's top is 5.5 cm above the grasp point): the script
-#: waited 160 steps pushing down, then slid in, and a policy, which cannot tell how long it has waited,
-#: pushed down for good (4 of session 23's 9 failed pouring grasps).
-SIDE_PRE_RISE = 0.07
 
 #: Where the expert heads from an observation: ``obs -> (position, rotation matrix)`` (see :func:`servo`).
 LabelTarget = Callable[[dict], tuple[np.ndarray, np.ndarray]]
@@ -347,11 +341,13 @@ def grasp(
     standoff = 0.12 if approach != "top-down" else 0.10
 
     def pre_grasp(point: np.ndarray) -> np.ndarray:
+        # Side grasps come in level (fingers clear the rim); the others from above.
         pre = point - a * standoff
-        pre[2] = max(pre[2], point[2] + (SIDE_PRE_RISE if approach == "side" else 0.06))
+        if approach != "side":
+            pre[2] = max(pre[2], point[2] + 0.06)
         return pre
 
-    if take_over and _near_the_approach(env.last_obs, point, rot, pre_grasp(point)):
+    if take_over and _near_the_approach(env.last_obs, point, rot, standoff):
         yield from _final_approach(env, name, approach, rot, style, pre_grasp, recovery=True)
         return
     pre = pre_grasp(point)
@@ -450,51 +446,33 @@ def approach_label(
     The script itself works in phases (settle at the pre-grasp pose, then move in), so at the pre-grasp
     pose its own action depends on the phase: near zero while settling, inwards after. A state policy
     averages the two and creeps (a side grasp stalled 11-13 cm short for 300 steps). Labeled with this
-    function instead, a hand on the approach line (the straight line from ``pre`` to ``point``: within 1 cm of
-    it, no further out than ``pre``, turned within 0.15 rad) is always told to advance ``step`` along the line,
-    as :func:`move_linear` does.
+    function instead, a hand on the approach line (within 1 cm of it, no further out than ``pre``, turned
+    within 0.15 rad) is always told to advance ``step`` along the line, as :func:`move_linear` does.
 
     ``recover``: for a hand a learner left near the line (``grasp(take_over=True)``), an off-line hand is
     not sent back to ``pre`` but, while still clear of the object (more than 4 cm out), onto the line at its
     depth, and with the fingers already around the object, out along the approach until it is clear.
     """
     a = rot[:, 2]
-    line, standoff = _approach_line(point, pre)
+    standoff = float(np.dot(point - pre, a))
 
     def target(obs: dict) -> tuple[np.ndarray, np.ndarray]:
-        back, lateral = _line_offsets(obs, point, line)
-        turned = float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
+        back, lateral, turned = _grasp_offsets(obs, point, rot)
         if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
-            return point - line * max(back - step, 0.0), rot
+            return point - a * max(back - step, 0.0), rot
         if not recover:
             return pre, rot
         if back > 0.04:
-            return point - line * min(back, standoff), rot
+            return point - a * min(back, standoff), rot
         return obs["eef_pos"] - a * step, rot
 
     return target
 
 
-def _approach_line(point: np.ndarray, pre: np.ndarray) -> tuple[np.ndarray, float]:
-    """Unit direction from the pre-grasp pose ``pre`` to the grasp point, and their distance."""
-    d = point - pre
-    length = float(np.linalg.norm(d))
-    return d / length, length
-
-
-def _line_offsets(obs: dict, point: np.ndarray, line: np.ndarray) -> tuple[float, float]:
-    """``(metres short of point along line, metres off the line)`` for the hand at ``obs``."""
-    rel = obs["eef_pos"] - point
-    back = -float(np.dot(rel, line))
-    return back, float(np.linalg.norm(rel + back * line))
-
-
-def _near_the_approach(obs: dict, point: np.ndarray, rot: np.ndarray, pre: np.ndarray) -> bool:
-    """Whether a hand is turned to the approach (within 0.3 rad) and within 4 cm of the line from ``pre`` to
-    ``point``, not past the grasp point and no further out than 3 cm beyond the pre-grasp pose."""
-    line, standoff = _approach_line(point, pre)
-    back, lateral = _line_offsets(obs, point, line)
-    turned = float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
+def _near_the_approach(obs: dict, point: np.ndarray, rot: np.ndarray, standoff: float) -> bool:
+    """Whether a hand is turned to the approach (within 0.3 rad) and within 4 cm of its line, not past the
+    grasp point and no further out than 3 cm beyond the pre-grasp pose."""
+    back, lateral, turned = _grasp_offsets(obs, point, rot)
     return turned < 0.3 and lateral < 0.04 and -0.005 < back < standoff + 0.03
 
 

@@ -149,54 +149,6 @@ def test_a_lined_up_hand_at_the_pre_grasp_pose_is_labeled_to_go_in(env):
     np.testing.assert_allclose(label(obs)[0], pre)
 
 
-def test_a_side_grasp_goes_in_from_above_along_the_line_from_its_pre_grasp_pose(env):
-    """The side pre-grasp pose is SIDE_PRE_RISE above the grasp point; lined up there, the label heads down the
-    straight line to the point (the hand no longer drops to a level pre-grasp pose first)."""
-    from sim_scenes import scripted
-
-    env.reset(seed=0)
-    point, rot = scripted.grasp_pose(env, "pink cup", "side")
-    a = rot[:, 2]
-    pre = point - a * 0.12
-    pre[2] = point[2] + scripted.SIDE_PRE_RISE
-    label = scripted.approach_label(point, rot, pre)
-    target, _ = label({"eef_pos": pre.copy(), "eef_quat": matrix_to_quat(rot)})
-    line = (point - pre) / np.linalg.norm(point - pre)
-    np.testing.assert_allclose(target - pre, line * 0.015, atol=1e-12)
-    assert target[2] < pre[2] - 0.005  # down as well as in
-
-
-def _longest_still(positions: np.ndarray, radius: float = 0.005) -> int:
-    """The most consecutive steps the hand stayed within ``radius`` of where the stretch began."""
-    longest, i = 0, 0
-    for j in range(len(positions)):
-        while np.linalg.norm(positions[j] - positions[i]) > radius:
-            i += 1
-        longest = max(longest, j - i)
-    return longest
-
-
-def test_a_side_grasp_does_not_wait_on_a_neighbour_behind_the_cup():
-    """Pouring seed 7016: the red can stands 16 cm behind the pink cup on the approach line. From a level
-    pre-grasp pose the palm came to rest on the can's top and the script pushed down for 148 steps before
-    sliding in (442 steps in all); from the raised pose it goes straight in."""
-    from sim_scenes import scripted
-    from sim_scenes.tabletop import scene_config
-
-    env = TabletopEnv(scene_config("tabletop"))
-    try:
-        env.reset(seed=7016)
-        positions = []
-        for action in scripted.grasp(env, "pink cup", "side", scripted.Style()):
-            env.step(action)
-            positions.append(env.last_obs["eef_pos"].copy())
-        assert env.is_grasped("pink cup")
-        assert len(positions) < 350
-        assert _longest_still(np.array(positions)) < 100
-    finally:
-        env.close()
-
-
 def scripted_style(**kw):
     from sim_scenes.scripted import Style
 

@@ -174,6 +174,64 @@ def test_model_shapes_and_binning():
     np.testing.assert_allclose(bins_to_actions(bins[0], cfg), 0.0, atol=1e-12)  # zero is a bin centre
 
 
+def test_token_features_are_the_separate_features_exactly():
+    from steer.policies.steer_policy.features import object_features, robot_features, token_features
+
+    rng = np.random.default_rng(1)
+    state = np.concatenate(
+        [rng.normal(size=(4, 3)), rng.normal(size=(4, 4)), rng.normal(size=(4, 2))], axis=1
+    )
+    objs = np.concatenate([rng.normal(size=(4, 3, 3)), rng.normal(size=(4, 3, 4))], axis=2)
+    robot, objects = token_features(state, objs, 0.0, (-0.56, 0.0))
+    np.testing.assert_array_equal(robot, robot_features(state))
+    np.testing.assert_array_equal(objects, object_features(state, objs, 0.0, (-0.56, 0.0)))
+
+
+def test_a_reused_conditioning_gives_the_forward_pass_without_it():
+    """``condition`` (instruction- and name-only) computed once and passed in: the same logits, exactly,
+    also for a padded batch; without names or conditioning the forward pass says what is missing."""
+    import torch
+
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel
+
+    torch.manual_seed(0)
+    cfg = SteerPolicyConfig(d_model=32, n_heads=2, n_bins=21, action_low=[-0.5] * 6, action_high=[0.5] * 6)
+    model = SteerPolicyModel(cfg).eval()
+    with torch.no_grad():
+        for film in model.films:  # zero-initialized (identity FiLM): give them something to carry
+            film.weight.normal_(0, 0.05)
+    robot = torch.randn(3, cfg.robot_feature_dim)
+    objects = torch.randn(3, 4, cfg.object_feature_dim)
+    names, instruction = torch.randn(3, 4, cfg.text_dim), torch.randn(3, cfg.text_dim)
+    mask = torch.tensor([[False] * 4, [False, False, False, True], [False, False, True, True]])
+    with torch.no_grad():
+        plain = model(robot, objects, names, instruction, mask)
+        cond = model.condition(names, instruction, mask)
+        reused = model(robot, objects, None, None, mask, conditioning=cond)
+        other = model(robot, objects, names, torch.randn(3, cfg.text_dim), mask)
+    for key in ("arm", "gripper", "done", "pointer"):
+        torch.testing.assert_close(reused[key], plain[key], rtol=0, atol=0)
+    assert not torch.allclose(other["arm"], plain["arm"])  # the instruction does reach the logits
+    with pytest.raises(ValueError, match="names and instruction"):
+        model(robot, objects, None, instruction)
+
+
+def test_the_policy_recomputes_its_conditioning_when_the_instruction_changes(trained, datasets):
+    import steer
+
+    out, _ = trained
+    obs, _ = _frame_obs(datasets[1], 20)
+    vocab = [t for t in steer.load_policy(out).embedder.vocabulary if t.startswith(("grasp", "lift"))]
+    first, second = vocab[0], vocab[-1]
+    policy = steer.load_policy(out)
+    policy.predict(obs, first)
+    after = policy.predict(dict(obs), second)  # the cached conditioning was the first instruction's
+    fresh = steer.load_policy(out).predict(dict(obs), second)
+    np.testing.assert_array_equal(after.arm_probs, fresh.arm_probs)
+    assert after.done == fresh.done and after.gripper_close == fresh.gripper_close
+
+
 def test_training_data_labels(datasets, cache_dir):
     from steer.policies.steer_policy.errors import TrainingDataError
     from steer.policies.steer_policy.training import load_training_data

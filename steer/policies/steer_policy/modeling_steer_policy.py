@@ -390,7 +390,8 @@ class SteerPolicy:
 
     Meets :class:`skills_api.backends.PolicyBackend`'s contract: ``reset()``, ``act(obs, instruction)`` ->
     ``(7,)`` action and ``done(obs, instruction)`` -> bool. ``done`` and ``act`` on the same observation object
-    share one forward pass.
+    share one forward pass, and the network's instruction- and name-only part
+    (:meth:`SteerPolicyModel.condition`) is computed once per instruction and set of object names.
 
     Args:
         model: a trained :class:`SteerPolicyModel` (put in eval mode here).
