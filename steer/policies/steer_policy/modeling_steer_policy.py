@@ -150,14 +150,10 @@ class SteerPolicyModel(nn.Module):
         score = score / self.config.pointer_dim**0.5
         if object_mask is not None:
             score = score.masked_fill(object_mask, float("-inf"))
-        films = []
-        for film in self.films:
-            gamma, beta = film(instruction).chunk(2, dim=-1)
-            films.append((gamma, beta))
         return Conditioning(
             names=self.name_proj(names),
             instruction=self.instr_in(instruction) + self.type_emb[0],
-            films=tuple(films),
+            films=tuple(tuple(film(instruction).chunk(2, dim=-1)) for film in self.films),
             pointer=torch.softmax(score, dim=-1),
         )
 
@@ -179,8 +175,9 @@ class SteerPolicyModel(nn.Module):
                 ``conditioning``).
             instruction: ``(B, text_dim)`` instruction embeddings (None with ``conditioning``).
             object_mask: optional ``(B, K)`` bool, True where an object slot is padding.
-            conditioning: :meth:`condition` of these ``names`` and ``instruction`` (batch 1, no mask), reused
-                across the steps of a primitive; the outputs are those computed without it.
+            conditioning: :meth:`condition` of these ``names`` and ``instruction`` with the same
+                ``object_mask``, reused across the steps of a primitive; the outputs are those computed
+                without it.
 
         Returns:
             ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits, and ``pointer``
