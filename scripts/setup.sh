@@ -45,6 +45,8 @@ if ! "$PY" -m uv --version >/dev/null 2>&1; then
   "$PY" -m pip install --quiet uv
 fi
 
-# 4. The environment (versions pinned in pyproject.toml; uv.lock is local only, never committed).
+# 4. The environment (versions pinned in pyproject.toml; uv.lock is local only, never committed), compiled
+# to bytecode: where PYTHONDONTWRITEBYTECODE is set nothing is ever cached, and every process that imports
+# torch and robosuite would compile them again (about 5 s each: every `steer` command, every eval worker).
 log "syncing the environment (.venv)"
-"$PY" -m uv sync --quiet --python "$PY"
+"$PY" -m uv sync --quiet --compile-bytecode --python "$PY"

@@ -29,8 +29,8 @@ Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 143
 too), 1 when the dataset or the resume state is unusable (the message names the problem and the fix), 2 on
 an option out of range (``--midline-y`` not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk``
 with ``--arm-modes``, a negative ``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside
-[0, 1), ``--close-radius`` outside [0, 0.05], an ``--init`` checkpoint that is missing or trained with
-other labels or feature/head options); nothing is written then.
+[0, 1), ``--close-radius`` outside [0, 0.05], a negative ``--val-samples``, an ``--init`` checkpoint that is
+missing or trained with other labels or feature/head options); nothing is written then.
 """
 
 from __future__ import annotations
@@ -74,6 +74,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--lr", type=float, default=1e-3, help="peak learning rate (default 1e-3)")
     p.add_argument("--val-fraction", type=float, default=0.15, help="episodes held out (default 0.15)")
     p.add_argument("--eval-every", type=int, default=250, help="validation interval in steps (default 250)")
+    p.add_argument(
+        "--val-samples",
+        type=int,
+        default=20000,
+        metavar="N",
+        help="validate on a fixed subset of N validation samples until the last step, which uses all of "
+        "them (default 20000; 0: all of them every time; the trained weights are the same either way)",
+    )
     p.add_argument("--save-every", type=int, default=500, help="checkpoint interval in steps (default 500)")
     p.add_argument(
         "--name-augment",
@@ -205,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         val_fraction=args.val_fraction,
         eval_every=args.eval_every,
+        val_samples=args.val_samples,
         save_every=args.save_every,
         resume=args.resume,
         name_augment=args.name_augment,
@@ -237,7 +246,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"validation @ {v['step']}: loss {v['loss']:.3f}  arm acc(+-1 bin) {v['arm_acc_1bin']:.3f}  "
             f"gripper acc {v['gripper_acc']:.3f}  done precision {v['done_precision']:.2f} "
-            f"recall {v['done_recall']:.2f}"
+            f"recall {v['done_recall']:.2f}" + (f"  ({v['samples']:,} samples)" if "samples" in v else "")
         )
     print(f"curve: {Path(result.out) / 'training_curve.png'}")
     if result.stop_signal == signal.SIGTERM:  # saved and resumable, but stopped: say so to the supervisor
@@ -253,6 +262,7 @@ _OPTION_OF_FIELD = {
     "ema_decay": "--ema-decay",
     "init": "--init",
     "close_radius": "--close-radius",
+    "val_samples": "--val-samples",
 }
 
 

@@ -432,6 +432,37 @@ def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_validation_subset_leaves_the_weights_and_the_final_validation_unchanged(datasets, cache_dir, tmp_path):
+    """``val_samples``: the validations before the last see a fixed subset, the last one all samples; the
+    trained weights, the training losses and that final validation are those of validating on everything."""
+    import json
+
+    import torch
+    from safetensors.torch import load_file
+
+    from steer.policies.steer_policy.errors import TrainingConfigError
+    from steer.policies.steer_policy.training import train
+
+    kw = dict(steps=30, save_every=10, eval_every=10, batch_size=32, val_fraction=0.5)
+    every = train(_cfg(datasets[1], tmp_path / "all", val_samples=0, **kw), progress=False)
+    part = train(_cfg(datasets[1], tmp_path / "part", val_samples=50, **kw), progress=False)
+    assert part.history["train"] == every.history["train"]
+    a = load_file(str(tmp_path / "all" / "model.safetensors"))
+    b = load_file(str(tmp_path / "part" / "model.safetensors"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    total = every.history["val"][-1]["samples"]
+    assert total > 50 and all(v["samples"] == total and not v["subset"] for v in every.history["val"])
+    assert [v["step"] for v in part.history["val"]] == [0, 10, 20, 30]
+    assert all(v["samples"] == 50 and v["subset"] for v in part.history["val"][:-1])
+    assert part.history["val"][-1] == every.history["val"][-1]  # the same weights on all the samples
+    assert part.history["val"][1]["loss"] != every.history["val"][1]["loss"]  # a subset, not the whole
+    log = json.loads((tmp_path / "part" / "train_log.json").read_text())
+    assert log["validation_samples"] == total and log["validation_seconds"] > 0
+    with pytest.raises(TrainingConfigError, match="val_samples"):
+        train(_cfg(datasets[1], tmp_path / "bad", val_samples=-1, **kw), progress=False)
+    assert not (tmp_path / "bad").exists()
+
+
 def test_warm_start_continues_the_checkpoint_and_checks_its_options(trained, datasets, cache_dir, tmp_path):
     """``init``: the run starts from the checkpoint's weights (its first loss is the trained one, far below a
     fresh network's), keeps its bins and normalization, counts its steps, resumes, and refuses a checkpoint

@@ -82,6 +82,12 @@ class TrainConfig:
         seed: seed of everything random.
         val_fraction: fraction of episodes held out for validation (at least one when there are two or more).
         eval_every: validation interval in steps.
+        val_samples: the validations before the last use a fixed subset of at most this many validation
+            samples, drawn once from ``seed`` (so every point of the curve is measured on the same samples);
+            the last step's validation, what ``train_log.json`` reports, uses all of them. A full pass costs
+            about as much as 60 training steps on the shipped recipe's data, so validating all of them every
+            ``eval_every`` steps took a fifth of a run. 0 validates on all of them every time. Neither
+            changes the trained weights.
         save_every: checkpoint interval in steps.
         resume: continue from ``out/train_state.pt``.
         name_augment: probability that a training sample's instruction names its object by a paraphrase
@@ -116,6 +122,7 @@ class TrainConfig:
     seed: int = 0
     val_fraction: float = 0.15
     eval_every: int = 250
+    val_samples: int = 20000
     save_every: int = 500
     resume: bool = False
     name_augment: float = 0.3
@@ -128,7 +135,7 @@ class TrainConfig:
     def identity(self) -> dict[str, Any]:
         """The fields a resumed run must share with the saved one (everything but ``steps`` and ``resume``)."""
         d = asdict(self)
-        for k in ("steps", "resume", "out", "eval_every", "save_every"):
+        for k in ("steps", "resume", "out", "eval_every", "val_samples", "save_every"):
             d.pop(k)
         # options added after runs were saved are left out at their defaults, so those runs resume
         for key in ("ema_decay", "balance", "init", "close_radius"):
@@ -732,10 +739,14 @@ def plot_curve(history: dict[str, Any], path: Path) -> None:
         smooth = np.convolve(train, np.ones(w) / w, mode="valid")
         ax.plot(steps[w - 1 :], smooth, color="tab:blue", label=f"train ({w}-step mean)")
     val = [v for v in history.get("val", []) if "loss" in v]
-    if val:
-        ax.plot(
-            [v["step"] for v in val], [v["loss"] for v in val], "o-", color="tab:orange", label="validation"
-        )
+    part = [v for v in val if v.get("subset")]
+    full = [v for v in val if not v.get("subset")]
+    if part:
+        label = f"validation ({part[0]['samples']:,} of its samples)"
+        ax.plot([v["step"] for v in part], [v["loss"] for v in part], "o-", color="tab:orange", label=label)
+    if full:
+        label = "validation (all samples)"
+        ax.plot([v["step"] for v in full], [v["loss"] for v in full], "s", color="tab:red", label=label)
     ax.set_xlabel("step")
     ax.set_ylabel("loss (arm CE + gripper CE + done BCE)")
     ax.set_yscale("log")
@@ -780,6 +791,11 @@ def train(
             f"close_radius must be in [0, 0.05] metres (0 keeps the recorded gripper labels), got "
             f"{cfg.close_radius}"
         )
+    if cfg.val_samples < 0:
+        raise TrainingConfigError(
+            f"val_samples must be >= 0 (0 validates on every validation sample each time), got "
+            f"{cfg.val_samples}"
+        )
     if not 0.0 <= cfg.ema_decay < 1.0:
         raise TrainingConfigError(
             f"ema_decay must be in [0, 1) (0 turns the weight average off), got {cfg.ema_decay}"
@@ -808,6 +824,10 @@ def train(
     sample_train = frame_is_train[data.sample_frame]
     train_idx = torch.from_numpy(np.flatnonzero(sample_train))
     val_idx = torch.from_numpy(np.flatnonzero(~sample_train))
+    val_subset = val_idx  # its own random stream: the training draws stay those of a run without it
+    if 0 < cfg.val_samples < val_idx.numel():
+        keep = np.random.default_rng(cfg.seed).choice(val_idx.numel(), cfg.val_samples, replace=False)
+        val_subset = val_idx[torch.from_numpy(np.sort(keep))]
     if init is None:
         low, high = action_range(data.actions[frame_is_train])
         base = cfg.policy.to_dict() | {"action_low": low, "action_high": high}
@@ -902,8 +922,20 @@ def train(
         plot_curve(history, out / CURVE_FILE)
         log(f"checkpoint at step {step} -> {out}")
 
+    val_seconds = 0.0
+
+    def validate(step: int) -> dict[str, Any]:
+        nonlocal val_seconds
+        t0 = time.perf_counter()
+        idx = val_idx if step == cfg.steps else val_subset
+        v = _evaluate(served, tensors, names_emb, idx)
+        val_seconds += time.perf_counter() - t0
+        if not v:
+            return {}
+        return {"step": step, **v, "samples": int(idx.numel()), "subset": idx.numel() < val_idx.numel()}
+
     if start == 0 and not history["val"] and val_idx.numel():
-        history["val"].append({"step": 0, **_evaluate(served, tensors, names_emb, val_idx)})
+        history["val"].append(validate(0))
     # Ctrl-C and SIGTERM (a supervisor, a session's end) both stop after the current step and save, so the
     # run resumes from there; handlers can only be set from the main thread.
     stop = threading.Event()
@@ -958,13 +990,13 @@ def train(
                 if step % 20 == 0:
                     bar.set_postfix(loss=f"{m['loss']:.3f}")
             if step % cfg.eval_every == 0 or step == cfg.steps:
-                v = _evaluate(served, tensors, names_emb, val_idx)
+                v = validate(step)
                 if v:
-                    history["val"].append({"step": step, **v})
+                    history["val"].append(v)
                     log(
                         f"step {step}: val loss {v['loss']:.3f}  arm acc(+-1 bin) {v['arm_acc_1bin']:.3f}  "
                         f"gripper acc {v['gripper_acc']:.3f}  done P/R {v['done_precision']:.2f}/"
-                        f"{v['done_recall']:.2f}"
+                        f"{v['done_recall']:.2f}  ({v['samples']:,} samples)"
                     )
             if step % cfg.save_every == 0 or step == cfg.steps:
                 checkpoint(step)
@@ -1001,6 +1033,8 @@ def train(
         "vocabulary": data.vocabulary,
         "steps_per_second": result.steps_per_second,
         "seconds": result.seconds,
+        "validation_seconds": val_seconds,
+        "validation_samples": int(val_idx.numel()),
         "first_train_loss": history["train"][0] if history["train"] else None,
         "last_train_loss": float(np.mean(history["train"][-50:])) if history["train"] else None,
         "val": history["val"],
