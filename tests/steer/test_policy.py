@@ -432,7 +432,9 @@ def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_validation_subset_leaves_the_weights_and_the_final_validation_unchanged(datasets, cache_dir, tmp_path):
+def test_validation_subset_leaves_the_weights_and_the_final_validation_unchanged(
+    datasets, cache_dir, tmp_path
+):
     """``val_samples``: the validations before the last see a fixed subset, the last one all samples; the
     trained weights, the training losses and that final validation are those of validating on everything."""
     import json
