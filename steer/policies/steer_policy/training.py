@@ -84,10 +84,10 @@ class TrainConfig:
         eval_every: validation interval in steps.
         val_samples: the validations before the last use a fixed subset of at most this many validation
             samples, drawn once from ``seed`` (so every point of the curve is measured on the same samples);
-            the last step's validation, what ``train_log.json`` reports, uses all of them. A full pass costs
-            about as much as 60 training steps on the shipped recipe's data, so validating all of them every
-            ``eval_every`` steps took a fifth of a run. 0 validates on all of them every time. Neither
-            changes the trained weights.
+            the last step's validation, what ``train_log.json`` reports, uses all of them. On the shipped
+            recipe's first 10,000 steps (68,097 validation samples) validating all of them every 250 steps
+            made the run 848 s instead of 672 s (session 25, the same data and VM). 0 validates on all of
+            them every time. Neither changes the trained weights.
         save_every: checkpoint interval in steps.
         resume: continue from ``out/train_state.pt``.
         name_augment: probability that a training sample's instruction names its object by a paraphrase
