@@ -6,7 +6,8 @@
   batch 1, one torch thread (they share one forward), beside the simulator's own control step measured in the
   same run (the ratio says how much of a rollout step the policy costs), and the network's forward pass with
   the instruction- and name-only part computed once per primitive (as the policy does) beside recomputing it
-  every step.
+  every step, and with the encoder layers' fused kernel called directly (as the model does at inference)
+  beside going through ``TransformerEncoderLayer.forward``, each pair timed alternately in the same run.
 - **Training throughput**: optimizer steps/s of ``steer train``'s loop at the default batch size on
   ``--dataset`` (a relabeled dataset; default: the shipped checkpoint's record of its training run when the
   dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead).
@@ -101,6 +102,24 @@ def bench_inference(policy_dir: Path, calls: int) -> None:
     print(
         f"  network forward: {reused_ms:.2f} ms with the primitive's conditioning reused, {every_ms:.2f} ms "
         f"recomputing it every step; ratio {every_ms / reused_ms:.2f}"
+    )
+
+    # The encoder layers' fused kernel called directly (what the model does at inference since session 25)
+    # and through TransformerEncoderLayer.forward, which checks its fast-path conditions first.
+    def through_module():
+        model._fusable = False
+        try:
+            model(robot, objs, None, None, conditioning=cond)
+        finally:
+            model._fusable = True
+
+    with torch.inference_mode():
+        direct_ms, module_ms = _paired_median_ms(
+            lambda: model(robot, objs, None, None, conditioning=cond), through_module, calls
+        )
+    print(
+        f"  network forward: {direct_ms:.2f} ms with the encoder kernel called directly, {module_ms:.2f} ms "
+        f"through TransformerEncoderLayer.forward; ratio {module_ms / direct_ms:.2f}"
     )
 
 

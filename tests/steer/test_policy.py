@@ -217,6 +217,42 @@ def test_a_reused_conditioning_gives_the_forward_pass_without_it():
         model(robot, objects, None, instruction)
 
 
+def test_the_encoder_kernel_called_directly_gives_the_layers_own_outputs():
+    """At inference without padding the model calls the encoder layers' fused kernel itself: the outputs
+    are exactly those of going through ``TransformerEncoderLayer.forward``; in training, with padding or
+    with an odd head count (no fused kernel) it goes through the layers."""
+    import torch
+
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel
+
+    torch.manual_seed(0)
+    cfg = SteerPolicyConfig(d_model=32, n_heads=2, n_bins=21, action_low=[-0.5] * 6, action_high=[0.5] * 6)
+    model = SteerPolicyModel(cfg).eval()
+    assert model._fusable
+    robot, objects = torch.randn(3, cfg.robot_feature_dim), torch.randn(3, 4, cfg.object_feature_dim)
+    names, instruction = torch.randn(4, cfg.text_dim), torch.randn(3, cfg.text_dim)
+    calls = []
+    for layer in model.layers:  # counts the calls through the layers' own forward
+        layer.forward = (lambda f: lambda *a, **k: calls.append(1) or f(*a, **k))(layer.forward)
+    with torch.inference_mode():
+        direct = model(robot, objects, names, instruction)
+        assert calls == []
+        model._fusable = False
+        through = model(robot, objects, names, instruction)
+        assert len(calls) == cfg.n_layers
+        model._fusable = True
+        model(robot, objects, names, instruction, torch.zeros(3, 4, dtype=torch.bool))  # padding
+        assert len(calls) == 2 * cfg.n_layers
+    for key in ("arm", "gripper", "done", "pointer"):
+        torch.testing.assert_close(direct[key], through[key], rtol=0, atol=0)
+    model.train()
+    model(robot, objects, names, instruction)
+    assert len(calls) == 3 * cfg.n_layers
+    odd = SteerPolicyConfig(d_model=33, n_heads=3, n_bins=21, action_low=[-0.5] * 6, action_high=[0.5] * 6)
+    assert not SteerPolicyModel(odd)._fusable
+
+
 def test_the_policy_recomputes_its_conditioning_when_the_instruction_changes(trained, datasets):
     import steer
 

@@ -101,6 +101,17 @@ class SteerPolicyModel(nn.Module):
             )
             for _ in range(config.n_layers)
         )
+        # Whether these layers meet the conditions under which TransformerEncoderLayer takes its fused
+        # inference kernel (see _encoder_layer); an odd head count, for one, does not.
+        self._fusable = hasattr(torch, "_transformer_encoder_layer_fwd") and all(
+            layer.self_attn.batch_first
+            and layer.self_attn.in_proj_bias is not None
+            and layer.self_attn._qkv_same_embed_dim
+            and layer.activation_relu_or_gelu
+            and layer.norm1.eps == layer.norm2.eps
+            and layer.self_attn.num_heads % 2 == 0
+            for layer in self.layers
+        )
         self.films = nn.ModuleList(nn.Linear(config.text_dim, 2 * d) for _ in range(config.n_layers))
         for film in self.films:
             nn.init.zeros_(film.weight)
@@ -201,7 +212,7 @@ class SteerPolicyModel(nn.Module):
         if object_mask is not None:
             pad = torch.cat([torch.zeros(b, 2, dtype=torch.bool, device=x.device), object_mask], dim=1)
         for layer, (gamma, beta) in zip(self.layers, c.films, strict=True):
-            x = layer(x, src_key_padding_mask=pad)
+            x = self._encoder_layer(layer, x, pad)
             x = x * (1 + gamma.unsqueeze(1)) + beta.unsqueeze(1)
         x = self.norm(x)
         pointer = c.pointer
@@ -224,6 +235,50 @@ class SteerPolicyModel(nn.Module):
         out["arm_modes"], out["mode"] = arms, mode
         out["arm"] = arms[torch.arange(b), mode.argmax(-1)]
         return out
+
+    def _encoder_layer(
+        self, layer: nn.TransformerEncoderLayer, x: torch.Tensor, pad: torch.Tensor | None
+    ) -> torch.Tensor:
+        """``layer(x, src_key_padding_mask=pad)``. At inference without padding: the fused kernel that
+        ``layer`` itself dispatches to there, called directly.
+
+        Before it takes that fast path, ``TransformerEncoderLayer.forward`` checks a dozen conditions, walking
+        its submodules for hooks; at batch 1 the checks cost about as much as the kernel (0.30-0.42 ms a
+        layer against 0.17-0.28 ms called directly, session 25). The outputs are the same tensors (tested);
+        forward hooks on the layers are not run on this path.
+        """
+        if (
+            pad is not None
+            or not self._fusable
+            or self.training
+            or torch.is_grad_enabled()
+            or torch.is_autocast_enabled()
+            or not torch.backends.mha.get_fastpath_enabled()
+        ):
+            return layer(x, src_key_padding_mask=pad)
+        a = layer.self_attn
+        return torch._transformer_encoder_layer_fwd(
+            x,
+            a.embed_dim,
+            a.num_heads,
+            a.in_proj_weight,
+            a.in_proj_bias,
+            a.out_proj.weight,
+            a.out_proj.bias,
+            layer.activation_relu_or_gelu == 2,  # gelu
+            layer.norm_first,
+            layer.norm1.eps,
+            layer.norm1.weight,
+            layer.norm1.bias,
+            layer.norm2.weight,
+            layer.norm2.bias,
+            layer.linear1.weight,
+            layer.linear1.bias,
+            layer.linear2.weight,
+            layer.linear2.bias,
+            None,  # no mask
+            None,
+        )
 
 
 # ---------------------------------------------------------------------------------------------------------
