@@ -243,9 +243,9 @@ class SteerPolicyModel(nn.Module):
         ``layer`` itself dispatches to there, called directly.
 
         Before it takes that fast path, ``TransformerEncoderLayer.forward`` checks a dozen conditions, walking
-        its submodules for hooks; at batch 1 the checks cost about as much as the kernel (0.30-0.42 ms a
-        layer against 0.17-0.28 ms called directly, session 25). The outputs are the same tensors (tested);
-        forward hooks on the layers are not run on this path.
+        its submodules for hooks; at batch 1 the checks add about half the kernel's own time (0.30-0.42 ms a
+        layer through it against 0.17-0.28 ms called directly, session 25). The outputs are the same tensors
+        (tested); forward hooks on the layers are not run on this path.
         """
         if (
             pad is not None
