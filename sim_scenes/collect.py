@@ -52,6 +52,9 @@ class CollectConfig:
             (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): never.
         lying_inward: chance that a place-upright task's object lies with its top towards the robot's
             midline (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): always away from it.
+        approach: grasp every object with this strategy (``top-down``, ``side``, ``diagonal``) instead of
+            one drawn per episode; every task must allow it (a knock-over is always from the side, a stand-up
+            always from the top). None (default): drawn.
     """
 
     out: Path
@@ -68,6 +71,7 @@ class CollectConfig:
     rollin: Any = None
     press_prob: float = 0.0
     lying_inward: float = 0.0
+    approach: str | None = None
 
 
 @dataclass
@@ -103,7 +107,7 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 # Worker side: one environment per process.
 
 _ENV = None
-_DEMO_OPTIONS: dict[str, Any] = {}  # run_demo keywords: rollin, press_prob, lying_inward
+_DEMO_OPTIONS: dict[str, Any] = {}  # run_demo keywords: rollin, press_prob, lying_inward, approach
 
 
 def _init_worker(
@@ -161,7 +165,12 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
 
 
 def _demo_options(cfg: CollectConfig) -> dict[str, Any]:
-    return {"rollin": cfg.rollin, "press_prob": cfg.press_prob, "lying_inward": cfg.lying_inward}
+    return {
+        "rollin": cfg.rollin,
+        "press_prob": cfg.press_prob,
+        "lying_inward": cfg.lying_inward,
+        "approach": cfg.approach,
+    }
 
 
 def _iter_episodes(cfg: CollectConfig, jobs: list) -> Iterator[dict[str, Any]]:
@@ -185,12 +194,19 @@ def _iter_episodes(cfg: CollectConfig, jobs: list) -> Iterator[dict[str, Any]]:
 
 def validate(cfg: CollectConfig, object_names: list[str], specs: dict) -> None:
     """Check tasks, scene and output before any simulation starts (errors list the valid choices)."""
-    from sim_scenes.demonstrators import parse_task, validate_task
+    from sim_scenes.demonstrators import parse_task, task_approaches, validate_task
 
     if not cfg.tasks:
         raise SceneError("no tasks given; pass --tasks, e.g. --tasks 'pick pink cup' 'knock red can over'")
     for t in cfg.tasks:
-        validate_task(parse_task(t, object_names), specs)
+        task = parse_task(t, object_names)
+        validate_task(task, specs)
+        allowed = task_approaches(task, specs)
+        if cfg.approach is not None and cfg.approach not in allowed:
+            raise SceneError(
+                f"--approach {cfg.approach} is not a way to do {t!r} (its approaches: {', '.join(allowed)}); "
+                "drop --approach or the task"
+            )
     if cfg.episodes < 1:
         raise SceneError(f"--episodes must be at least 1, got {cfg.episodes}")
     if cfg.workers < 1:

@@ -165,14 +165,20 @@ class Demo:
         return len(self.actions)
 
 
+def task_approaches(task: Task, env_specs: dict) -> tuple[str, ...]:
+    """The grasp strategies the demonstrator can do ``task`` with (``env_specs``: name -> ObjectSpec)."""
+    if task.kind == "knock_over":
+        return ("side",)
+    if task.kind == "place_upright":
+        return ("top-down",)
+    return tuple(KIND_APPROACHES[env_specs[task.obj].kind])
+
+
 def choose_approach(task: Task, env: TabletopEnv, rng: np.random.Generator) -> str:
     """The grasp strategy a random operator would pick for ``task``."""
-    kind = env.specs[task.obj].kind
-    if task.kind == "knock_over":
-        return "side"
-    if task.kind == "place_upright":
-        return "top-down"
-    options = KIND_APPROACHES[kind]
+    if task.kind in ("knock_over", "place_upright"):
+        return task_approaches(task, env.specs)[0]
+    options = task_approaches(task, env.specs)  # drawn even from one option: the stream stays as recorded
     return options[int(rng.integers(len(options)))]
 
 

@@ -71,6 +71,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "stream, so the rest of each demonstration is unchanged (default 0: never)",
     )
     p.add_argument(
+        "--approach",
+        choices=("top-down", "side", "diagonal"),
+        help="grasp with this strategy in every episode instead of one drawn at random (every task must "
+        "allow it: a knock-over is from the side, a stand-up from the top); e.g. more side grasps of a cup",
+    )
+    p.add_argument(
         "--lying-inward",
         type=float,
         default=0.0,
@@ -132,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         rollin=rollin,
         press_prob=args.press_prob,
         lying_inward=args.lying_inward,
+        approach=args.approach,
     )
     try:
         with tqdm(total=cfg.episodes, desc="collect", unit="episode") as bar:

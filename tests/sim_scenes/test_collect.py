@@ -92,6 +92,18 @@ def test_unknown_task_or_object_lists_valid_choices(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+def test_a_forced_approach_grasps_every_episode_that_way_and_a_task_without_it_is_refused(tmp_path):
+    with pytest.raises(SceneError, match="not a way to do 'knock pink cup over'"):
+        collect(CollectConfig(out=tmp_path / "x", tasks=TASKS, episodes=1, approach="top-down"))
+    assert not (tmp_path / "x").exists()
+    summary = collect(
+        CollectConfig(out=tmp_path / "side", tasks=["pick pink cup"], episodes=2, seed=3, approach="side")
+    )
+    assert summary.per_approach == {"side": 2}
+    truths = [json.loads(line) for line in (tmp_path / "side" / "groundtruth.jsonl").read_text().splitlines()]
+    assert [t["segments"][0]["approach"] for t in truths] == ["side", "side"]
+
+
 def test_same_seed_gives_the_same_dataset_with_any_worker_count(dataset, tmp_path):
     again = tmp_path / "again"
     collect(CollectConfig(out=again, tasks=TASKS, episodes=2, seed=5, workers=2))
