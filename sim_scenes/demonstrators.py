@@ -176,9 +176,10 @@ def task_approaches(task: Task, env_specs: dict) -> tuple[str, ...]:
 
 def choose_approach(task: Task, env: TabletopEnv, rng: np.random.Generator) -> str:
     """The grasp strategy a random operator would pick for ``task``."""
-    if task.kind in ("knock_over", "place_upright"):
-        return task_approaches(task, env.specs)[0]
-    options = task_approaches(task, env.specs)  # drawn even from one option: the stream stays as recorded
+    options = task_approaches(task, env.specs)
+    if task.kind in ("knock_over", "place_upright"):  # set by the task: nothing drawn
+        return options[0]
+    # Drawn even from a single option, so the random stream stays that of the recorded datasets.
     return options[int(rng.integers(len(options)))]
 
 
