@@ -26,7 +26,8 @@ import json
 import sys
 from pathlib import Path
 
-METHOD_NAMES = ("roam", "roam_noft", "hlc", "rlpd", "walking")
+METHOD_NAMES = ("roam", "roam_noft", "hlc", "rlpd", "walking")  # steer.roam.deploy.METHODS, kept light
+CEILING_NAMES = ("oracle",)  # steer.roam.deploy.CEILINGS: asked for by name, never in the default set
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -118,14 +119,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         default=0,
         help="seed of the first life (default 0): split a long bench over processes, e.g. 0 and 5 with --seeds 5",
     )
-    bench.add_argument("--methods", default=",".join(METHOD_NAMES), help="comma-separated methods")
+    bench.add_argument(
+        "--methods",
+        default=",".join(METHOD_NAMES),
+        help=f"comma-separated methods (default {','.join(METHOD_NAMES)}); also 'oracle', a ceiling that is "
+        "told the active test condition and uses the behavior that walks fastest under it",
+    )
     bench.add_argument("--betas", default="", help="beta sensitivity, e.g. 0.01,0.1,0.5,0.9 (default none)")
     bench.add_argument("--json", default=None, help="write the report here")
     bench.add_argument("--record", default=None, help="record every life under this directory")
     dep = sub.add_parser("deploy", help="one single life with ROAM (or another method)")
     _common(dep)
     dep.add_argument("--seed", type=int, default=0)
-    dep.add_argument("--method", default="roam", choices=METHOD_NAMES)
+    dep.add_argument("--method", default="roam", choices=METHOD_NAMES + CEILING_NAMES)
     dep.add_argument("--record", default=None, help="write summary.json, steps.jsonl, behaviors.png here")
     return p
 
@@ -189,11 +195,10 @@ def _bench(args: argparse.Namespace) -> int:
     bset, path = _load_set(args)
     deploy, ft = _configs(args)
     methods = tuple(m for m in args.methods.split(",") if m)
-    bad = [m for m in methods if m not in METHOD_NAMES]
+    valid = METHOD_NAMES + CEILING_NAMES
+    bad = [m for m in methods if m not in valid]
     if bad:
-        print(
-            f"steer roam bench: unknown methods {bad}; choose from {', '.join(METHOD_NAMES)}", file=sys.stderr
-        )
+        print(f"steer roam bench: unknown methods {bad}; choose from {', '.join(valid)}", file=sys.stderr)
         return 2
     if args.seeds < 1 or args.first_seed < 0:
         print(

@@ -102,6 +102,8 @@ def run_bench(
                     f"{method} seed {s}: {r.steps} steps, reached {r.reached}, falls {r.falls}, {r.distance:.2f} m"
                 )
         report["methods"][method] = {**aggregate(lives, deploy.cap), "prepare_s": prepared.prep_s}
+        if prepared.probe is not None:
+            report["methods"][method]["probe"] = prepared.probe
         if json_path is not None:  # write after every method: a long bench interrupted keeps what it measured
             atomic_write_bytes(json_path, json.dumps(merge_into(Path(json_path), report), indent=1).encode())
     if betas:
@@ -158,6 +160,11 @@ def format_table(report: dict[str, Any]) -> str:
             f"{m:<10} {r['mean_steps']:>9.0f} ± {r['se_steps']:<5.0f} {r['median_steps']:>8.0f} "
             f"{r['successes']:>3}/{r['seeds']:<2} {r['mean_falls']:>6.1f} {acc:>8} {sw:>7}"
         )
+    for m, r in report["methods"].items():
+        if "probe" in r:
+            pr = r["probe"]
+            picks = ", ".join(f"{c} -> {b}" for c, b in zip(pr["conditions"], pr["choice"], strict=True))
+            lines.append(f"{m} (a ceiling: told the active condition) uses {picks}")
     for key in ("values_before", "values_after"):
         if key in report:
             v = report[key]

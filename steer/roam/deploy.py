@@ -15,6 +15,10 @@ Methods (:data:`METHODS`), all from the same prior behaviors and data:
   fine-tuned online as above.
 - ``rlpd``: one policy (the walking policy) fine-tuned online with all prior data as the prior half.
 - ``walking``: the walking policy as is, no adaptation.
+
+And one ceiling, not a method (:data:`CEILINGS`, never in the default set): ``oracle`` is told the active test
+condition and uses the behavior that walked fastest under it (:mod:`steer.roam.ceiling`), fine-tuned online
+as above; it bounds what any selection among these behaviors could reach.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from steer.roam.finetune import FinetuneConfig, cross_entropy_term, finetune_cri
 from steer.roam.selection import BehaviorStack, FastValues
 
 METHODS = ("roam", "roam_noft", "hlc", "rlpd", "walking")
+CEILINGS = ("oracle",)
 
 
 @dataclass
@@ -141,8 +146,10 @@ class Prepared:
     method: str
     agents: list[SAC]
     priors: list[ReplayBuffer]
-    select: str  # "values", "classifier" or "single"
+    select: str  # "values", "classifier", "condition" (the oracle) or "single"
     classifier: HLC | None = None
+    condition_map: list[int] | None = None  # the oracle's behavior per test condition
+    probe: dict | None = None  # the oracle's probe (steer.roam.ceiling.Probe.summary)
     finetune: bool = True
     prep_s: float = 0.0
     names: list[str] = field(default_factory=list)
@@ -156,8 +163,10 @@ def prepare(
     finetuned: list[SAC] | None = None,
     log: Callable[[str], None] | None = None,
     hlc_iters: int = 3000,
+    probe_steps: int = 400,
 ) -> Prepared:
-    """Build ``method`` from the prior behaviors (ROAM fine-tunes the critics here unless given ``finetuned``).
+    """Build ``method`` from the prior behaviors (ROAM fine-tunes the critics here unless given ``finetuned``;
+    the oracle probes every behavior under every test condition for ``probe_steps`` steps).
 
     Raises:
         RoamError: unknown method, or a baseline that needs the walking policy and the set has none.
@@ -181,8 +190,13 @@ def prepare(
             raise RoamError(f"method {method!r} needs the walking policy, which this behavior set lacks")
         prior = merged_buffer(buffers) if method == "rlpd" else bset.walking.buffer
         p = Prepared(method, [bset.walking.agent], [prior], "single", finetune=method == "rlpd")
+    elif method == "oracle":
+        from steer.roam.ceiling import probe_behaviors
+
+        probe = probe_behaviors(bset, probe_steps)
+        p = Prepared(method, agents, buffers, "condition", condition_map=probe.choice, probe=probe.summary())
     else:
-        raise RoamError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+        raise RoamError(f"unknown method {method!r}; choose from {', '.join(METHODS + CEILINGS)}")
     p.prep_s = time.perf_counter() - t0
     p.names = ["walking"] if p.select == "single" else bset.names
     p.spring_reference = bset.spring_reference
@@ -276,6 +290,8 @@ def _run_life(
         elif prepared.classifier is not None:
             with torch.no_grad():
                 b = int(prepared.classifier(torch.as_tensor(obs)[None]).argmax())
+        elif prepared.condition_map is not None:
+            b = prepared.condition_map[env.condition_index]
         else:
             b = 0
         cond = env.condition_index

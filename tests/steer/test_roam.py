@@ -326,3 +326,22 @@ def test_bench_split_by_first_seed_matches_one_run(tiny_set):
     for key in ("steps", "falls", "distance", "reached"):
         assert half[0][key] == whole[1][key]
     assert whole[0]["distance"] != whole[1]["distance"]  # the seed matters, so the agreement is not trivial
+
+
+def test_oracle_ceiling_uses_the_behavior_that_walks_under_each_condition(tiny_set):
+    """Among untrained behaviors and one that walks (the shipped walking policy), the oracle's probe finds the
+    walker under both friction conditions, and its life uses, at every step, its pick for the active one."""
+    from steer.roam.behaviors import default_dir
+
+    shipped = BehaviorSet.load(default_dir("friction"), "friction")
+    bset = BehaviorSet(
+        "friction",
+        [*tiny_set[0].behaviors[:2], shipped.walking, tiny_set[0].behaviors[3]],
+        {"budget": "test"},
+    )
+    prepared = prepare("oracle", bset, probe_steps=150)
+    metres = np.asarray(prepared.probe["metres"])
+    assert prepared.condition_map == [2, 2] and prepared.probe["choice"] == [bset.names[2]] * 2
+    assert (metres[:, 2] > metres[:, [0, 1, 3]].max(axis=1) + 0.5).all()  # the walker is clearly ahead
+    res = run_life(prepared, "friction", DeployConfig(cap=60, online_finetune=False))
+    assert res.chosen == [prepared.condition_map[c] for c in res.conditions] and res.distance > 0.3
