@@ -403,6 +403,16 @@ class QuadrupedEnv:
         pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
         return float(roll), float(pitch)
 
+    @property
+    def heading(self) -> float:
+        """The trunk's yaw in the world (radians, 0 = facing +x, the goal's direction; in ``(-pi, pi]``).
+
+        Not in the observation (nor in ROAM's): a policy cannot see that it has turned, and its reward (forward
+        velocity in its own frame) pays as well for walking the wrong way once it has.
+        """
+        w, x, y, z = self.data.qpos[self._root_q + 3 : self._root_q + 7]
+        return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
     def _obs(self) -> np.ndarray:
         d = self.data
         roll, pitch = self.roll_pitch()

@@ -35,6 +35,8 @@ def aggregate(results: list[LifeResult], cap: int) -> dict[str, Any]:
         "successes": int(sum(r.reached for r in results)),
         "mean_falls": float(np.mean([r.falls for r in results])),
         "mean_distance_m": float(np.mean([r.distance for r in results])),
+        # lives in which the robot turned more than 90 degrees away from the goal at some step
+        "turned_lives": int(sum(r.max_heading_deg > 90.0 for r in results)),
         "wall_s": float(sum(r.wall_s for r in results)),
         "lives": [r.summary() for r in results],
     }
@@ -99,7 +101,8 @@ def run_bench(
             if log:
                 r = lives[-1]
                 log(
-                    f"{method} seed {s}: {r.steps} steps, reached {r.reached}, falls {r.falls}, {r.distance:.2f} m"
+                    f"{method} seed {s}: {r.steps} steps, reached {r.reached}, falls {r.falls}, {r.distance:.2f} m, "
+                    f"turned up to {r.max_heading_deg:.0f} deg"
                 )
         report["methods"][method] = {**aggregate(lives, deploy.cap), "prepare_s": prepared.prep_s}
         if prepared.probe is not None:
@@ -151,7 +154,8 @@ def format_table(report: dict[str, Any]) -> str:
     """A plain-text table of the report's methods."""
     lines = [
         f"suite {report['suite']}, cap {report['deploy']['cap']} steps, {len(report['behaviors'])} behaviors",
-        f"{'method':<10} {'mean±se steps':>16} {'median':>8} {'succ':>6} {'falls':>6} {'sel.acc':>8} {'switch':>7}",
+        f"{'method':<10} {'mean±se steps':>16} {'median':>8} {'succ':>6} {'falls':>6} {'sel.acc':>8} {'switch':>7}"
+        f" {'turned':>6}",
     ]
     for m, r in report["methods"].items():
         acc = f"{r['selection_accuracy']:.2f}" if r["selection_accuracy"] is not None else "-"
@@ -159,7 +163,11 @@ def format_table(report: dict[str, Any]) -> str:
         lines.append(
             f"{m:<10} {r['mean_steps']:>9.0f} ± {r['se_steps']:<5.0f} {r['median_steps']:>8.0f} "
             f"{r['successes']:>3}/{r['seeds']:<2} {r['mean_falls']:>6.1f} {acc:>8} {sw:>7}"
+            f" {r.get('turned_lives', '-'):>6}"
         )
+    lines.append(
+        "turned: lives in which the robot faced more than 90 degrees away from the goal at some step"
+    )
     for m, r in report["methods"].items():
         if "probe" in r:
             pr = r["probe"]

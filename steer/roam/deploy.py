@@ -88,6 +88,9 @@ class LifeResult:
     probs: list[list[float]] = field(default_factory=list)  # selection distribution per step (value methods)
     selection_accuracy: float | None = None
     switch_rate: float | None = None
+    # the largest |heading| (degrees from +x) the robot reached in the life: the observation holds no yaw, so
+    # a robot that has turned around walks "forward" away from the goal (a get-up faces it to +x again)
+    max_heading_deg: float = 0.0
 
     def summary(self) -> dict:
         d = asdict(self)
@@ -305,6 +308,7 @@ def _run_life(
             if stack is not None and cfg.online_values:
                 stack.refresh(b)
         obs = nxt
+        res.max_heading_deg = max(res.max_heading_deg, abs(env.heading))
         if term:
             res.falls += 1
             obs = env.recover()
@@ -314,6 +318,7 @@ def _run_life(
         if log and (t + 1) % 1000 == 0:
             log(f"{prepared.method} step {t + 1}: distance {env.distance:.2f} m, falls {res.falls}")
     res.distance = float(env.distance)
+    res.max_heading_deg = round(float(np.degrees(res.max_heading_deg)), 1)
     res.wall_s = time.perf_counter() - t0
     if n > 1:
         rel = suite.relevant

@@ -140,6 +140,19 @@ def test_schedule_cycles_conditions_and_survives_recover():
     assert env.model.geom_friction[fl, 0] == pytest.approx(0.01)
 
 
+def test_heading_is_the_trunk_yaw_and_a_get_up_faces_the_goal_again():
+    env = QuadrupedEnv(QuadrupedConfig(reset_noise=0.0))
+    env.reset(seed=0)
+    assert env.heading == pytest.approx(0.0, abs=1e-9)
+    q = env._root_q + 3
+    for yaw in (0.5, -2.0, 3.0):  # the trunk turned about world z, level
+        env.data.qpos[q : q + 4] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        assert env.heading == pytest.approx(yaw, abs=1e-6)
+        assert env.roll_pitch() == pytest.approx((0.0, 0.0), abs=1e-6)  # yaw is not roll or pitch
+    env.recover()
+    assert env.heading == pytest.approx(0.0, abs=1e-9)
+
+
 def test_suites_match_the_protocol():
     st, fr = SUITES["stiffness"], SUITES["friction"]
     assert len(st.priors) == 9 and all(list(p.stiffness.values()) == [10.0] for p in st.priors)

@@ -154,6 +154,7 @@ def test_single_life_harness_runs_every_method(tiny_set, method, tmp_path):
     res = run_life(prepared, "friction", DeployConfig(cap=60, min_online=8, batch_size=16), tmp_path / "rec")
     assert res.steps == 60 and not res.reached and len(res.chosen) == 60
     assert res.conditions[0] == 0 and res.conditions[55] == 1  # the schedule switched at step 50
+    assert 0.0 <= res.max_heading_deg <= 180.0
     if method in ("roam", "roam_noft", "hlc"):
         assert 0.0 <= res.selection_accuracy <= 1.0 and res.switch_rate is not None
     else:
