@@ -236,6 +236,11 @@ def _deploy(args: argparse.Namespace) -> int:
     deploy, ft = _configs(args)
     finetuned = roam_agents(bset, path, ft, print) if args.method == "roam" else None
     prepared = prepare(args.method, bset, ft, finetuned)
+    if prepared.probe is not None:
+        picks = zip(prepared.probe["conditions"], prepared.probe["choice"], strict=True)
+        print(
+            "oracle (a ceiling, told the active condition) uses " + ", ".join(f"{c} -> {b}" for c, b in picks)
+        )
     res = run_life(prepared, args.suite, replace(deploy, seed=args.seed), args.record, log=print)
     goal = (
         f"reached the goal in {res.steps} steps"

@@ -2,7 +2,9 @@
 
 Per method: mean ± standard error and median of the steps to the goal (a failed life counts as ``cap``),
 successes out of the seeds, falls, behavior-selection accuracy (share of steps whose behavior is relevant to
-the active test condition, :attr:`Suite.relevant`), switch frequency, and wall time. Also ID versus OOD values
+the active test condition, :attr:`Suite.relevant`), switch frequency, lives in which the robot turned more
+than 90 degrees away from the goal (it cannot see its heading), and wall time. The ``oracle`` ceiling
+(:mod:`steer.roam.ceiling`) also reports its probe. Also ID versus OOD values
 before and after ROAM's critic fine-tuning, and optionally ROAM's sensitivity to ``beta``.
 """
 
