@@ -152,6 +152,24 @@ def merge_into(path: Path, report: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
+BASELINES: tuple[str, ...] = ("roam_noft", "hlc", "rlpd", "walking")
+
+
+def roam_ratio(report: dict[str, Any]) -> dict[str, Any] | None:
+    """ROAM's mean steps over those of the best (fewest mean steps) baseline in the same report, or None when
+    the report lacks ROAM or every baseline. The oracle is a ceiling, not a baseline, and is left out."""
+    methods = report["methods"]
+    base = {m: r["mean_steps"] for m, r in methods.items() if m in BASELINES}
+    if "roam" not in methods or not base:
+        return None
+    best = min(base, key=base.get)
+    return {
+        "ratio": methods["roam"]["mean_steps"] / base[best],
+        "baseline": best,
+        "baseline_steps": base[best],
+    }
+
+
 def format_table(report: dict[str, Any]) -> str:
     """A plain-text table of the report's methods."""
     lines = [
@@ -170,6 +188,12 @@ def format_table(report: dict[str, Any]) -> str:
     lines.append(
         "turned: lives in which the robot faced more than 90 degrees away from the goal at some step"
     )
+    ratio = roam_ratio(report)
+    if ratio is not None:
+        lines.append(
+            f"ROAM needs {ratio['ratio']:.2f}x the mean steps of the best baseline in this report "
+            f"({ratio['baseline']}, {ratio['baseline_steps']:.0f}); the paper's target: at most 0.5x"
+        )
     for m, r in report["methods"].items():
         if "probe" in r:
             pr = r["probe"]

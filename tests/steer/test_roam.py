@@ -346,3 +346,33 @@ def test_oracle_ceiling_uses_the_behavior_that_walks_under_each_condition(tiny_s
     assert (metres[:, 2] > metres[:, [0, 1, 3]].max(axis=1) + 0.5).all()  # the walker is clearly ahead
     res = run_life(prepared, "friction", DeployConfig(cap=60, online_finetune=False))
     assert res.chosen == [prepared.condition_map[c] for c in res.conditions] and res.distance > 0.3
+
+
+def test_bench_table_states_roams_ratio_to_the_best_baseline_and_leaves_the_oracle_out():
+    from steer.roam.bench import format_table, roam_ratio
+
+    def row(steps: float) -> dict:
+        return {
+            "mean_steps": steps,
+            "se_steps": 1.0,
+            "median_steps": steps,
+            "successes": 3,
+            "seeds": 3,
+            "mean_falls": 0.0,
+            "selection_accuracy": None,
+            "switch_rate": None,
+            "turned_lives": 0,
+        }
+
+    report = {
+        "suite": "friction",
+        "deploy": {"cap": 10_000},
+        "behaviors": ["a", "b"],
+        "methods": {"roam": row(1500), "hlc": row(1000), "rlpd": row(3000), "oracle": row(500)},
+    }
+    assert roam_ratio(report) == {"ratio": 1.5, "baseline": "hlc", "baseline_steps": 1000}
+    assert "ROAM needs 1.50x the mean steps of the best baseline in this report (hlc, 1000)" in format_table(
+        report
+    )
+    del report["methods"]["hlc"], report["methods"]["rlpd"]
+    assert roam_ratio(report) is None and "ROAM needs" not in format_table(report)
