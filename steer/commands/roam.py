@@ -249,7 +249,8 @@ def _deploy(args: argparse.Namespace) -> int:
     )
     print(
         f"{args.method} on {args.suite}, seed {args.seed}: {goal}, {res.falls} falls, {res.distance:.2f} m, "
-        f"turned up to {res.max_heading_deg:.0f} deg from the goal's direction, selection accuracy {res.selection_accuracy}, switch rate {res.switch_rate}, {res.wall_s:.1f} s"
+        f"turned up to {res.max_heading_deg:.0f} deg from the goal's direction, "
+        f"selection accuracy {res.selection_accuracy}, switch rate {res.switch_rate}, {res.wall_s:.1f} s"
     )
     if args.record:
         print(f"recorded to {args.record}")
