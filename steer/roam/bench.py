@@ -152,7 +152,7 @@ def merge_into(path: Path, report: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-BASELINES: tuple[str, ...] = ("roam_noft", "hlc", "rlpd", "walking")
+BASELINES: tuple[str, ...] = tuple(m for m in METHODS if m != "roam")
 
 
 def roam_ratio(report: dict[str, Any]) -> dict[str, Any] | None:

@@ -286,6 +286,7 @@ def _run_life(
         cfg.online_beta if prepared.method == "roam" else 0.0
     )  # ROAM's own loss; the ablations stay plain
     t0 = time.perf_counter()
+    max_heading = 0.0  # radians; the result holds degrees
     for t in range(cfg.cap):
         if fast is not None:
             b, p = fast.select(obs, cfg.temperature)
@@ -308,7 +309,7 @@ def _run_life(
             if stack is not None and cfg.online_values:
                 stack.refresh(b)
         obs = nxt
-        res.max_heading_deg = max(res.max_heading_deg, abs(env.heading))
+        max_heading = max(max_heading, abs(env.heading))
         if term:
             res.falls += 1
             obs = env.recover()
@@ -318,7 +319,7 @@ def _run_life(
         if log and (t + 1) % 1000 == 0:
             log(f"{prepared.method} step {t + 1}: distance {env.distance:.2f} m, falls {res.falls}")
     res.distance = float(env.distance)
-    res.max_heading_deg = round(float(np.degrees(res.max_heading_deg)), 1)
+    res.max_heading_deg = round(float(np.degrees(max_heading)), 1)
     res.wall_s = time.perf_counter() - t0
     if n > 1:
         rel = suite.relevant
