@@ -6,6 +6,7 @@ Subcommands::
     steer roam pretrain --suite friction --walk-run outputs/roam/stiffness/runs/walk   # reuse walking
     steer roam bench --suite stiffness --seeds 10 --json roam_stiffness.json    # every method, the paper's table
     steer roam deploy --suite friction --seed 0 --record runs/roam_friction     # one single life with ROAM
+    steer roam report a.json b.json --plot lives.png    # bench reports (split by seed or method) as one table
 
 ``pretrain`` trains the base walking policy from scratch, then fine-tunes one behavior per prior condition from
 it, keeping each behavior's last transitions as its buffer, and caches ROAM's cross-entropy fine-tuned critics
@@ -14,7 +15,9 @@ over several invocations (``--only`` trains some behaviors now, the rest later).
 CPU cores allow, far below the paper's 250k (stiffness) / 50k (friction) steps per behavior at UTD 20.
 
 ``bench`` and ``deploy`` use the shipped behaviors (``steer/assets/roam/<suite>``) unless ``--behaviors DIR``.
-A life ends at the goal distance or the step cap; falls trigger a get-up and the life goes on.
+A life ends at the goal distance or the step cap; falls trigger a get-up and the life goes on. ``report``
+pools the lives of bench reports made with the same suite and settings (e.g. ``--first-seed`` halves run in
+two processes), recomputes the table, and plots every life.
 
 Exit status: 0 ok (whatever the numbers), 2 usage error or unusable behavior directory.
 """
@@ -128,6 +131,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     bench.add_argument("--betas", default="", help="beta sensitivity, e.g. 0.01,0.1,0.5,0.9 (default none)")
     bench.add_argument("--json", default=None, help="write the report here")
     bench.add_argument("--record", default=None, help="record every life under this directory")
+    bench.add_argument("--plot", default=None, help="plot every life's steps per method to this PNG")
+    rep = sub.add_parser(
+        "report",
+        help="bench reports as one table: lives pooled by seed, figures recomputed, optional plot",
+        description="Pool the lives of `steer roam bench --json` reports of the same suite and settings (a "
+        "bench split over processes by --first-seed, or methods run in separate invocations), print the "
+        "table with ROAM's ratio to the best baseline, and optionally write the pooled report and a plot "
+        "of every life. The input files are only read.",
+    )
+    rep.add_argument("reports", nargs="+", help="bench report JSON files")
+    rep.add_argument("--json", default=None, help="write the pooled report here")
+    rep.add_argument("--plot", default=None, help="plot every life's steps per method to this PNG")
     dep = sub.add_parser("deploy", help="one single life with ROAM (or another method)")
     _common(dep)
     dep.add_argument("--seed", type=int, default=0)
@@ -190,7 +205,8 @@ def _pretrain(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from steer.roam.bench import format_table, run_bench
+    from steer.roam.bench import run_bench
+    from steer.roam.report import format_table, plot_report
 
     bset, path = _load_set(args)
     deploy, ft = _configs(args)
@@ -223,6 +239,33 @@ def _bench(args: argparse.Namespace) -> int:
     print(format_table(report))
     if args.json:
         print(f"report written to {args.json}")
+    if args.plot:
+        print(f"plot written to {plot_report(report, args.plot)}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from steer.rl.checkpoint import atomic_write_bytes
+    from steer.roam.errors import ReportError
+    from steer.roam.report import combine_reports, format_table, plot_report
+
+    if args.json and any(Path(args.json).resolve() == Path(f).resolve() for f in args.reports):
+        raise ReportError(f"--json {args.json} is one of the inputs; write the pooled report to a new file")
+    reports = []
+    for f in args.reports:
+        try:
+            reports.append(json.loads(Path(f).read_text()))
+        except (OSError, json.JSONDecodeError) as e:
+            raise ReportError(
+                f"cannot read {f} as a JSON report ({e}); give files from steer roam bench --json"
+            ) from e
+    report = combine_reports(reports, list(args.reports))
+    print(format_table(report))
+    if args.json:
+        atomic_write_bytes(args.json, json.dumps(report, indent=1).encode())
+        print(f"pooled report written to {args.json}")
+    if args.plot:
+        print(f"plot written to {plot_report(report, args.plot)}")
     return 0
 
 
@@ -261,17 +304,19 @@ def _deploy(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if not args.roam_command:
         print(
-            "steer roam: choose a subcommand: pretrain, bench or deploy (see steer roam --help)",
+            "steer roam: choose a subcommand: pretrain, bench, deploy or report (see steer roam --help)",
             file=sys.stderr,
         )
         return 2
-    import torch
-
     from steer.roam.errors import RoamError
 
-    torch.set_num_threads(max(1, args.threads))
+    if args.roam_command != "report":  # reading reports needs no learner
+        import torch
+
+        torch.set_num_threads(max(1, args.threads))
+    commands = {"pretrain": _pretrain, "bench": _bench, "deploy": _deploy, "report": _report}
     try:
-        return {"pretrain": _pretrain, "bench": _bench, "deploy": _deploy}[args.roam_command](args)
+        return commands[args.roam_command](args)
     except RoamError as e:
         print(f"steer roam {args.roam_command}: {e}", file=sys.stderr)
         return 2

@@ -17,36 +17,16 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from steer.rl.checkpoint import atomic_write_bytes
 from steer.roam.behaviors import BehaviorSet
 from steer.roam.deploy import METHODS, DeployConfig, LifeResult, prepare, run_life
 from steer.roam.finetune import FinetuneConfig, finetune_critics, id_ood_values, roam_agents
+from steer.roam.report import aggregate_lives, merge_into
 
 
 def aggregate(results: list[LifeResult], cap: int) -> dict[str, Any]:
-    """The table's figures for one method's lives."""
-    steps = np.array([r.steps if r.reached else cap for r in results], float)
-    n = len(steps)
-    out: dict[str, Any] = {
-        "seeds": n,
-        "mean_steps": float(steps.mean()),
-        "se_steps": float(steps.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
-        "median_steps": float(np.median(steps)),
-        "successes": int(sum(r.reached for r in results)),
-        "mean_falls": float(np.mean([r.falls for r in results])),
-        "mean_distance_m": float(np.mean([r.distance for r in results])),
-        # lives in which the robot turned more than 90 degrees away from the goal at some step
-        "turned_lives": int(sum(r.max_heading_deg > 90.0 for r in results)),
-        "wall_s": float(sum(r.wall_s for r in results)),
-        "lives": [r.summary() for r in results],
-    }
-    acc = [r.selection_accuracy for r in results if r.selection_accuracy is not None]
-    sw = [r.switch_rate for r in results if r.switch_rate is not None]
-    out["selection_accuracy"] = float(np.mean(acc)) if acc else None
-    out["switch_rate"] = float(np.mean(sw)) if sw else None
-    return out
+    """The table's figures for one method's lives (:func:`steer.roam.report.aggregate_lives`)."""
+    return aggregate_lives([r.summary() for r in results], cap)
 
 
 def run_bench(
@@ -130,84 +110,3 @@ def run_bench(
         report = merge_into(Path(json_path), report)
         atomic_write_bytes(json_path, json.dumps(report, indent=1).encode())
     return report
-
-
-def merge_into(path: Path, report: dict[str, Any]) -> dict[str, Any]:
-    """``report`` merged over an earlier report of the same suite and settings at ``path`` (methods run in
-    separate invocations, to keep each one short, end up in one file); otherwise ``report`` itself."""
-    if not path.is_file():
-        return report
-    try:
-        old = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return report
-    if old.get("suite") != report["suite"] or old.get("deploy") != report["deploy"]:
-        return report
-    merged = {**old, **{k: v for k, v in report.items() if k not in ("methods", "beta_sensitivity")}}
-    merged["methods"] = {**old.get("methods", {}), **report["methods"]}
-    if "beta_sensitivity" in old or "beta_sensitivity" in report:
-        merged["beta_sensitivity"] = {**old.get("beta_sensitivity", {}), **report.get("beta_sensitivity", {})}
-    # total time of the lives and their preparation, whichever invocation ran them
-    merged["lives_wall_s"] = sum(m["wall_s"] + m.get("prepare_s", 0.0) for m in merged["methods"].values())
-    return merged
-
-
-BASELINES: tuple[str, ...] = tuple(m for m in METHODS if m != "roam")
-
-
-def roam_ratio(report: dict[str, Any]) -> dict[str, Any] | None:
-    """ROAM's mean steps over those of the best (fewest mean steps) baseline in the same report, or None when
-    the report lacks ROAM or every baseline. The oracle is a ceiling, not a baseline, and is left out."""
-    methods = report["methods"]
-    base = {m: r["mean_steps"] for m, r in methods.items() if m in BASELINES}
-    if "roam" not in methods or not base:
-        return None
-    best = min(base, key=base.get)
-    return {
-        "ratio": methods["roam"]["mean_steps"] / base[best],
-        "baseline": best,
-        "baseline_steps": base[best],
-    }
-
-
-def format_table(report: dict[str, Any]) -> str:
-    """A plain-text table of the report's methods."""
-    lines = [
-        f"suite {report['suite']}, cap {report['deploy']['cap']} steps, {len(report['behaviors'])} behaviors",
-        f"{'method':<10} {'mean±se steps':>16} {'median':>8} {'succ':>6} {'falls':>6} {'sel.acc':>8} {'switch':>7}"
-        f" {'turned':>6}",
-    ]
-    for m, r in report["methods"].items():
-        acc = f"{r['selection_accuracy']:.2f}" if r["selection_accuracy"] is not None else "-"
-        sw = f"{r['switch_rate']:.3f}" if r["switch_rate"] is not None else "-"
-        lines.append(
-            f"{m:<10} {r['mean_steps']:>9.0f} ± {r['se_steps']:<5.0f} {r['median_steps']:>8.0f} "
-            f"{r['successes']:>3}/{r['seeds']:<2} {r['mean_falls']:>6.1f} {acc:>8} {sw:>7}"
-            f" {r.get('turned_lives', '-'):>6}"
-        )
-    lines.append(
-        "turned: lives in which the robot faced more than 90 degrees away from the goal at some step"
-    )
-    ratio = roam_ratio(report)
-    if ratio is not None:
-        lines.append(
-            f"ROAM needs {ratio['ratio']:.2f}x the mean steps of the best baseline in this report "
-            f"({ratio['baseline']}, {ratio['baseline_steps']:.0f}); the paper's target: at most 0.5x"
-        )
-    for m, r in report["methods"].items():
-        if "probe" in r:
-            pr = r["probe"]
-            picks = ", ".join(f"{c} -> {b}" for c, b in zip(pr["conditions"], pr["choice"], strict=True))
-            lines.append(f"{m} (a ceiling: told the active condition) uses {picks}")
-    for key in ("values_before", "values_after"):
-        if key in report:
-            v = report[key]
-            lines.append(
-                f"{key}: ID {v['id']:.2f}, OOD {v['ood']:.2f}, argmax accuracy {v['argmax_accuracy']:.2f}"
-                + (f", softmax p(own) {v['softmax_own']:.2f}" if "softmax_own" in v else "")
-            )
-    for beta, r in report.get("beta_sensitivity", {}).items():
-        lines.append(
-            f"beta {beta}: {r['mean_steps']:.0f} ± {r['se_steps']:.0f} steps, {r['successes']}/{r['seeds']}"
-        )
-    return "\n".join(lines)

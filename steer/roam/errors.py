@@ -11,3 +11,7 @@ class RoamError(RLError):
 
 class BehaviorSetError(RoamError):
     """A behavior directory is missing, incomplete, or does not match the requested suite."""
+
+
+class ReportError(RoamError):
+    """Bench reports that cannot be read, combined or plotted (not a report, settings that differ)."""

@@ -191,7 +191,7 @@ def test_fast_numpy_values_match_torch(two_behaviors):
 
 
 def test_bench_reports_merge_across_invocations(tmp_path):
-    from steer.roam.bench import merge_into
+    from steer.roam.report import merge_into
 
     path = tmp_path / "r.json"
     roam = {"mean_steps": 3, "wall_s": 1.0, "prepare_s": 0.5}
@@ -349,7 +349,7 @@ def test_oracle_ceiling_uses_the_behavior_that_walks_under_each_condition(tiny_s
 
 
 def test_bench_table_states_roams_ratio_to_the_best_baseline_and_leaves_the_oracle_out():
-    from steer.roam.bench import format_table, roam_ratio
+    from steer.roam.report import format_table, roam_ratio
 
     def row(steps: float) -> dict:
         return {
