@@ -289,10 +289,13 @@ def plot_report(report: dict[str, Any], path: str | Path) -> Path:
         plt.Line2D([], [], marker="o", ls="", color="tab:blue", label="reached"),
         plt.Line2D([], [], marker="x", ls="", color="tab:blue", label="failed (at the cap)"),
         plt.Line2D([], [], marker="o", ls="", color="tab:orange", label="turned > 90 deg"),
-        plt.Line2D([], [], marker="o", ls="", color="tab:gray", label="heading not recorded"),
         plt.Line2D([], [], color="black", lw=2, label="mean"),
         plt.Line2D([], [], color="black", lw=1, ls="--", label="median"),
     ]
+    if any("max_heading_deg" not in life for m in methods for life in report["methods"][m]["lives"]):
+        handles.insert(
+            3, plt.Line2D([], [], marker="o", ls="", color="tab:gray", label="heading not recorded")
+        )
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     path = Path(path)
