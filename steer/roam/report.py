@@ -83,9 +83,9 @@ def _pool_method(name: str, parts: list[dict[str, Any]], cap: int) -> dict[str, 
             by_seed.setdefault(life["seed"], life)
     pooled = aggregate_lives([by_seed[s] for s in sorted(by_seed)], cap)
     pooled["prepare_s"] = float(sum(p.get("prepare_s", 0.0) for p in parts))
-    for extra in ("probe",):
-        if any(extra in p for p in parts):
-            pooled[extra] = next(p[extra] for p in parts if extra in p)
+    probes = [p["probe"] for p in parts if "probe" in p]  # the oracle's (the same for every part)
+    if probes:
+        pooled["probe"] = probes[0]
     return pooled
 
 
