@@ -11,13 +11,14 @@ Imports nothing heavy (no torch): reading reports must not pay for the learner.
 
 from __future__ import annotations
 
+import io
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from steer.rl.checkpoint import atomic_write_bytes
 from steer.roam.errors import ReportError
 
 # steer.roam.deploy.METHODS without "roam" (kept here so this module stays light; a test keeps them in step)
@@ -89,6 +90,11 @@ def _pool_method(name: str, parts: list[dict[str, Any]], cap: int) -> dict[str, 
     return pooled
 
 
+def _lives_wall_s(methods: dict[str, dict[str, Any]]) -> float:
+    """Total time of the lives and their preparation, whichever invocation ran them."""
+    return sum(m["wall_s"] + m.get("prepare_s", 0.0) for m in methods.values())
+
+
 def _check_matching(first: dict[str, Any], other: dict[str, Any], where: str) -> None:
     for key in MATCHING_KEYS:
         a, b = first.get(key), other.get(key)
@@ -142,7 +148,7 @@ def combine_reports(reports: list[dict[str, Any]], names: list[str] | None = Non
             betas.setdefault(beta, entry)
     if betas:
         out["beta_sensitivity"] = betas
-    out["lives_wall_s"] = sum(m["wall_s"] + m.get("prepare_s", 0.0) for m in out["methods"].values())
+    out["lives_wall_s"] = _lives_wall_s(out["methods"])
     return out
 
 
@@ -176,8 +182,7 @@ def merge_into(path: Path, report: dict[str, Any]) -> dict[str, Any]:
     merged["methods"] = methods
     if "beta_sensitivity" in old or "beta_sensitivity" in report:
         merged["beta_sensitivity"] = {**old.get("beta_sensitivity", {}), **report.get("beta_sensitivity", {})}
-    # total time of the lives and their preparation, whichever invocation ran them
-    merged["lives_wall_s"] = sum(m["wall_s"] + m.get("prepare_s", 0.0) for m in merged["methods"].values())
+    merged["lives_wall_s"] = _lives_wall_s(merged["methods"])
     return merged
 
 
@@ -243,7 +248,7 @@ def plot_report(report: dict[str, Any], path: str | Path) -> Path:
     """Every life's steps to the goal, one column per method: a dot per life (a cross where it failed, at the
     cap), orange where the robot turned more than 90 degrees away from the goal (grey: a life from before the
     heading was recorded), the mean as a bar and the
-    median as a dashed bar, the cap as a dashed line. Written to a temporary file, then moved to ``path``.
+    median as a dashed bar, the cap as a dashed line. Written atomically to ``path``.
 
     Raises:
         ReportError: the report has no method with lives.
@@ -298,10 +303,8 @@ def plot_report(report: dict[str, Any], path: str | Path) -> Path:
         )
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=120)
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=120)
     plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    atomic_write_bytes(path, png.getvalue())
+    return Path(path)
