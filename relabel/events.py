@@ -30,6 +30,7 @@ Rules (STEER, thesis chapter 8, made explicit):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -758,3 +759,28 @@ def segment_episodes(
         ep.segments = [s for s in segs if s.end > s.start]
         out[i] = ep
     return out
+
+
+def name_grasp_sides(labels: EpisodeLabels, left_axis: Sequence[float] = (0.0, 1.0, 0.0)) -> int:
+    """Name the side of each side grasp in its instruction: "grasp the pink cup from the left side".
+
+    The side is read from the approach vector at the grasp (:func:`relabel.templates.approach_side`, the
+    robot's left along ``left_axis``); a side grasp whose approach points too nearly ahead keeps the plain
+    "from the side". The segment's ``approach`` stays ``"side"``, so scoring against a ground truth is
+    unchanged. Grasp segments and :attr:`EpisodeLabels.grasps` correspond in order (one segment per grasp).
+
+    Returns:
+        How many grasp instructions were given a side.
+    """
+    if labels.object is None:
+        return 0
+    segs = [s for s in labels.segments if s.label == "grasp"]
+    named = 0
+    for seg, g in zip(segs, labels.grasps, strict=False):
+        if seg.approach != "side":
+            continue
+        side = templates.approach_side(g.vector, left_axis)
+        if side is not None:
+            seg.instruction = templates.grasp_instruction(labels.object, "side", side)
+            named += 1
+    return named

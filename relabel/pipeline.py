@@ -37,7 +37,14 @@ import numpy as np
 from relabel import signals
 from relabel.anchors import LabelMap, nearest_anchor
 from relabel.errors import NothingLabeledError, OutputPathError, ProfileError, SourceDatasetError
-from relabel.events import EpisodeLabels, EventConfig, gripper_state, segment_episode, segment_episodes
+from relabel.events import (
+    EpisodeLabels,
+    EventConfig,
+    gripper_state,
+    name_grasp_sides,
+    segment_episode,
+    segment_episodes,
+)
 from relabel.profiles import Profile, check_profile_fits, load_profile
 from relabel.templates import parse_original_task
 from steer_common.errors import DatasetIOError
@@ -62,6 +69,9 @@ class RelabelConfig:
         link_files: hard-link videos and other unchanged files (falls back to copying across filesystems);
             ``False`` always copies.
         report: write the HTML/PNG report under ``<out>/steer/``.
+        name_sides: say which side a side grasp comes from ("grasp the pink cup from the left side", the
+            robot's left along the profile's ``left_axis``) instead of the plain "from the side"
+            (:func:`relabel.events.name_grasp_sides`).
     """
 
     profile: str | Path | Profile = "steer-sim"
@@ -72,6 +82,7 @@ class RelabelConfig:
     overwrite: bool = False
     link_files: bool = True
     report: bool = True
+    name_sides: bool = False
 
 
 @dataclass
@@ -110,6 +121,7 @@ class _ShardJob:
     object_name: str | None
     env_objects: tuple[str, ...]
     vectorized: bool = True  # False: every episode through segment_episode (the reference; tests compare)
+    name_sides: bool = False
 
 
 def _object_for(task: str, job: _ShardJob) -> tuple[str | None, str | None]:
@@ -263,7 +275,12 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
             label_map=label_map,
             cfg=job.events,
         )
-    return [e for e in out if e is not None]
+    labeled = [e for e in out if e is not None]
+    if job.name_sides:
+        for e in labeled:
+            if e.skipped is None:
+                name_grasp_sides(e, prof.left_axis)
+    return labeled
 
 
 def _keys() -> tuple[str, ...]:
@@ -320,6 +337,7 @@ def _label_shards(
             layout.fps,
             config.object_name,
             _env_objects(layout),
+            name_sides=config.name_sides,
         )
         for p in layout.data_files
     ]

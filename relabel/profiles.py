@@ -12,6 +12,8 @@ so every layout gets an explicit, named profile:
   hysteresis thresholds on the normalized closedness ``(x - open) / (closed - open)``;
 * ``approach_axis``: the gripper's approach direction in the wrist frame (robosuite Panda: ``+z``, pointing from
   the wrist to the fingertips; the STEER paper's robot: ``[0, 1, 0]``);
+* ``left_axis``: the robot's left in the world frame of the orientations (default ``+y``: x forward, z up),
+  which names the side of a side grasp when relabeling with ``name_sides``;
 * ``object_source``: ``"task"`` (parse the object from the original coarse task string).
 
 Built-in profiles: ``steer-sim`` (our collector), ``robosuite-panda``, ``rt1-fractal``, ``libero``, ``droid``,
@@ -119,6 +121,7 @@ class Profile:
     position: SliceSpec | None = None
     approach_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
     up_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    left_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
     object_source: str = "task"
     description: str = ""
     notes: tuple[str, ...] = field(default_factory=tuple)
@@ -297,7 +300,8 @@ def profile_from_dict(data: dict[str, Any], *, source: str = "profile") -> Profi
     position = part("position", SliceSpec, ("feature", "start", "stop"))
     axis = tuple(float(x) for x in data.get("approach_axis", (0.0, 0.0, 1.0)))
     up = tuple(float(x) for x in data.get("up_axis", (0.0, 0.0, 1.0)))
-    for nm, vec in (("approach_axis", axis), ("up_axis", up)):
+    left = tuple(float(x) for x in data.get("left_axis", (0.0, 1.0, 0.0)))
+    for nm, vec in (("approach_axis", axis), ("up_axis", up), ("left_axis", left)):
         if len(vec) != 3 or sum(v * v for v in vec) < 1e-12:
             raise ProfileError(f"{source}: {nm} must be a non-zero 3-vector, got {list(vec)}")
     return Profile(
@@ -308,6 +312,7 @@ def profile_from_dict(data: dict[str, Any], *, source: str = "profile") -> Profi
         position=position,
         approach_axis=axis,  # type: ignore[arg-type]
         up_axis=up,  # type: ignore[arg-type]
+        left_axis=left,  # type: ignore[arg-type]
         object_source=str(data.get("object_source", "task")),
         description=str(data.get("description", "")),
         notes=tuple(data.get("notes", ())),

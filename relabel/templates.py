@@ -7,7 +7,9 @@ parser that recovers the object names from them.
 
 from __future__ import annotations
 
+import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 #: Grasp approaches the API and the relabeler know, with the phrase used in instructions.
@@ -15,6 +17,13 @@ APPROACH_PHRASES: dict[str, str] = {
     "top-down": "from the top",
     "side": "from the side",
     "diagonal": "diagonally",
+}
+
+#: Which side a side grasp comes from, as the robot sees the table: "left" is the hand on the object's left
+#: (the robot's +y side in a base frame with x forward and z up), travelling to the right as it goes in.
+SIDE_PHRASES: dict[str, str] = {
+    "left": "from the left side",
+    "right": "from the right side",
 }
 
 #: Reorientation targets: the object ends lying ("horizontal") or standing ("vertical").
@@ -27,11 +36,53 @@ class TemplateError(ValueError):
     """An instruction could not be built or parsed; the message lists the valid choices."""
 
 
-def grasp_instruction(obj: str, approach: str) -> str:
-    """``grasp the pink cup from the side``."""
+def grasp_instruction(obj: str, approach: str, side: str | None = None) -> str:
+    """``grasp the pink cup from the side``, or with ``side`` named ``grasp the pink cup from the left side``.
+
+    ``side`` (``"left"`` or ``"right"``, :data:`SIDE_PHRASES`) only goes with the ``"side"`` approach.
+    """
     if approach not in APPROACH_PHRASES:
         raise TemplateError(f"unknown approach {approach!r}; valid: {', '.join(APPROACH_PHRASES)}")
-    return f"grasp the {obj} {APPROACH_PHRASES[approach]}"
+    if side is None:
+        return f"grasp the {obj} {APPROACH_PHRASES[approach]}"
+    if approach != "side":
+        raise TemplateError(f"a side ({side!r}) is named only for the 'side' approach, not {approach!r}")
+    if side not in SIDE_PHRASES:
+        raise TemplateError(f"unknown side {side!r}; valid: {', '.join(SIDE_PHRASES)}")
+    return f"grasp the {obj} {SIDE_PHRASES[side]}"
+
+
+def approach_side(
+    approach: Sequence[float], left_axis: Sequence[float] = (0.0, 1.0, 0.0), min_cos: float = 0.5
+) -> str | None:
+    """The side a hand pointing along ``approach`` comes from: ``"left"``, ``"right"``, or None if neither.
+
+    A hand travelling against ``left_axis`` (the robot's left, unit or not) comes from the left. The
+    direction is judged in the horizontal plane the left axis lies in (its component along world z is
+    dropped, so a side approach tilted down reads the same as a level one): None when the approach's
+    horizontal part is within ``acos(min_cos)`` (60 degrees) of straight ahead or behind, or vanishes (a
+    top-down approach).
+    """
+    ax, ay, _ = (float(v) for v in approach)
+    lx, ly, _ = (float(v) for v in left_axis)
+    h, ln = math.hypot(ax, ay), math.hypot(lx, ly)
+    if h < 1e-6 or ln < 1e-9:
+        return None
+    c = (ax * lx + ay * ly) / (h * ln)
+    if c <= -min_cos:
+        return "left"
+    if c >= min_cos:
+        return "right"
+    return None
+
+
+_NAMED_SIDE = re.compile(r"\b(?:" + "|".join(re.escape(p) for p in SIDE_PHRASES.values()) + r")$")
+
+
+def without_side(instruction: str) -> str:
+    """The instruction with a named side replaced by the plain one ("... from the left side" -> "... from the
+    side"); any other instruction unchanged. Training uses it so that both forms are understood."""
+    return _NAMED_SIDE.sub(APPROACH_PHRASES["side"], instruction)
 
 
 def lift_instruction(obj: str) -> str:
@@ -57,11 +108,11 @@ def place_instruction(obj: str, near: str | None = None) -> str:
     return f"place the {obj} near the {near}" if near else f"place the {obj}"
 
 
-def primitive_instruction(primitive: str, obj: str, arg: str | None = None) -> str:
-    """Build the instruction for ``primitive`` (grasp needs an approach, reorient a target; place's optional
-    ``arg`` is the object to place near)."""
+def primitive_instruction(primitive: str, obj: str, arg: str | None = None, side: str | None = None) -> str:
+    """Build the instruction for ``primitive`` (grasp needs an approach, and may name the ``side`` of a side
+    approach; reorient needs a target; place's optional ``arg`` is the object to place near)."""
     if primitive == "grasp":
-        return grasp_instruction(obj, arg or "")
+        return grasp_instruction(obj, arg or "", side)
     if primitive == "reorient":
         return reorient_instruction(obj, arg or "")
     if primitive == "lift":

@@ -74,6 +74,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "(default), or hold: it stays closed, as in every demonstration of them (grasp and place, and "
         "coarse tasks, are always the network's)",
     )
+    p.add_argument(
+        "--pour-side",
+        choices=("plain", "named"),
+        default="plain",
+        help="how the pouring program's first command is worded: 'grasp the pink cup from the side' "
+        "(plain, the default) or naming the side a person at the table would choose, 'from the left side' "
+        "(named: where the scripted demonstrator comes from; for policies relabeled with --name-sides)",
+    )
     p.add_argument("--episodes", type=int, default=5, help="seeds per case (default 5)")
     p.add_argument("--seed", type=int, default=0, help="first scene seed (default 0)")
     p.add_argument("--workers", type=int, default=1, help="simulation processes (default 1)")
@@ -102,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     if args.oracle and policy != "oracle":
         methods.append(MethodSpec("oracle", "oracle"))
     try:
-        n = len(build_trials(args.suite, args.episodes, args.seed))
+        n = len(build_trials(args.suite, args.episodes, args.seed, args.pour_side))
     except EvalError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -118,7 +126,15 @@ def run(args: argparse.Namespace) -> int:
 
     bar = tqdm(total=n * len(methods), unit="episode", disable=args.no_progress, desc="eval")
     t0 = time.perf_counter()
-    rows = evaluate(methods, args.suite, args.episodes, args.seed, args.workers, progress=bar.update)
+    rows = evaluate(
+        methods,
+        args.suite,
+        args.episodes,
+        args.seed,
+        args.workers,
+        progress=bar.update,
+        pour_side=args.pour_side,
+    )
     bar.close()
     summaries = {label: summarize(r) for label, r in rows.items()}
     from steer_common.machine import describe_machine
@@ -138,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
             "seed": args.seed,
             "methods": {m.label: m.source for m in methods},
             "termination": args.termination,
+            "pour_side": args.pour_side,
             "gripper": args.gripper,
             "summary": summaries,
             "rows": rows,

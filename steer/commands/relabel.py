@@ -42,6 +42,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--object", dest="object_name", help="object name for every episode (else parsed from the task)"
     )
+    p.add_argument(
+        "--name-sides",
+        action="store_true",
+        help="name the side of each side grasp ('grasp the pink cup from the left side', the robot's left "
+        "along the profile's left_axis) instead of the plain 'from the side'",
+    )
     p.add_argument("--score", metavar="SIDECAR", help="compare with a ground-truth groundtruth.jsonl")
     p.add_argument("--tolerance", type=int, default=3, help="event matching tolerance in frames for --score")
     p.add_argument("--workers", type=int, default=1, help="processes over data shards (default 1)")
@@ -74,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             link_files=not args.copy,
             report=not args.no_report,
+            name_sides=args.name_sides,
         )
         if args.review:
             from relabel.cluster import review

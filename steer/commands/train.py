@@ -92,6 +92,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "instruction: entity-level augmentation (default 0.3; 0 turns it off)",
     )
     p.add_argument(
+        "--side-augment",
+        type=float,
+        default=0.5,
+        metavar="P",
+        help="probability of giving a grasp instruction that names its side ('from the left side', "
+        "relabeled with --name-sides) as the plain 'from the side' (default 0.5; no effect on other data)",
+    )
+    p.add_argument(
         "--ema-decay",
         type=float,
         default=0.0,
@@ -217,6 +225,7 @@ def run(args: argparse.Namespace) -> int:
         save_every=args.save_every,
         resume=args.resume,
         name_augment=args.name_augment,
+        side_augment=args.side_augment,
         ema_decay=args.ema_decay,
         balance=args.balance,
         policy=policy,
@@ -262,6 +271,7 @@ _OPTION_OF_FIELD = {
     "ema_decay": "--ema-decay",
     "init": "--init",
     "close_radius": "--close-radius",
+    "side_augment": "--side-augment",
     "val_samples": "--val-samples",
 }
 

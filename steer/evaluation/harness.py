@@ -21,7 +21,10 @@ Suites (issue 4, section 4):
 - ``new_objects`` (scene ``tabletop_novel``): kettle from the top (lifted), potted plant from the side
   (lifted, plant untouched), apple in clutter (lifted, the blocks undisturbed); partial success = the object
   was grasped at some point.
-- ``pouring``: success = no ball left in the pink cup and the cup upright on the table.
+- ``pouring``: success = no ball left in the pink cup and the cup upright on the table. With
+  ``pour_side="named"`` the first command names the side to grasp from ("grasp the pink cup from the left
+  side"), the side a person looking at the table would say: the one the scripted demonstrator takes
+  (from the robot's midline outwards, unless a neighbour stands in that corridor), read after the reset.
 - ``naming``: grasp + lift with paraphrased, over-specified and generic names (``relabel.templates``).
 """
 
@@ -36,6 +39,7 @@ import numpy as np
 
 from relabel.templates import (
     APPROACH_PHRASES,
+    approach_side,
     grasp_instruction,
     lift_instruction,
     name_variants,
@@ -92,7 +96,8 @@ class Trial:
         case: the condition within the suite (e.g. ``"pink cup/side"``).
         scene: scene preset.
         seed: reset seed (object placement).
-        programs: per language, the commands to send.
+        programs: per language, the commands to send, or a function of the environment just reset that
+            returns them (a program chosen by looking at the scene).
         scorer: outcomes from the final state and the log.
         options: reset options (``{"lying": [...]}``).
         watch: objects whose grasps are tracked in :attr:`EpisodeLog.grasped`.
@@ -102,7 +107,7 @@ class Trial:
     case: str
     scene: str
     seed: int
-    programs: dict[str, list[Command]]
+    programs: dict[str, list[Command] | Callable[[Any], list[Command]]]
     scorer: Scorer
     options: dict[str, Any] = field(default_factory=dict)
     watch: tuple[str, ...] = ()
@@ -128,7 +133,8 @@ def run_episode(env: Any, executor: Executor, trial: Trial, language: str) -> tu
                 log.grasped.add(name)
         return obs
 
-    for command in trial.programs[language]:
+    program = trial.programs[language]
+    for command in program(env) if callable(program) else program:
         steps, finished = executor.execute(env, command, step)
         log.commands.append({"instruction": command.instruction, "steps": steps, "finished": finished})
     # Hold still with the last gripper command before scoring: an executor that stops right after commanding
@@ -244,11 +250,14 @@ def new_object_trials(episodes: int, seed: int) -> list[Trial]:
     return trials
 
 
-def pouring_program(cup: str = "pink cup") -> dict[str, list[Command]]:
-    """The pouring programs: five STEER commands, or the best the coarse tasks allow (knock over, upright)."""
+def pouring_program(cup: str = "pink cup", side: str | None = None) -> dict[str, list[Command]]:
+    """The pouring programs: five STEER commands, or the best the coarse tasks allow (knock over, upright).
+
+    ``side`` (``"left"``/``"right"``) names the side of the first command's grasp; None says "from the side".
+    """
     return {
         "dense": [
-            Command(grasp_instruction(cup, "side"), "grasp", cup, "side", GRASP_STEPS),
+            Command(grasp_instruction(cup, "side", side), "grasp", cup, "side", GRASP_STEPS),
             Command(lift_instruction(cup), "lift", cup, None, LIFT_STEPS),
             Command(reorient_instruction(cup, "horizontal"), "reorient", cup, "horizontal", REORIENT_STEPS),
             Command(reorient_instruction(cup, "vertical"), "reorient", cup, "vertical", REORIENT_STEPS),
@@ -261,8 +270,22 @@ def pouring_program(cup: str = "pink cup") -> dict[str, list[Command]]:
     }
 
 
-def pouring_trials(episodes: int, seed: int) -> list[Trial]:
-    """Pour the balls out of the pink cup; ``episodes`` seeds."""
+#: How the pouring program's grasp is worded: ``plain`` "from the side", ``named`` "from the left side".
+POUR_SIDES: tuple[str, ...] = ("plain", "named")
+
+
+def scene_side(env: Any, obj: str) -> str | None:
+    """The side to grasp ``obj`` from in the scene as it stands: where the scripted demonstrator's side
+    approach comes from (:func:`sim_scenes.scripted.approach_vector`), named as the relabeler names it."""
+    from sim_scenes.scripted import approach_vector
+
+    return approach_side(approach_vector(env, obj, "side"))
+
+
+def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[Trial]:
+    """Pour the balls out of the pink cup; ``episodes`` seeds. ``pour_side``: :data:`POUR_SIDES`."""
+    if pour_side not in POUR_SIDES:
+        raise EvalError(f"unknown pour side {pour_side!r}; valid: {', '.join(POUR_SIDES)}")
 
     def score(env: Any, log: EpisodeLog) -> dict[str, Any]:
         from sim_scenes import checkers
@@ -276,7 +299,9 @@ def pouring_trials(episodes: int, seed: int) -> list[Trial]:
             "cup_upright": bool(upright),
         }
 
-    programs = pouring_program()
+    programs: dict[str, Any] = pouring_program()
+    if pour_side == "named":
+        programs["dense"] = lambda env: pouring_program("pink cup", scene_side(env, "pink cup"))["dense"]
     return [
         Trial("pouring", "pink cup", "tabletop", seed + i, programs, score, watch=("pink cup",))
         for i in range(episodes)
@@ -327,15 +352,22 @@ SUITE_BUILDERS: dict[str, Callable[[int, int], list[Trial]]] = {
 }
 
 
-def build_trials(suite: str, episodes: int, seed: int) -> list[Trial]:
-    """Trials of one suite (or ``all``)."""
-    if suite == "all":
-        return [t for name in SUITES for t in SUITE_BUILDERS[name](episodes, seed)]
-    if suite not in SUITE_BUILDERS:
+def build_trials(suite: str, episodes: int, seed: int, pour_side: str = "plain") -> list[Trial]:
+    """Trials of one suite (or ``all``); ``pour_side`` words the pouring grasp (:data:`POUR_SIDES`)."""
+    if suite not in (*SUITE_BUILDERS, "all"):
         raise EvalError(f"unknown suite {suite!r}; valid: {', '.join(SUITES)}, all")
     if episodes < 1:
         raise EvalError("--episodes must be at least 1")
-    return SUITE_BUILDERS[suite](episodes, seed)
+    names = SUITES if suite == "all" else (suite,)
+    return [
+        t
+        for name in names
+        for t in (
+            pouring_trials(episodes, seed, pour_side)
+            if name == "pouring"
+            else SUITE_BUILDERS[name](episodes, seed)
+        )
+    ]
 
 
 def run_trials(
@@ -372,6 +404,7 @@ __all__ = [
     "Command",
     "EpisodeLog",
     "EvalError",
+    "POUR_SIDES",
     "SUITES",
     "Trial",
     "build_trials",

@@ -51,10 +51,10 @@ class MethodSpec:
         ), policy.config.labels
 
 
-def _worker(args: tuple[MethodSpec, str, int, int, list[int]]) -> list[dict[str, Any]]:
-    method, suite, episodes, seed, indices = args
+def _worker(args: tuple[MethodSpec, str, int, int, list[int], str]) -> list[dict[str, Any]]:
+    method, suite, episodes, seed, indices, pour_side = args
     executor, language = method.make_executor()
-    trials = build_trials(suite, episodes, seed)
+    trials = build_trials(suite, episodes, seed, pour_side)
     rows = list(run_trials(executor, language, [trials[i] for i in indices]))
     for r in rows:
         r["method"] = method.label
@@ -68,20 +68,22 @@ def evaluate(
     seed: int,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
+    pour_side: str = "plain",
 ) -> dict[str, list[dict[str, Any]]]:
     """Rows per method label for ``suite`` (``all`` for every suite).
 
     Args:
         workers: processes; each runs a contiguous slice of trials with its own simulator and policy copy.
         progress: called with the number of trials just finished.
+        pour_side: how the pouring program words its grasp (:data:`steer.evaluation.harness.POUR_SIDES`).
     """
-    n = len(build_trials(suite, episodes, seed))
+    n = len(build_trials(suite, episodes, seed, pour_side))
     out: dict[str, list[dict[str, Any]]] = {}
     for method in methods:
         if workers <= 1:
             executor, language = method.make_executor()
             rows = []
-            for row in run_trials(executor, language, build_trials(suite, episodes, seed)):
+            for row in run_trials(executor, language, build_trials(suite, episodes, seed, pour_side)):
                 row["method"] = method.label
                 rows.append(row)
                 if progress:
@@ -90,14 +92,14 @@ def evaluate(
             chunks = [list(range(n))[i::workers] for i in range(workers)]
             # Small jobs of interleaved trials keep both workers busy; order is restored below.
             jobs = [
-                (method, suite, episodes, seed, idx[j : j + 4])
+                (method, suite, episodes, seed, idx[j : j + 4], pour_side)
                 for idx in chunks
                 for j in range(0, len(idx), 4)
             ]
             rows_by_index: dict[int, dict] = {}
             ctx = mp.get_context("spawn")
             with ctx.Pool(workers) as pool:
-                for (_, _, _, _, idx), res in zip(jobs, pool.imap(_worker, jobs), strict=True):
+                for (_, _, _, _, idx, _), res in zip(jobs, pool.imap(_worker, jobs), strict=True):
                     for i, row in zip(idx, res, strict=True):
                         rows_by_index[i] = row
                     if progress:

@@ -206,3 +206,32 @@ def test_gripper_hold_keeps_the_object_through_lift():
     assert held_after["hold"][0] and held_after["hold"][1] > 0.05  # held closed, the can rose with the hand
     with pytest.raises(ValueError, match="valid: policy, hold"):
         run_policy_call(env, _LetGoPolicy(), "x", "lift", "red can", None, 1, step, "head", 3, "loose")
+
+
+def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
+    """``pour_side="named"``: the first command names a side, read from the scene after the reset, and it is
+    the side the scripted grasp comes from, as the relabeler would name it from the wrist at the close."""
+    from relabel.templates import approach_side, grasp_instruction
+    from sim_scenes.tabletop import TabletopEnv, scene_config
+    from steer.evaluation.harness import run_episode, scene_side
+
+    env = TabletopEnv(scene_config("tabletop"))
+    # 104: the cup left of the midline (y > 0), the hand comes from the midline, its right; 103: the cup
+    # right of the midline, whose midline side a neighbour blocks, so the hand comes from its right too
+    sides = {}
+    for seed in (104, 103):
+        (trial,) = build_trials("pouring", 1, seed, pour_side="named")
+        env.reset(seed=seed)
+        side = scene_side(env, "pink cup")
+        grasp_only = Trial(
+            "pouring", "pink cup", "tabletop", seed, {"dense": trial.programs["dense"](env)[:1]}, trial.scorer
+        )
+        log, _ = run_episode(env, OracleExecutor(), grasp_only, "dense")
+        assert log.commands[0]["instruction"] == grasp_instruction("pink cup", "side", side)
+        assert approach_side(log.close_approach) == side
+        sides[seed] = side
+    assert sides == {104: "right", 103: "right"}
+    (plain,) = build_trials("pouring", 1, 104)
+    assert plain.programs["dense"][0].instruction == "grasp the pink cup from the side"
+    with pytest.raises(EvalError, match="valid: plain, named"):
+        build_trials("pouring", 1, 0, pour_side="loud")

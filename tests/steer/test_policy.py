@@ -1072,3 +1072,59 @@ def test_gripper_closes_on_a_weak_close_signal_and_holds_with_hysteresis():
     assert policy._gripper(0.9, holding) == 1  # ... and kept closed while the network says so
     policy.reset()
     assert policy._gripper(0.04, open_fingers) == -1
+
+
+def test_side_generalization_maps_named_sides_to_the_plain_form():
+    from steer.policies.steer_policy.training import side_generalization
+
+    vocab = [
+        "grasp the pink cup from the left side",
+        "lift the pink cup",
+        "grasp the pink cup from the right side",
+        "grasp the red can from the side",
+        "grasp the red can from the left side",
+    ]
+    texts, plain = side_generalization(vocab)
+    assert texts[: len(vocab)] == vocab
+    assert texts[len(vocab) :] == ["grasp the pink cup from the side"]  # the red can's is already there
+    assert [texts[i] for i in plain] == [
+        "grasp the pink cup from the side",
+        "lift the pink cup",
+        "grasp the pink cup from the side",
+        "grasp the red can from the side",
+        "grasp the red can from the side",
+    ]
+    same, ident = side_generalization(["lift the pink cup", "grasp the red can from the top"])
+    assert same == ["lift the pink cup", "grasp the red can from the top"] and ident.tolist() == [0, 1]
+
+
+def test_training_on_named_sides_also_learns_the_plain_command(datasets, cache_dir, tmp_path):
+    """Relabeled with --name-sides, the knock-over's side grasp names its side; trained with the default
+    side_augment the checkpoint has learned the plain "from the side" too (it embeds both), with 0 only the
+    named one."""
+    import json
+
+    from safetensors import safe_open
+
+    from relabel import RelabelConfig, relabel
+    from steer.policies.steer_policy.training import train
+
+    src, _ = datasets
+    named = tmp_path / "named"
+    relabel(src, named, RelabelConfig(profile="steer-sim", report=False, name_sides=True))
+    rows = [json.loads(line) for line in (named / "steer" / "segments.jsonl").read_text().splitlines()]
+    sided = {s["instruction"] for r in rows for s in r["segments"] if s["instruction"].endswith(" side")}
+    assert sided and all(t.endswith(("left side", "right side")) for t in sided), sided
+    out = tmp_path / "ckpt"
+    train(_cfg(named, out, steps=40, save_every=40, eval_every=40), progress=False)
+    with safe_open(str(out / "embeddings.safetensors"), "np") as f:
+        texts = json.loads(f.metadata()["texts"])
+        emb = f.get_tensor("embeddings")
+    plain = {t.replace(" left side", " side").replace(" right side", " side") for t in sided}
+    assert sided <= set(texts) and plain <= set(texts)
+    assert emb.shape[0] == len(texts)
+    out0 = tmp_path / "ckpt0"
+    train(_cfg(named, out0, steps=40, save_every=40, eval_every=40, side_augment=0.0), progress=False)
+    with safe_open(str(out0 / "embeddings.safetensors"), "np") as f:
+        texts0 = json.loads(f.metadata()["texts"])
+    assert sided <= set(texts0) and not plain & set(texts0)

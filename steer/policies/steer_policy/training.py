@@ -93,6 +93,11 @@ class TrainConfig:
         name_augment: probability that a training sample's instruction names its object by a paraphrase
             (entity-level augmentation, :func:`relabel.templates.training_name_forms`: "mug", "pink
             object", "small pink cup"); object tokens keep the scene names. 0 turns it off.
+        side_augment: probability that a grasp instruction naming its side ("grasp the pink cup from the left
+            side", ``steer relabel --name-sides``) is given as the plain "from the side" instead
+            (:func:`relabel.templates.without_side`), so a policy trained on named sides still follows the
+            plain command, choosing a side itself. Applied before the name paraphrase; no effect on data
+            without named sides.
         ema_decay: keep an exponential moving average of the weights with this decay per step (the
             effective decay ramps up as ``min(ema_decay, (1 + step) / (10 + step))``); validation and the
             saved inference weights are the average, ``train_state.pt`` keeps both. 0 turns it off.
@@ -126,6 +131,7 @@ class TrainConfig:
     save_every: int = 500
     resume: bool = False
     name_augment: float = 0.3
+    side_augment: float = 0.5
     ema_decay: float = 0.0
     balance: float = 0.0
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
@@ -141,6 +147,8 @@ class TrainConfig:
         for key in ("ema_decay", "balance", "init", "close_radius"):
             if not d[key]:
                 d.pop(key)
+        if d["side_augment"] == 0.5:  # the default, added after runs were saved
+            d.pop("side_augment")
         if "init" in d:
             d["init"] = str(Path(d["init"]).resolve())
         for key, default in (("bearing_from", None), ("arm_modes", 1), ("chunk", 1)):
@@ -464,6 +472,29 @@ def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> t
     width = max(len(r) for r in rows)
     table = np.array([r + [r[0]] * (width - len(r)) for r in rows], dtype=np.int64)
     return texts, table
+
+
+def side_generalization(vocabulary: list[str]) -> tuple[list[str], np.ndarray]:
+    """The plain form of every instruction that names a grasp's side, for ``side_augment``.
+
+    Returns:
+        ``(texts, plain)``: ``texts`` extends ``vocabulary`` with the plain forms not already in it ("grasp
+        the pink cup from the side" for "grasp the pink cup from the left side"); ``plain[i]`` is the index
+        in ``texts`` of instruction ``i``'s plain form (``i`` itself when it names no side), shape ``(V,)``.
+    """
+    from relabel.templates import without_side
+
+    texts = list(vocabulary)
+    index = {t: i for i, t in enumerate(texts)}
+    plain = np.arange(len(vocabulary), dtype=np.int64)
+    for i, text in enumerate(vocabulary):
+        generic = without_side(text)
+        if generic != text:
+            if generic not in index:
+                index[generic] = len(texts)
+                texts.append(generic)
+            plain[i] = index[generic]
+    return texts, plain
 
 
 def instruction_kinds(vocabulary: list[str], object_names: list[str]) -> list[str]:
@@ -844,10 +875,16 @@ def train(
     )
     init_steps = init.config.steps if init is not None else 0
     embedder = TextEmbedder()
+    vocabulary, plain_side = data.vocabulary, np.arange(len(data.vocabulary))
+    if cfg.side_augment > 0:
+        vocabulary, plain_side = side_generalization(data.vocabulary)
+    # only data with named sides draws the extra random numbers: other runs keep their random stream
+    names_sides = bool((plain_side != np.arange(len(data.vocabulary))).any())
+    plain_side_t = torch.from_numpy(plain_side) if names_sides else None
     if cfg.name_augment > 0:
-        texts, aug_table = name_augmentation_table(data.vocabulary, data.object_names)
+        texts, aug_table = name_augmentation_table(vocabulary, data.object_names)
     else:
-        texts, aug_table = data.vocabulary, np.arange(len(data.vocabulary))[:, None]
+        texts, aug_table = vocabulary, np.arange(len(vocabulary))[:, None]
     instr_emb = embedder.embed(texts)
     aug_table_t = torch.from_numpy(aug_table)
     names_emb = torch.from_numpy(embedder.embed(data.object_names))
@@ -969,6 +1006,9 @@ def train(
                 pick = torch.multinomial(sample_weights, cfg.batch_size, replacement=True, generator=gen)
             batch_idx = train_idx[pick]
             instr = tensors.instr[batch_idx]
+            if plain_side_t is not None:
+                plain = torch.rand(instr.shape, generator=gen) < cfg.side_augment
+                instr = torch.where(plain, plain_side_t[instr], instr)
             if cfg.name_augment > 0:
                 swap = torch.rand(instr.shape, generator=gen) < cfg.name_augment
                 alt = aug_table_t[instr, torch.randint(0, aug_table_t.shape[1], instr.shape, generator=gen)]
