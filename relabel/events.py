@@ -38,6 +38,7 @@ import numpy as np
 
 from relabel import templates
 from relabel.anchors import ANCHOR_KEYS, ANCHORS, LabelMap, nearest_anchor
+from steer_common.rotations import approach_side
 
 
 @dataclass(frozen=True)
@@ -764,7 +765,7 @@ def segment_episodes(
 def name_grasp_sides(labels: EpisodeLabels, left_axis: Sequence[float] = (0.0, 1.0, 0.0)) -> int:
     """Name the side of each side grasp in its instruction: "grasp the pink cup from the left side".
 
-    The side is read from the approach vector at the grasp (:func:`relabel.templates.approach_side`, the
+    The side is read from the approach vector at the grasp (:func:`steer_common.rotations.approach_side`, the
     robot's left along ``left_axis``); a side grasp whose approach points too nearly ahead keeps the plain
     "from the side". The segment's ``approach`` stays ``"side"``, so scoring against a ground truth is
     unchanged. Grasp segments and :attr:`EpisodeLabels.grasps` correspond in order (one segment per grasp).
@@ -779,7 +780,7 @@ def name_grasp_sides(labels: EpisodeLabels, left_axis: Sequence[float] = (0.0, 1
     for seg, g in zip(segs, labels.grasps, strict=False):
         if seg.approach != "side":
             continue
-        side = templates.approach_side(g.vector, left_axis)
+        side = approach_side(g.vector, left_axis)
         if side is not None:
             seg.instruction = templates.grasp_instruction(labels.object, "side", side)
             named += 1

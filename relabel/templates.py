@@ -7,10 +7,10 @@ parser that recovers the object names from them.
 
 from __future__ import annotations
 
-import math
 import re
-from collections.abc import Sequence
 from dataclasses import dataclass
+
+from steer_common.rotations import SIDES
 
 #: Grasp approaches the API and the relabeler know, with the phrase used in instructions.
 APPROACH_PHRASES: dict[str, str] = {
@@ -21,10 +21,8 @@ APPROACH_PHRASES: dict[str, str] = {
 
 #: Which side a side grasp comes from, as the robot sees the table: "left" is the hand on the object's left
 #: (the robot's +y side in a base frame with x forward and z up), travelling to the right as it goes in.
-SIDE_PHRASES: dict[str, str] = {
-    "left": "from the left side",
-    "right": "from the right side",
-}
+#: (:func:`steer_common.rotations.approach_side` reads it from an approach vector.)
+SIDE_PHRASES: dict[str, str] = {side: f"from the {side} side" for side in SIDES}
 
 #: Reorientation targets: the object ends lying ("horizontal") or standing ("vertical").
 REORIENT_TARGETS: tuple[str, ...] = ("horizontal", "vertical")
@@ -50,30 +48,6 @@ def grasp_instruction(obj: str, approach: str, side: str | None = None) -> str:
     if side not in SIDE_PHRASES:
         raise TemplateError(f"unknown side {side!r}; valid: {', '.join(SIDE_PHRASES)}")
     return f"grasp the {obj} {SIDE_PHRASES[side]}"
-
-
-def approach_side(
-    approach: Sequence[float], left_axis: Sequence[float] = (0.0, 1.0, 0.0), min_cos: float = 0.5
-) -> str | None:
-    """The side a hand pointing along ``approach`` comes from: ``"left"``, ``"right"``, or None if neither.
-
-    A hand travelling against ``left_axis`` (the robot's left, unit or not) comes from the left. The
-    direction is judged in the horizontal plane the left axis lies in (its component along world z is
-    dropped, so a side approach tilted down reads the same as a level one): None when the approach's
-    horizontal part is within ``acos(min_cos)`` (60 degrees) of straight ahead or behind, or vanishes (a
-    top-down approach).
-    """
-    ax, ay, _ = (float(v) for v in approach)
-    lx, ly, _ = (float(v) for v in left_axis)
-    h, ln = math.hypot(ax, ay), math.hypot(lx, ly)
-    if h < 1e-6 or ln < 1e-9:
-        return None
-    c = (ax * lx + ay * ly) / (h * ln)
-    if c <= -min_cos:
-        return "left"
-    if c >= min_cos:
-        return "right"
-    return None
 
 
 _NAMED_SIDE = re.compile(r"\b(?:" + "|".join(re.escape(p) for p in SIDE_PHRASES.values()) + r")$")

@@ -249,18 +249,20 @@ def primitive_actions(
     style: Style | None = None,
     rng: np.random.Generator | None = None,
     lift_height: float = 0.12,
+    side: str | None = None,
 ) -> Iterator[np.ndarray]:
     """Scripted actions for one call: a primitive (``grasp``/``lift``/``reorient``/``place``) or a coarse task.
 
     The skill API's reference backend and the evaluation's oracle both execute calls through this, so they
     are the same script. ``arg``: the approach (grasp), target (reorient), object to place near (place) or
     the second object (``move_near``). Coarse kinds (``pick``, ``knock_over``, ``place_upright``,
-    ``move_near``) run the demonstrator's whole plan with its default strategy.
+    ``move_near``) run the demonstrator's whole plan with its default strategy. ``side``: a side grasp's
+    side (``"left"``/``"right"``, :func:`sim_scenes.scripted.approach_vector`); None lets the script choose.
     """
     style = style or Style()
     rng = rng if rng is not None else np.random.default_rng(0)
     if primitive == "grasp":
-        yield from scripted.grasp(env, obj, arg or "", style)
+        yield from scripted.grasp(env, obj, arg or "", style, side=side)
     elif primitive == "lift":
         yield from scripted.lift(env, obj, style, height=lift_height)
     elif primitive == "reorient":

@@ -20,7 +20,13 @@ import numpy as np
 from sim_scenes.errors import DemonstrationFailed, SceneError
 from sim_scenes.objects import KIND_APPROACHES, REORIENTABLE
 from sim_scenes.tabletop import ROBOT_BASE_XY, TABLE_TOP_Z, TabletopEnv
-from steer_common.rotations import axis_angle_to_matrix, matrix_to_axis_angle, quat_to_matrix
+from steer_common.rotations import (
+    SIDES,
+    approach_side,
+    axis_angle_to_matrix,
+    matrix_to_axis_angle,
+    quat_to_matrix,
+)
 
 POS_SCALE = 0.05  # metres per unit action (OSC output_max)
 ROT_SCALE = 0.5  # radians per unit action
@@ -107,8 +113,15 @@ def gripper_frame(approach: np.ndarray, finger: np.ndarray) -> np.ndarray:
     return np.stack([np.cross(y, z), y, z], axis=1)
 
 
-def approach_vector(env: TabletopEnv, name: str, approach: str) -> np.ndarray:
-    """World-frame unit vector the gripper points along for ``approach`` to object ``name``."""
+def approach_vector(env: TabletopEnv, name: str, approach: str, side: str | None = None) -> np.ndarray:
+    """World-frame unit vector the gripper points along for ``approach`` to object ``name``.
+
+    ``side`` (``"left"``/``"right"``, :func:`steer_common.rotations.approach_side`; side and diagonal
+    approaches only) makes a side approach come from that side of the object as the robot sees it, instead
+    of the demonstrator's own choice (from the midline outwards, unless a neighbour blocks that corridor).
+    """
+    if side is not None and (side not in SIDES or approach == "top-down"):
+        raise SceneError(f"side {side!r} needs a side or diagonal approach and one of {', '.join(SIDES)}")
     pos = env.last_obs["objects"][name][:3]
     radial = pos[:2] - ROBOT_BASE_XY
     radial /= np.linalg.norm(radial)
@@ -116,8 +129,13 @@ def approach_vector(env: TabletopEnv, name: str, approach: str) -> np.ndarray:
     # straight away from the base would need the Panda's wrist beyond its joint limits at table height.
     sign = 1.0 if pos[1] >= ROBOT_BASE_XY[1] else -1.0
     tangent = np.array([-radial[1], radial[0], 0.0])
+    if side is not None:
+        if approach_side(sign * tangent) is None:
+            raise SceneError(f"{name} stands where its left and right sides cannot be told apart")
+        if approach_side(sign * tangent) != side:
+            sign = -sign
     # Come from the other side when a neighbour stands in the way of the preferred one.
-    if not _corridor_clear(env, name, sign * tangent) and _corridor_clear(env, name, -sign * tangent):
+    elif not _corridor_clear(env, name, sign * tangent) and _corridor_clear(env, name, -sign * tangent):
         sign = -sign
     horizontal = sign * tangent
     if approach == "top-down":
@@ -276,11 +294,14 @@ def _current_rot(env: TabletopEnv) -> np.ndarray:
 # Primitives
 
 
-def grasp_pose(env: TabletopEnv, name: str, approach: str) -> tuple[np.ndarray, np.ndarray]:
-    """Grasp point and gripper orientation for ``approach`` on object ``name`` as it lies now."""
+def grasp_pose(
+    env: TabletopEnv, name: str, approach: str, side: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Grasp point and gripper orientation for ``approach`` (from ``side``, if named) on object ``name`` as
+    it lies now."""
     spec = env.specs[name]
     geom = env.geometry[name]
-    a = approach_vector(env, name, approach)
+    a = approach_vector(env, name, approach, side)
     base = object_base(env, name)
     axis = object_axis(env, name)
     cur_finger = _current_rot(env)[:, 1]
@@ -321,9 +342,15 @@ def grasp_pose(env: TabletopEnv, name: str, approach: str) -> tuple[np.ndarray, 
 
 
 def grasp(
-    env: TabletopEnv, name: str, approach: str, style: Style, take_over: bool = False
+    env: TabletopEnv,
+    name: str,
+    approach: str,
+    style: Style,
+    take_over: bool = False,
+    side: str | None = None,
 ) -> Iterator[np.ndarray]:
-    """Approach object ``name`` along ``approach`` with the gripper open and close on it.
+    """Approach object ``name`` along ``approach`` (from ``side``, if named: :func:`approach_vector`) with the
+    gripper open and close on it.
 
     ``take_over``: the hand was left where it is by a learner (a roll-in). If it is already turned to the
     approach and near its line, the script skips the way there (rising, turning) and goes on from here,
@@ -335,7 +362,7 @@ def grasp(
         raise SceneError(
             f"{name} ({kind}) allows approaches {', '.join(KIND_APPROACHES[kind])}, not {approach!r}"
         )
-    point, rot = grasp_pose(env, name, approach)
+    point, rot = grasp_pose(env, name, approach, side)
     a = rot[:, 2]
     # Pre-grasp: back off along the approach and stay above everything on the table.
     standoff = 0.12 if approach != "top-down" else 0.10
@@ -348,7 +375,7 @@ def grasp(
         return pre
 
     if take_over and _near_the_approach(env.last_obs, point, rot, standoff):
-        yield from _final_approach(env, name, approach, rot, style, pre_grasp, recovery=True)
+        yield from _final_approach(env, name, approach, rot, style, pre_grasp, recovery=True, side=side)
         return
     pre = pre_grasp(point)
     toward = approach_label(point, rot, pre)
@@ -369,7 +396,7 @@ def grasp(
         wrong = pre + style.rng.uniform(-0.04, 0.04, 3) * np.array([1, 1, 0.5])
         yield from servo(env, wrong, rot, -1.0, style, pos_tol=0.01, label_target=toward)
     yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, label_target=toward)
-    yield from _final_approach(env, name, approach, rot, style, pre_grasp)
+    yield from _final_approach(env, name, approach, rot, style, pre_grasp, side=side)
 
 
 def _final_approach(
@@ -380,10 +407,11 @@ def _final_approach(
     style: Style,
     pre_grasp: Callable[[np.ndarray], np.ndarray],
     recovery: bool = False,
+    side: str | None = None,
 ) -> Iterator[np.ndarray]:
     """From about the pre-grasp pose (``recovery``: from near the approach line), move in and close."""
     # Look again before the final approach: the object may have been nudged or rolled meanwhile.
-    point, _ = grasp_pose(env, name, approach)
+    point, _ = grasp_pose(env, name, approach, side)
     pre = pre_grasp(point)
     if recovery:
         # execute the memoryless recovery itself, a step at a time, until lined up within a centimetre

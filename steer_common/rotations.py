@@ -6,7 +6,13 @@ uses wxyz). Rotation matrices act on column vectors (``v_world = R @ v_body``).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
+
+#: The sides a side grasp can come from, as the robot sees the table (:func:`approach_side`).
+SIDES: tuple[str, ...] = ("left", "right")
 
 
 def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
@@ -164,3 +170,27 @@ def quat_multiply(a_xyzw: np.ndarray, b_xyzw: np.ndarray) -> np.ndarray:
         ],
         axis=-1,
     )
+
+
+def approach_side(
+    approach: Sequence[float], left_axis: Sequence[float] = (0.0, 1.0, 0.0), min_cos: float = 0.5
+) -> str | None:
+    """The side a hand pointing along ``approach`` comes from: ``"left"``, ``"right"``, or None if neither.
+
+    A hand travelling against ``left_axis`` (the robot's left, unit or not) comes from the left. The
+    direction is judged in the horizontal plane the left axis lies in (its component along world z is
+    dropped, so a side approach tilted down reads the same as a level one): None when the approach's
+    horizontal part is within ``acos(min_cos)`` (60 degrees) of straight ahead or behind, or vanishes (a
+    top-down approach).
+    """
+    ax, ay, _ = (float(v) for v in approach)
+    lx, ly, _ = (float(v) for v in left_axis)
+    h, ln = math.hypot(ax, ay), math.hypot(lx, ly)
+    if h < 1e-6 or ln < 1e-9:
+        return None
+    c = (ax * lx + ay * ly) / (h * ln)
+    if c <= -min_cos:
+        return "left"
+    if c >= min_cos:
+        return "right"
+    return None

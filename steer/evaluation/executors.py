@@ -35,6 +35,8 @@ class Command:
         obj: the object's scene name (the oracle's target; a policy only sees ``instruction``).
         arg: approach (grasp), target (reorient) or second object (move_near), else None.
         max_steps: step cap for this command.
+        side: the side a side grasp comes from (``"left"``/``"right"``) when the instruction names it, for
+            the oracle; None lets the script choose (:func:`sim_scenes.scripted.approach_vector`).
     """
 
     instruction: str
@@ -42,6 +44,7 @@ class Command:
     obj: str
     arg: str | None = None
     max_steps: int = 300
+    side: str | None = None
 
 
 class Executor(Protocol):
@@ -176,7 +179,10 @@ class OracleExecutor:
         rng = np.random.default_rng(self.seed)
         n = 0
         try:
-            for action in primitive_actions(env, command.primitive, command.obj, command.arg, rng=rng):
+            actions = primitive_actions(
+                env, command.primitive, command.obj, command.arg, rng=rng, side=command.side
+            )
+            for action in actions:
                 if n >= command.max_steps:
                     return n, False
                 step(action)

@@ -39,7 +39,6 @@ import numpy as np
 
 from relabel.templates import (
     APPROACH_PHRASES,
-    approach_side,
     grasp_instruction,
     lift_instruction,
     name_variants,
@@ -48,6 +47,7 @@ from relabel.templates import (
     reorient_instruction,
 )
 from steer.evaluation.executors import Command, Executor
+from steer_common.rotations import approach_side
 
 SUITES: tuple[str, ...] = ("steerability", "new_objects", "pouring", "naming")
 LANGUAGES: tuple[str, ...] = ("dense", "original")
@@ -257,7 +257,7 @@ def pouring_program(cup: str = "pink cup", side: str | None = None) -> dict[str,
     """
     return {
         "dense": [
-            Command(grasp_instruction(cup, "side", side), "grasp", cup, "side", GRASP_STEPS),
+            Command(grasp_instruction(cup, "side", side), "grasp", cup, "side", GRASP_STEPS, side),
             Command(lift_instruction(cup), "lift", cup, None, LIFT_STEPS),
             Command(reorient_instruction(cup, "horizontal"), "reorient", cup, "horizontal", REORIENT_STEPS),
             Command(reorient_instruction(cup, "vertical"), "reorient", cup, "vertical", REORIENT_STEPS),

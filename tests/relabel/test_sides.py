@@ -9,6 +9,7 @@ import pytest
 
 from relabel import templates
 from relabel.events import EpisodeLabels, GraspInfo, Segment, name_grasp_sides
+from steer_common.rotations import approach_side
 
 
 def test_grasp_instruction_names_a_side_only_for_side_grasps():
@@ -25,12 +26,12 @@ def test_grasp_instruction_names_a_side_only_for_side_grasps():
 def test_approach_side_reads_the_direction_of_travel():
     tilt = math.radians(10)
     # a hand travelling towards -y (the robot's right) started on the object's left
-    assert templates.approach_side((0.0, -math.cos(tilt), -math.sin(tilt))) == "left"
-    assert templates.approach_side((0.1, 0.9, -0.2)) == "right"
-    assert templates.approach_side((0.0, 0.0, -1.0)) is None  # top-down: no side
-    assert templates.approach_side((1.0, 0.2, 0.0)) is None  # straight ahead
+    assert approach_side((0.0, -math.cos(tilt), -math.sin(tilt))) == "left"
+    assert approach_side((0.1, 0.9, -0.2)) == "right"
+    assert approach_side((0.0, 0.0, -1.0)) is None  # top-down: no side
+    assert approach_side((1.0, 0.2, 0.0)) is None  # straight ahead
     # the robot's left given as another axis (and not unit length)
-    assert templates.approach_side((-1.0, 0.0, 0.0), left_axis=(2.0, 0.0, 0.0)) == "left"
+    assert approach_side((-1.0, 0.0, 0.0), left_axis=(2.0, 0.0, 0.0)) == "left"
 
 
 def test_without_side_gives_the_plain_form():

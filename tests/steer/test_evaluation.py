@@ -211,9 +211,10 @@ def test_gripper_hold_keeps_the_object_through_lift():
 def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
     """``pour_side="named"``: the first command names a side, read from the scene after the reset, and it is
     the side the scripted grasp comes from, as the relabeler would name it from the wrist at the close."""
-    from relabel.templates import approach_side, grasp_instruction
+    from relabel.templates import grasp_instruction
     from sim_scenes.tabletop import TabletopEnv, scene_config
     from steer.evaluation.harness import run_episode, scene_side
+    from steer_common.rotations import approach_side
 
     env = TabletopEnv(scene_config("tabletop"))
     # 104: the cup left of the midline (y > 0), the hand comes from the midline, its right; 103: the cup
@@ -235,3 +236,32 @@ def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
     assert plain.programs["dense"][0].instruction == "grasp the pink cup from the side"
     with pytest.raises(EvalError, match="valid: plain, named"):
         build_trials("pouring", 1, 0, pour_side="loud")
+
+
+def test_oracle_grasps_from_the_side_it_is_told():
+    """A named side overrides the demonstrator's own choice (seed 104: it would come from the cup's right)."""
+    from relabel.templates import grasp_instruction
+    from sim_scenes.errors import SceneError
+    from sim_scenes.scripted import approach_vector
+    from sim_scenes.tabletop import TabletopEnv, scene_config
+    from steer.evaluation.harness import GRASP_STEPS, run_episode
+    from steer_common.rotations import approach_side
+
+    env = TabletopEnv(scene_config("tabletop"))
+    cmd = Command(
+        grasp_instruction("pink cup", "side", "left"), "grasp", "pink cup", "side", GRASP_STEPS, "left"
+    )
+    trial = Trial(
+        "steerability",
+        "pink cup/side",
+        "tabletop",
+        104,
+        {"dense": [cmd]},
+        lambda env, log: {},
+        watch=("pink cup",),
+    )
+    log, _ = run_episode(env, OracleExecutor(), trial, "dense")
+    assert approach_side(log.close_approach) == "left"
+    assert "pink cup" in log.grasped
+    with pytest.raises(SceneError, match="needs a side or diagonal approach"):
+        approach_vector(env, "pink cup", "top-down", side="left")
