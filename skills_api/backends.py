@@ -24,6 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from relabel.templates import SIDE_PHRASES
 from skills_api.errors import BackendUnavailable
 
 StepFn = Callable[[np.ndarray], dict[str, Any]]
@@ -69,6 +70,7 @@ class Backend(Protocol):
         arg: str | None,
         max_steps: int,
         step: StepFn,
+        side: str | None = None,
     ) -> BackendResult:
         """Run ``instruction`` (primitive ``primitive`` on ``obj`` with ``arg``) for at most ``max_steps`` steps.
 
@@ -80,6 +82,8 @@ class Backend(Protocol):
             arg: the approach for grasp, the target for reorient, the object to place near for place, else None.
             max_steps: hard cap on control steps for this call.
             step: apply one action (7 values); raises :class:`StopCall` to end the call early.
+            side: a side grasp's named side (``"left"``/``"right"``), which ``instruction`` says too; None
+                when the call leaves the side to the robot.
         """
         ...
 
@@ -105,11 +109,13 @@ class ReferenceBackend:
     def __init__(self, config: ReferenceConfig | None = None):
         self.config = config or ReferenceConfig()
 
-    def _actions(self, env: Any, primitive: str, obj: str, arg: str | None):
+    def _actions(self, env: Any, primitive: str, obj: str, arg: str | None, side: str | None = None):
         from sim_scenes.demonstrators import primitive_actions
 
         rng = np.random.default_rng(self.config.place_near_seed)
-        return primitive_actions(env, primitive, obj, arg, rng=rng, lift_height=self.config.lift_height)
+        return primitive_actions(
+            env, primitive, obj, arg, rng=rng, lift_height=self.config.lift_height, side=side
+        )
 
     def execute(
         self,
@@ -120,10 +126,11 @@ class ReferenceBackend:
         arg: str | None,
         max_steps: int,
         step: StepFn,
+        side: str | None = None,
     ) -> BackendResult:
         """Run the scripted primitive for the call (``instruction`` is recorded by the session, not parsed)."""
         n = 0
-        for action in self._actions(env, primitive, obj, arg):
+        for action in self._actions(env, primitive, obj, arg, side):
             if n >= max_steps:
                 return BackendResult(n, False)
             step(action)
@@ -147,6 +154,8 @@ class PolicyBackend:
 
     ``knows_place_near`` (set by :meth:`load`): whether the checkpoint was trained on targeted place
     instructions ("place X near Y"); ``place(obj, near=...)`` is refused with the fix when it was not.
+    ``knows_sides`` likewise: whether it was trained on grasps that name their side (``steer relabel
+    --name-sides``); ``grasp(obj, "side", side=...)`` is refused with the fix when it was not.
     """
 
     name = "policy"
@@ -165,6 +174,7 @@ class PolicyBackend:
         self.gripper = gripper
         self._policy: Any = None
         self.knows_place_near = False
+        self.knows_sides = False
 
     def load(self) -> Any:
         """Load (once) and return the policy; raises :class:`BackendUnavailable` with the fix if it cannot."""
@@ -186,6 +196,7 @@ class PolicyBackend:
         # read before the session embeds new texts: the vocabulary as trained
         vocabulary = getattr(getattr(self._policy, "embedder", None), "vocabulary", {})
         self.knows_place_near = any(t.startswith("place ") and " near " in t for t in vocabulary)
+        self.knows_sides = any(t.endswith(tuple(SIDE_PHRASES.values())) for t in vocabulary)
         return self._policy
 
     def execute(
@@ -197,6 +208,7 @@ class PolicyBackend:
         arg: str | None,
         max_steps: int,
         step: StepFn,
+        side: str | None = None,
     ) -> BackendResult:
         """Feed ``instruction`` and observations to the policy until it says done or ``max_steps``."""
         from steer.evaluation.executors import run_policy_call
@@ -208,6 +220,12 @@ class PolicyBackend:
                 f"not know {instruction!r}; retrain it on a dataset relabeled by this version (its 'move X "
                 "near Y' demonstrations become 'place X near Y'), use the reference backend, or call "
                 "place(obj) without near"
+            )
+        if side is not None and not self.knows_sides:
+            raise BackendUnavailable(
+                f"checkpoint {self.checkpoint!r} was trained without named sides, so it does not know "
+                f"{instruction!r}; retrain it on data relabeled with `steer relabel --name-sides`, use the "
+                "reference backend, or call grasp(obj, 'side') without side"
             )
         steps, finished = run_policy_call(
             env,

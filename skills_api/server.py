@@ -94,6 +94,7 @@ class ResetRequest(BaseModel):
 class GraspRequest(BaseModel):
     object: str = Field(examples=["pink cup"])
     approach: str = Field("top-down", examples=["side"])
+    side: str | None = Field(None, examples=["left"])
 
 
 class ObjectRequest(BaseModel):
@@ -422,7 +423,9 @@ def create_app(
 
     @app.post("/grasp", dependencies=auth, description=primitive_doc("grasp"))
     def grasp(req: GraspRequest) -> CallResultModel:
-        return _call_model(service.run(f"grasp {req.object}", lambda s: s.grasp(req.object, req.approach)))
+        return _call_model(
+            service.run(f"grasp {req.object}", lambda s: s.grasp(req.object, req.approach, req.side))
+        )
 
     @app.post("/lift", dependencies=auth, description=primitive_doc("lift"))
     def lift(req: ObjectRequest) -> CallResultModel:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from relabel.templates import APPROACH_PHRASES, REORIENT_TARGETS, primitive_instruction
+from relabel.templates import APPROACH_PHRASES, REORIENT_TARGETS, SIDE_PHRASES, primitive_instruction
 from sim_scenes.tabletop import TABLE_TOP_Z
 from skills_api.backends import Backend, BackendResult, StopCall, make_backend
 from skills_api.errors import (
@@ -243,9 +243,9 @@ class Session:
         return encode_png(self.image(camera, size))
 
     # ------------------------------------------------------------------------------------------------
-    def grasp(self, obj: str, approach: str = "top-down") -> CallResult:
-        """Grasp object `obj` with the gripper, approaching it `approach`: "top-down" (from the top), "side" (from the side) or "diagonal" (diagonally). The gripper must be empty. Lying objects can only be grasped "top-down"."""
-        return self._call("grasp", obj, approach)
+    def grasp(self, obj: str, approach: str = "top-down", side: str | None = None) -> CallResult:
+        """Grasp object `obj` with the gripper, approaching it `approach`: "top-down" (from the top), "side" (from the side) or "diagonal" (diagonally). A "side" grasp may name its `side`: "left" or "right", the side of the object the hand comes from as the robot sees the table (e.g. the side away from a neighbour); without it the side is left to the robot. The gripper must be empty. Lying objects can only be grasped "top-down"."""
+        return self._call("grasp", obj, approach, side)
 
     def lift(self, obj: str) -> CallResult:
         """Lift the held object `obj` about 12 cm, keeping its orientation. Call after a successful grasp."""
@@ -320,7 +320,7 @@ class Session:
             )
         return obj
 
-    def _validate(self, primitive: str, obj: str, arg: str | None) -> None:
+    def _validate(self, primitive: str, obj: str, arg: str | None, side: str | None = None) -> None:
         from sim_scenes import checkers
         from sim_scenes.objects import KIND_APPROACHES, REORIENTABLE
 
@@ -330,6 +330,11 @@ class Session:
             if arg not in APPROACH_PHRASES:
                 raise UnknownApproachError(
                     f"unknown approach {arg!r}; valid approaches: {', '.join(repr(a) for a in APPROACH_PHRASES)}"
+                )
+            if side is not None and (arg != "side" or side not in SIDE_PHRASES):
+                raise UnknownApproachError(
+                    f"side={side!r}: a side is named only for the 'side' approach, and is one of "
+                    f"{', '.join(repr(s) for s in SIDE_PHRASES)}"
                 )
             allowed = ("top-down",) if checkers.is_lying(env, obj) else KIND_APPROACHES[kind]
             if arg not in allowed:
@@ -358,13 +363,13 @@ class Session:
             if arg == obj:
                 raise InvalidCall(f"cannot place the {obj} near itself; name another object or omit near")
 
-    def _call(self, primitive: str, obj: str, arg: str | None) -> CallResult:
+    def _call(self, primitive: str, obj: str, arg: str | None, side: str | None = None) -> CallResult:
         from sim_scenes.errors import SceneError
 
         env = self.env
         self._check_object(obj)
-        self._validate(primitive, obj, arg)
-        instruction = primitive_instruction(primitive, obj, arg)
+        self._validate(primitive, obj, arg, side)
+        instruction = primitive_instruction(primitive, obj, arg, side)
         remaining = self.config.max_total_steps - self.total_steps
         if remaining <= 0:
             raise StepBudgetExceeded(
@@ -392,7 +397,9 @@ class Session:
         t0 = time.perf_counter()
         reason = None
         try:
-            res: BackendResult = self.backend.execute(env, instruction, primitive, obj, arg, budget, step)
+            res: BackendResult = self.backend.execute(
+                env, instruction, primitive, obj, arg, budget, step, side=side
+            )
             terminated = res.terminated
             if not terminated:
                 reason = f"step limit ({budget}) reached"
@@ -522,7 +529,10 @@ def api_description() -> list[dict[str, Any]]:
     parameter), plus the fields of the result types under the pseudo-entries ``CallResult`` and
     ``SceneObject``. :mod:`planner_prompts` renders it into the system prompt.
     """
-    choices = {"grasp": {"approach": list(APPROACH_PHRASES)}, "reorient": {"to": list(REORIENT_TARGETS)}}
+    choices = {
+        "grasp": {"approach": list(APPROACH_PHRASES), "side": list(SIDE_PHRASES)},
+        "reorient": {"to": list(REORIENT_TARGETS)},
+    }
     return describe_api(Session, PROGRAM_API, (CallResult, SceneObject), choices)
 
 

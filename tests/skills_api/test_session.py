@@ -126,6 +126,46 @@ def test_policy_backend_refuses_place_near_for_a_checkpoint_that_never_saw_it(
         s.place("pink cup", near="blue bowl")
 
 
+def test_grasp_from_a_named_side(session: Session, env, tmp_path, monkeypatch) -> None:
+    """``grasp(obj, "side", side=...)``: validated, said in the policy language, and honoured by the
+    reference backend; a checkpoint that never saw named sides refuses it with the fix."""
+    import types
+
+    import steer
+    from steer_common.rotations import approach_side, quat_to_matrix
+
+    with pytest.raises(
+        UnknownApproachError, match="only for the 'side' approach, and is one of 'left', 'right'"
+    ):
+        session.grasp("pink cup", "top-down", side="left")
+    with pytest.raises(UnknownApproachError, match="one of 'left', 'right'"):
+        session.grasp("pink cup", "side", side="behind")
+    assert session.history == []
+    closes = []
+    real_step = env.step
+
+    def spy(action):  # the wrist's approach at the frame the gripper is commanded closed
+        if action[6] > 0 and not closes:
+            closes.append(quat_to_matrix(env.last_obs["eef_quat"])[:, 2].copy())
+        return real_step(action)
+
+    monkeypatch.setattr(env, "step", spy)
+    r = session.grasp("red can", "side", side="left")
+    assert r.instruction == "grasp the red can from the left side"
+    assert r.success and approach_side(closes[0]) == "left"
+    monkeypatch.setattr(env, "step", real_step)
+
+    class PlainCheckpointDouble:  # test double: a checkpoint trained before named sides
+        embedder = types.SimpleNamespace(vocabulary={"grasp the red can from the side": None})
+
+    monkeypatch.setattr(steer, "load_policy", lambda path: PlainCheckpointDouble(), raising=False)
+    (tmp_path / "plain").mkdir()
+    s = Session(SessionConfig(), env=env, backend=PolicyBackend(tmp_path / "plain"))
+    s.reset(0)
+    with pytest.raises(BackendUnavailable, match="trained without named sides"):
+        s.grasp("red can", "side", side="right")
+
+
 def test_pour_translates_each_call_and_records_the_rollout(session: Session, tmp_path) -> None:
     out = tmp_path / "pour"
     outcome = run_task(session, POUR_TASK, make_planner("stub"), seed=1, record=out)
