@@ -118,7 +118,7 @@ def test_human_repl_shows_api_and_scene_and_rejects_bad_lines() -> None:
     )
     assert plan.program == 'grasp("pink cup", "side")\nlift("pink cup")\n'
     text = out.getvalue()
-    assert "grasp(obj: str, approach: str = 'top-down')" in text
+    assert "grasp(obj: str, approach: str = 'top-down', side: str | None = None)" in text
     assert "'pink cup' (cup)" in text
     assert "imports are not allowed" in text
     with pytest.raises(PlannerError, match="no program"):
