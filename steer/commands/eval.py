@@ -57,7 +57,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--suite",
         default="all",
-        help="steerability, new_objects, pouring, naming or all (default all)",
+        help="steerability, new_objects, pouring, naming or all (default all); also sides (not in all): "
+        "'grasp X from the left/right side', the executed side measured (policies relabeled with --name-sides)",
     )
     p.add_argument(
         "--termination",

@@ -26,6 +26,9 @@ Suites (issue 4, section 4):
   side"), the side a person looking at the table would say: the one the scripted demonstrator takes
   (from the robot's midline outwards, unless a neighbour stands in that corridor), read after the reset.
 - ``naming``: grasp + lift with paraphrased, over-specified and generic names (``relabel.templates``).
+- ``sides`` (asked for by name, not part of ``all``; for policies relabeled with ``--name-sides``): "grasp X
+  from the left side" and "... right side" for the cup and the can; the executed side is read from the
+  wrist at the close (:func:`steer_common.rotations.approach_side`), scored as steerability is.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import numpy as np
 
 from relabel.templates import (
     APPROACH_PHRASES,
+    SIDE_PHRASES,
     grasp_instruction,
     lift_instruction,
     name_variants,
@@ -344,18 +348,59 @@ def naming_trials(episodes: int, seed: int) -> list[Trial]:
     return trials
 
 
+def side_trials(episodes: int, seed: int) -> list[Trial]:
+    """ "grasp X from the left side" and "... from the right side" for the objects a side grasp suits."""
+    from sim_scenes.objects import KIND_APPROACHES
+    from sim_scenes.tabletop import scene_config
+
+    trials = []
+    for spec in scene_config("tabletop").objects:
+        if "side" not in KIND_APPROACHES[spec.kind]:
+            continue
+        for side in SIDE_PHRASES:
+            program = [
+                Command(
+                    grasp_instruction(spec.name, "side", side), "grasp", spec.name, "side", GRASP_STEPS, side
+                )
+            ]
+
+            def score(env: Any, log: EpisodeLog, obj: str = spec.name, want: str = side) -> dict:
+                executed = approach_side(log.close_approach) if log.close_approach is not None else None
+                return {
+                    "commanded": want,
+                    "executed": executed or "none",
+                    "match": executed == want,
+                    "grasped": bool(env.is_grasped(obj)),
+                }
+
+            trials += [
+                Trial(
+                    "sides",
+                    f"{spec.name}/{side}",
+                    "tabletop",
+                    seed + i,
+                    {"dense": program, "original": program},  # as steerability: one way to ask
+                    score,
+                    watch=(spec.name,),
+                )
+                for i in range(episodes)
+            ]
+    return trials
+
+
 SUITE_BUILDERS: dict[str, Callable[[int, int], list[Trial]]] = {
     "steerability": steerability_trials,
     "new_objects": new_object_trials,
     "pouring": pouring_trials,
     "naming": naming_trials,
+    "sides": side_trials,
 }
 
 
 def build_trials(suite: str, episodes: int, seed: int, pour_side: str = "plain") -> list[Trial]:
     """Trials of one suite (or ``all``); ``pour_side`` words the pouring grasp (:data:`POUR_SIDES`)."""
     if suite not in (*SUITE_BUILDERS, "all"):
-        raise EvalError(f"unknown suite {suite!r}; valid: {', '.join(SUITES)}, all")
+        raise EvalError(f"unknown suite {suite!r}; valid: {', '.join(SUITE_BUILDERS)}, all")
     if episodes < 1:
         raise EvalError("--episodes must be at least 1")
     names = SUITES if suite == "all" else (suite,)

@@ -103,6 +103,7 @@ SUMMARIZERS = {
     "new_objects": summarize_outcomes,
     "pouring": summarize_outcomes,
     "naming": summarize_naming,
+    "sides": summarize_steerability,
 }
 
 
@@ -149,10 +150,11 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
         row("", methods)
         get = [results[m].get(suite, {}) for m in methods]
         pct = lambda d, k: f"{100 * d[k]:.0f}%" if k in d else "-"  # noqa: E731
-        if suite == "steerability":
-            row("approach matches command", [pct(d, "match_rate") for d in get])
+        if suite in ("steerability", "sides"):
+            what = "approach" if suite == "steerability" else "side"
+            row(f"{what} matches command", [pct(d, "match_rate") for d in get])
             row("object grasped", [pct(d, "grasp_rate") for d in get])
-            row("approach matches and object held", [pct(d, "held_match_rate") for d in get])
+            row(f"{what} matches and object held", [pct(d, "held_match_rate") for d in get])
             cases = sorted({c for d in get for c in d.get("per_case", {})})
             for c in cases:
                 row(

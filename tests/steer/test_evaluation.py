@@ -265,3 +265,18 @@ def test_oracle_grasps_from_the_side_it_is_told():
     assert "pink cup" in log.grasped
     with pytest.raises(SceneError, match="needs a side or diagonal approach"):
         approach_vector(env, "pink cup", "top-down", side="left")
+
+
+def test_sides_suite_measures_the_executed_side_on_the_oracle():
+    trials = build_trials("sides", 1, 104)
+    assert {t.case for t in trials} == {"pink cup/left", "pink cup/right", "red can/left", "red can/right"}
+    assert "sides" not in {t.suite for t in build_trials("all", 1, 0)}  # asked for by name only
+    rows = list(
+        run_trials(
+            OracleExecutor(), "dense", _pick(trials, "pink cup/left") + _pick(trials, "pink cup/right")
+        )
+    )
+    assert [(r["commanded"], r["executed"]) for r in rows] == [("left", "left"), ("right", "right")]
+    s = summarize(rows)["sides"]
+    assert s["match_rate"] == 1.0 and s["confusion"] == {"left": {"left": 1}, "right": {"right": 1}}
+    assert "side matches command" in format_table({"oracle": summarize(rows)})
