@@ -52,6 +52,9 @@ class CollectConfig:
             (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): never.
         lying_inward: chance that a place-upright task's object lies with its top towards the robot's
             midline (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): always away from it.
+        other_side: chance that an episode's side and diagonal grasps come from the other side of the object
+            than the demonstrator would choose, where that side is clear (:func:`sim_scenes.demonstrators.run_demo`);
+            0 (default): never.
         approach: grasp every object with this strategy (``top-down``, ``side``, ``diagonal``) instead of
             one drawn per episode; every task must allow it (a knock-over is always from the side, a stand-up
             always from the top). None (default): drawn.
@@ -72,6 +75,7 @@ class CollectConfig:
     press_prob: float = 0.0
     lying_inward: float = 0.0
     approach: str | None = None
+    other_side: float = 0.0
 
 
 @dataclass
@@ -107,7 +111,8 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 # Worker side: one environment per process.
 
 _ENV = None
-_DEMO_OPTIONS: dict[str, Any] = {}  # run_demo keywords: rollin, press_prob, lying_inward, approach
+# run_demo keywords: rollin, press_prob, lying_inward, approach, other_side
+_DEMO_OPTIONS: dict[str, Any] = {}
 
 
 def _init_worker(
@@ -170,6 +175,7 @@ def _demo_options(cfg: CollectConfig) -> dict[str, Any]:
         "press_prob": cfg.press_prob,
         "lying_inward": cfg.lying_inward,
         "approach": cfg.approach,
+        "other_side": cfg.other_side,
     }
 
 

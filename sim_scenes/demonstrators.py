@@ -342,6 +342,7 @@ def run_demo(
     rollin: RollIn | None = None,
     press_prob: float = 0.0,
     lying_inward: float = 0.0,
+    other_side: float = 0.0,
 ) -> Demo:
     """Reset ``env`` with ``seed`` and execute ``task``; returns the demo (check ``demo.truth.success``).
 
@@ -357,6 +358,11 @@ def run_demo(
         lying_inward: chance that a place-upright task's object lies with its top towards the robot's
             midline instead of away from it (drawn from its own stream). Standing it up then ends in a side
             grasp from the far side, the grasp a side-grasped cup tipped over in the hand is held by. 0: never.
+        other_side: chance that the side and diagonal grasps come from the other side of the object than the
+            script would choose, where that side's corridor is clear (:func:`sim_scenes.scripted.other_side`;
+            drawn from its own stream). The script's choice follows from the layout, so without this a
+            demonstration's side is a function of the scene and an instruction naming it (``steer relabel
+            --name-sides``) tells a policy nothing the scene does not. 0: never.
     """
     validate_task(task, env.specs)
     rng = np.random.default_rng([seed, 7])  # decorrelated from the scene's placement stream
@@ -369,13 +375,21 @@ def run_demo(
     style = style or Style.sample(rng)
     if press_prob:  # a copy: a style the caller passed in stays as it was
         style = replace(style, press_prob=press_prob, press_rng=np.random.default_rng([seed, 13]))
+    if other_side > 0 and approach != "top-down" and np.random.default_rng([seed, 19]).random() < other_side:
+        side = scripted.other_side(env, task.obj)
+        if side is not None:
+            style = replace(style, side=side)
     truth = GroundTruth(
         task=task.text,
         kind=task.kind,
         object=task.obj,
         object2=task.obj2,
         approach=approach,
-        approach_vector=list(scripted.grasp_pose(env, task.obj, approach)[1][:, 2]),
+        approach_vector=list(
+            scripted.grasp_pose(env, task.obj, approach, style.side if approach != "top-down" else None)[1][
+                :, 2
+            ]
+        ),
     )
     observations, actions = [], []
     aborted = False

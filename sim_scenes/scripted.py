@@ -59,6 +59,8 @@ class Style:
             the table for a few steps before the gripper opens (see :func:`press`). Off in :meth:`sample`.
         close_label: label the final grasp approach "close" from within a centimetre of the grasp pose on
             (see :func:`close_enough`). Off in :meth:`sample`.
+        side: the side (``"left"``/``"right"``) every side and diagonal grasp of this demonstration comes
+            from, overriding the script's own choice (:func:`approach_vector`); None: the script chooses.
         rng: random generator for noise and corrections.
         press_rng: random generator of the press decisions, when they should not draw from ``rng`` (then a
             dataset collected with presses differs from one without only in its pressed places); None: ``rng``.
@@ -75,6 +77,7 @@ class Style:
     raise_extra: float = 0.0
     press_prob: float = 0.0
     close_label: bool = False
+    side: str | None = None
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     press_rng: np.random.Generator | None = field(default=None, repr=False, compare=False)
     last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -148,6 +151,16 @@ def approach_vector(env: TabletopEnv, name: str, approach: str, side: str | None
         v = horizontal - Z
         return v / np.linalg.norm(v)
     raise SceneError(f"unknown approach {approach!r}; valid: top-down, side, diagonal")
+
+
+def other_side(env: TabletopEnv, name: str) -> str | None:
+    """The side opposite the one the script would take for a side grasp of ``name``, if a hand coming from
+    there has a clear corridor (no neighbour in its way); None otherwise."""
+    own = approach_side(approach_vector(env, name, "side"))
+    other = {"left": "right", "right": "left"}.get(own or "")
+    if other is None or not _corridor_clear(env, name, approach_vector(env, name, "side", other)):
+        return None
+    return other
 
 
 def _corridor_clear(env: TabletopEnv, name: str, direction: np.ndarray, length: float = 0.2) -> bool:
@@ -362,6 +375,8 @@ def grasp(
         raise SceneError(
             f"{name} ({kind}) allows approaches {', '.join(KIND_APPROACHES[kind])}, not {approach!r}"
         )
+    if side is None and approach != "top-down":
+        side = style.side
     point, rot = grasp_pose(env, name, approach, side)
     a = rot[:, 2]
     # Pre-grasp: back off along the approach and stay above everything on the table.

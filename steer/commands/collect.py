@@ -86,6 +86,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "of a cup tipped over in the hand after a side grasp from there (a pour's 'reorient vertical'); "
         "drawn from its own stream (default 0: always away)",
     )
+    p.add_argument(
+        "--other-side",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="chance that an episode's side and diagonal grasps come from the other side of the object than "
+        "the demonstrator would choose (where that side is clear), so the side is not a function of the "
+        "layout and an instruction naming it (relabel --name-sides) can steer it; own stream (default 0)",
+    )
     return p
 
 
@@ -119,7 +128,11 @@ def run(args: argparse.Namespace) -> int:
             max_steps=args.rollin_steps,
             max_grasp_steps=args.rollin_grasp_steps,
         )
-    for flag, value in (("--press-prob", args.press_prob), ("--lying-inward", args.lying_inward)):
+    for flag, value in (
+        ("--press-prob", args.press_prob),
+        ("--lying-inward", args.lying_inward),
+        ("--other-side", args.other_side),
+    ):
         if not 0.0 <= value <= 1.0:
             print(f"steer collect: error: {flag} must be in [0, 1], got {value}", file=sys.stderr)
             return 2
@@ -139,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         press_prob=args.press_prob,
         lying_inward=args.lying_inward,
         approach=args.approach,
+        other_side=args.other_side,
     )
     try:
         with tqdm(total=cfg.episodes, desc="collect", unit="episode") as bar:

@@ -228,6 +228,29 @@ def test_lying_inward_stands_up_a_cup_lying_with_its_top_towards_the_midline(env
             assert quat_to_matrix(stood["eef_quat"])[1, 2] * away * side > 0.5, (seed, lying_inward)
 
 
+def test_other_side_grasps_from_the_side_the_script_would_not_take(env):
+    """run_demo(other_side=1): a side pick comes from the other side of the object where that side is clear
+    (the truth's approach vector says so too); other_side=0 is the demonstration as before."""
+    from sim_scenes import scripted
+    from steer_common.rotations import approach_side
+
+    task = Task("pick", "pink cup")
+    seen = 0
+    for seed in (5, 1):  # 5: the other side is clear; 1: neighbours block it (the layouts are crowded)
+        plain = run_demo(env, task, seed=seed, approach="side", record=False)
+        other = run_demo(env, task, seed=seed, approach="side", record=False, other_side=1.0)
+        again = run_demo(env, task, seed=seed, approach="side", record=False, other_side=0.0)
+        assert np.array_equal(np.array(plain.actions), np.array(again.actions))
+        env.reset(seed=seed)
+        flip = scripted.other_side(env, "pink cup")
+        own, got = approach_side(plain.truth.approach_vector), approach_side(other.truth.approach_vector)
+        assert got == (flip or own), seed
+        if flip is not None:
+            seen += 1
+            assert got != own and other.truth.success, seed
+    assert seen >= 1
+
+
 def test_primitive_detector_follows_the_scripted_pour(env):
     """The state-based termination: each primitive's goal is reached by the script's end, not at its start."""
     from sim_scenes.checkers import PrimitiveDetector
