@@ -331,8 +331,12 @@ def write_dataset(
     image_shape: tuple[int, int, int] | None = None,
     flicker: bool = False,
     repo_id: str = "local/steer_synthetic",
+    yaws: list[float] | None = None,
 ) -> list[dict[str, Any]]:
     """Write a real LeRobot v3 dataset through ``LeRobotDataset.create``/``add_frame``/``save_episode``.
+
+    ``yaws``: per episode, the heading of its approaches about world z (:func:`make_episode`; radians, 0 =
+    along +x); None draws a small one per episode.
 
     Returns the ground truth per episode (also written to ``<root>/groundtruth.jsonl``).
     """
@@ -350,7 +354,8 @@ def write_dataset(
     )
     truths: list[dict[str, Any]] = []
     for ei, cycles in enumerate(episodes):
-        arrays, gt = make_episode(cycles, obj, rng=rng, flicker=flicker)
+        yaw = yaws[ei] if yaws is not None else None
+        arrays, gt = make_episode(cycles, obj, rng=rng, flicker=flicker, yaw=yaw)
         T = arrays["state"].shape[0]
         for i in range(T):
             frame: dict[str, Any] = {

@@ -80,29 +80,11 @@ def test_name_grasp_sides_rewrites_only_side_grasps_with_a_clear_side():
 
 def _write_sided_dataset(root):
     """A real LeRobot dataset of side picks from the robot's left and right, and a top-down pick."""
-    import numpy as np
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from relabel.synthetic import Cycle, write_dataset
 
-    from relabel.synthetic import Cycle, make_episode, sim_features
-
-    ds = LeRobotDataset.create(
-        "local/sides", root=str(root), fps=20, features=sim_features(["pink cup"]), robot_type="panda"
-    )
-    rng = np.random.default_rng(5)
     # the synthetic approach is +x turned by ``yaw``: +90 degrees travels to +y (from the right)
-    for approach, yaw in (("side", math.pi / 2), ("side", -math.pi / 2), ("top-down", 0.0), ("side", 0.1)):
-        arrays, gt = make_episode([Cycle("pick", approach)], rng=rng, yaw=yaw)
-        for i in range(arrays["state"].shape[0]):
-            ds.add_frame(
-                {
-                    "observation.state": arrays["state"][i],
-                    "observation.environment_state": arrays["env"][i],
-                    "action": arrays["action"][i],
-                    "task": gt["task"],
-                }
-            )
-        ds.save_episode()
-    ds.finalize()
+    picks = (("side", math.pi / 2), ("side", -math.pi / 2), ("top-down", 0.0), ("side", 0.1))
+    write_dataset(root, [[Cycle("pick", a)] for a, _ in picks], yaws=[y for _, y in picks], seed=5)
 
 
 def test_relabel_with_name_sides_changes_only_the_side_grasps(tmp_path):
