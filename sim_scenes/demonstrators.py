@@ -376,20 +376,17 @@ def run_demo(
     if press_prob:  # a copy: a style the caller passed in stays as it was
         style = replace(style, press_prob=press_prob, press_rng=np.random.default_rng([seed, 13]))
     if other_side > 0 and approach != "top-down" and np.random.default_rng([seed, 19]).random() < other_side:
-        side = scripted.other_side(env, task.obj)
-        if side is not None:
-            style = replace(style, side=side)
+        flip = scripted.other_side(env, task.obj)
+        if flip is not None:
+            style = replace(style, side=flip)
+    side = style.side if approach != "top-down" else None
     truth = GroundTruth(
         task=task.text,
         kind=task.kind,
         object=task.obj,
         object2=task.obj2,
         approach=approach,
-        approach_vector=list(
-            scripted.grasp_pose(env, task.obj, approach, style.side if approach != "top-down" else None)[1][
-                :, 2
-            ]
-        ),
+        approach_vector=list(scripted.grasp_pose(env, task.obj, approach, side)[1][:, 2]),
     )
     observations, actions = [], []
     aborted = False

@@ -133,9 +133,10 @@ def approach_vector(env: TabletopEnv, name: str, approach: str, side: str | None
     sign = 1.0 if pos[1] >= ROBOT_BASE_XY[1] else -1.0
     tangent = np.array([-radial[1], radial[0], 0.0])
     if side is not None:
-        if approach_side(sign * tangent) is None:
+        own = approach_side(sign * tangent)
+        if own is None:
             raise SceneError(f"{name} stands where its left and right sides cannot be told apart")
-        if approach_side(sign * tangent) != side:
+        if own != side:
             sign = -sign
     # Come from the other side when a neighbour stands in the way of the preferred one.
     elif not _corridor_clear(env, name, sign * tangent) and _corridor_clear(env, name, -sign * tangent):

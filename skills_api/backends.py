@@ -24,7 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from relabel.templates import SIDE_PHRASES
+from relabel.templates import without_side
 from skills_api.errors import BackendUnavailable
 
 StepFn = Callable[[np.ndarray], dict[str, Any]]
@@ -196,7 +196,7 @@ class PolicyBackend:
         # read before the session embeds new texts: the vocabulary as trained
         vocabulary = getattr(getattr(self._policy, "embedder", None), "vocabulary", {})
         self.knows_place_near = any(t.startswith("place ") and " near " in t for t in vocabulary)
-        self.knows_sides = any(t.endswith(tuple(SIDE_PHRASES.values())) for t in vocabulary)
+        self.knows_sides = any(without_side(t) != t for t in vocabulary)
         return self._policy
 
     def execute(

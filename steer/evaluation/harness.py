@@ -36,6 +36,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -403,16 +404,9 @@ def build_trials(suite: str, episodes: int, seed: int, pour_side: str = "plain")
         raise EvalError(f"unknown suite {suite!r}; valid: {', '.join(SUITE_BUILDERS)}, all")
     if episodes < 1:
         raise EvalError("--episodes must be at least 1")
+    builders = SUITE_BUILDERS | {"pouring": partial(pouring_trials, pour_side=pour_side)}
     names = SUITES if suite == "all" else (suite,)
-    return [
-        t
-        for name in names
-        for t in (
-            pouring_trials(episodes, seed, pour_side)
-            if name == "pouring"
-            else SUITE_BUILDERS[name](episodes, seed)
-        )
-    ]
+    return [t for name in names for t in builders[name](episodes, seed)]
 
 
 def run_trials(

@@ -879,8 +879,8 @@ def train(
     if cfg.side_augment > 0:
         vocabulary, plain_side = side_generalization(data.vocabulary)
     # only data with named sides draws the extra random numbers: other runs keep their random stream
-    names_sides = bool((plain_side != np.arange(len(data.vocabulary))).any())
-    plain_side_t = torch.from_numpy(plain_side) if names_sides else None
+    has_named_sides = bool((plain_side != np.arange(len(data.vocabulary))).any())
+    plain_side_t = torch.from_numpy(plain_side) if has_named_sides else None
     if cfg.name_augment > 0:
         texts, aug_table = name_augmentation_table(vocabulary, data.object_names)
     else:
