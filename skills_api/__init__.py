@@ -2,10 +2,11 @@
 
 A :class:`Session` exposes ``grasp(obj, approach, side=None)``, ``lift(obj)``, ``reorient(obj, to)``,
 ``place(obj)``, ``reset()``, ``objects()`` and ``image()``; each primitive call becomes the exact instruction
-the policy was trained on (:mod:`relabel.templates`) and returns a typed :class:`CallResult`. Planners (``stub``, ``human``,
-``openai``) write programs, the sandbox (:mod:`skills_api.sandbox`) checks and runs them, and
-:mod:`skills_api.server` serves the same API over HTTP (``steer serve``). :class:`LocomotionSkill` walks the
-quadruped (``walk_forward``, ROAM behavior selection); its API is listed in the planner's system prompt too.
+the policy was trained on (:mod:`relabel.templates`) and returns a typed :class:`CallResult`. Planners
+(``stub``, ``human``, ``openai``) write programs, the sandbox (:mod:`skills_api.sandbox`) checks and runs
+them, and :mod:`skills_api.server` serves the same API over HTTP (``steer serve``). :class:`LocomotionSkill`
+walks the quadruped (``walk_forward``, ROAM behavior selection); its API is listed in the planner's system
+prompt too.
 
 Import is light: numpy and the standard library; robosuite loads when a session first builds its scene, and
 FastAPI only with :mod:`skills_api.server`.
