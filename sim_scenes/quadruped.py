@@ -390,6 +390,16 @@ class QuadrupedEnv:
         """Forward distance (m) covered since :meth:`reset`."""
         return self.x_position - self._x0
 
+    @property
+    def radial_distance(self) -> float:
+        """Straight-line distance (m) in the ground plane from where :meth:`reset` stood the robot.
+
+        The ROAM authors' code tests its goal with this (``sqrt(x^2 + y^2)``), so a robot that has turned
+        (its reward pays for walking in its own forward direction, whichever way that points) still gets there.
+        """
+        x, y = self.data.qpos[self._root_q], self.data.qpos[self._root_q + 1]
+        return float(np.hypot(x - self._x0, y))
+
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self._qadr].copy()
 

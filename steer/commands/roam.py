@@ -38,6 +38,14 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--behaviors", default=None, help="behavior directory (default: the shipped behaviors)")
     p.add_argument("--cap", type=int, default=10_000, help="step cap of a life (default 10000, the paper's)")
     p.add_argument("--goal", type=float, default=None, help="goal distance in m (default: the suite's, 10)")
+    p.add_argument(
+        "--goal-metric",
+        choices=("forward", "radial"),
+        default="forward",
+        help="how the goal distance is measured: forward, along +x, the heading the robot starts with (the "
+        "paper's words; default), or radial, the straight-line distance from the start in any direction "
+        "(the authors' code: a robot that has turned still gets there)",
+    )
     p.add_argument("--update-every", type=int, default=1, help="online fine-tuning every N steps (default 1)")
     p.add_argument("--no-online-finetune", action="store_true", help="select only, never fine-tune online")
     p.add_argument("--beta", type=float, default=0.5, help="ROAM's cross-entropy weight (default 0.5)")
@@ -165,6 +173,7 @@ def _configs(args: argparse.Namespace):
     deploy = DeployConfig(
         cap=args.cap,
         goal_m=args.goal,
+        goal_metric=args.goal_metric,
         update_every=args.update_every,
         online_finetune=not args.no_online_finetune,
         temperature=args.temperature,
@@ -291,8 +300,8 @@ def _deploy(args: argparse.Namespace) -> int:
         else f"did not reach the goal in {res.steps} steps"
     )
     print(
-        f"{args.method} on {args.suite}, seed {args.seed}: {goal}, {res.falls} falls, {res.distance:.2f} m, "
-        f"turned up to {res.max_heading_deg:.0f} deg from the goal's direction, "
+        f"{args.method} on {args.suite}, seed {args.seed}: {goal}, {res.falls} falls, {res.distance:.2f} m forward "
+        f"({res.radial_distance:.2f} m from the start), turned up to {res.max_heading_deg:.0f} deg from the goal's direction, "
         f"selection accuracy {res.selection_accuracy}, switch rate {res.switch_rate}, {res.wall_s:.1f} s"
     )
     if args.record:

@@ -1,7 +1,8 @@
 """Single-life deployment of ROAM and its baselines in one harness.
 
 A *life* is one run of the suite's test schedule (conditions cycling every K steps) until the robot has walked
-``goal_m`` forward or ``cap`` control steps have passed. A fall (roll or pitch past 30 degrees) counts, and a
+``goal_m`` forward (or, with ``goal_metric="radial"``, as the ROAM authors' code measures it, ``goal_m`` in a
+straight line from the start in any direction) or ``cap`` control steps have passed. A fall (roll or pitch past 30 degrees) counts, and a
 get-up controller stands the robot up where it lies (:meth:`QuadrupedEnv.recover`); the life goes on.
 
 Methods (:data:`METHODS`), all from the same prior behaviors and data:
@@ -44,6 +45,9 @@ from steer.roam.selection import BehaviorStack, FastValues
 
 METHODS = ("roam", "roam_noft", "hlc", "rlpd", "walking")
 CEILINGS = ("oracle",)
+# How a life's progress towards its goal is measured: "forward", the paper's words (x covered along the
+# starting heading, +x), or "radial", the authors' code (straight-line distance from the start).
+GOAL_METRICS = ("forward", "radial")
 
 
 @dataclass
@@ -68,6 +72,7 @@ class DeployConfig:
     online_beta: float = 0.0
     online_ce_states: int = 16  # states per prior buffer in each online cross-entropy batch
     goal_m: float | None = None  # None: the suite's goal
+    goal_metric: str = "forward"  # one of GOAL_METRICS
     seed: int = 0
 
 
@@ -81,7 +86,7 @@ class LifeResult:
     steps: int
     reached: bool
     falls: int
-    distance: float
+    distance: float  # forward (+x) distance at the end
     wall_s: float
     chosen: list[int] = field(default_factory=list)  # behavior index per step
     conditions: list[int] = field(default_factory=list)  # test condition per step
@@ -91,6 +96,7 @@ class LifeResult:
     # the largest |heading| (degrees from +x) the robot reached in the life: the observation holds no yaw, so
     # a robot that has turned around walks "forward" away from the goal (a get-up faces it to +x again)
     max_heading_deg: float = 0.0
+    radial_distance: float = 0.0  # straight-line distance from the start at the end
 
     def summary(self) -> dict:
         d = asdict(self)
@@ -268,6 +274,9 @@ def _run_life(
 ) -> LifeResult:
     suite = get_suite(suite_name)
     goal = cfg.goal_m if cfg.goal_m is not None else suite.goal_m
+    if cfg.goal_metric not in GOAL_METRICS:
+        raise RoamError(f"goal_metric must be one of {', '.join(GOAL_METRICS)}, got {cfg.goal_metric!r}")
+    radial = cfg.goal_metric == "radial"
     agents = [copy.deepcopy(a) for a in prepared.agents]
     for a in agents:
         a.gen.manual_seed(cfg.seed)
@@ -313,12 +322,13 @@ def _run_life(
         if term:
             res.falls += 1
             obs = env.recover()
-        if env.distance >= goal:
+        if (env.radial_distance if radial else env.distance) >= goal:
             res.steps, res.reached = t + 1, True
             break
         if log and (t + 1) % 1000 == 0:
             log(f"{prepared.method} step {t + 1}: distance {env.distance:.2f} m, falls {res.falls}")
     res.distance = float(env.distance)
+    res.radial_distance = round(env.radial_distance, 3)
     res.max_heading_deg = round(float(np.degrees(max_heading)), 1)
     res.wall_s = time.perf_counter() - t0
     if n > 1:

@@ -95,9 +95,17 @@ def _lives_wall_s(methods: dict[str, dict[str, Any]]) -> float:
     return sum(m["wall_s"] + m.get("prepare_s", 0.0) for m in methods.values())
 
 
+def _setting(report: dict[str, Any], key: str) -> Any:
+    """``report[key]``, with the deploy settings added since the first reports filled in as they then were."""
+    value = report.get(key)
+    if key == "deploy" and isinstance(value, dict):
+        value = {"goal_metric": "forward", **value}  # reports before the radial goal measured forward
+    return value
+
+
 def _check_matching(first: dict[str, Any], other: dict[str, Any], where: str) -> None:
     for key in MATCHING_KEYS:
-        a, b = first.get(key), other.get(key)
+        a, b = _setting(first, key), _setting(other, key)
         if a != b:
             if isinstance(a, dict) and isinstance(b, dict):  # name the settings, not two whole dicts
                 diff = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
@@ -165,7 +173,7 @@ def merge_into(path: Path, report: dict[str, Any]) -> dict[str, Any]:
     if (
         not isinstance(old, dict)
         or old.get("suite") != report["suite"]
-        or old.get("deploy") != report["deploy"]
+        or _setting(old, "deploy") != _setting(report, "deploy")
     ):
         return report
     merged = {**old, **{k: v for k, v in report.items() if k not in ("methods", "beta_sensitivity")}}
@@ -203,8 +211,13 @@ def roam_ratio(report: dict[str, Any]) -> dict[str, Any] | None:
 
 def format_table(report: dict[str, Any]) -> str:
     """A plain-text table of the report's methods."""
+    metric = _setting(report, "deploy")["goal_metric"]
+    goal = (
+        "straight-line distance from the start (the authors' code)" if metric == "radial" else "forward (+x)"
+    )
     lines = [
-        f"suite {report['suite']}, cap {report['deploy']['cap']} steps, {len(report['behaviors'])} behaviors",
+        f"suite {report['suite']}, cap {report['deploy']['cap']} steps, {len(report['behaviors'])} behaviors, "
+        f"goal measured {goal}",
         f"{'method':<10} {'mean±se steps':>16} {'median':>8} {'succ':>6} {'falls':>6} {'sel.acc':>8} {'switch':>7}"
         f" {'turned':>6}",
     ]
