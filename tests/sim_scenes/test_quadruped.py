@@ -153,6 +153,16 @@ def test_heading_is_the_trunk_yaw_and_a_get_up_faces_the_goal_again():
     assert env.heading == pytest.approx(0.0, abs=1e-9)
 
 
+def test_radial_distance_is_the_straight_line_from_the_start_and_survives_a_get_up():
+    env = QuadrupedEnv(QuadrupedConfig(reset_noise=0.0))
+    env.reset(seed=0)
+    assert env.radial_distance == pytest.approx(0.0, abs=1e-9)
+    env.data.qpos[env._root_q : env._root_q + 2] = (-3.0, 4.0)  # walked back and sideways
+    assert env.distance == pytest.approx(-3.0) and env.radial_distance == pytest.approx(5.0)
+    env.recover()  # stands up where it lies: still 5 m from the start
+    assert env.radial_distance == pytest.approx(5.0, abs=1e-6)
+
+
 def test_suites_match_the_protocol():
     st, fr = SUITES["stiffness"], SUITES["friction"]
     assert len(st.priors) == 9 and all(list(p.stiffness.values()) == [10.0] for p in st.priors)

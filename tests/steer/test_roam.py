@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -163,6 +164,23 @@ def test_single_life_harness_runs_every_method(tiny_set, method, tmp_path):
     assert summary["steps"] == 60 and (tmp_path / "rec" / "steps.jsonl").is_file()
     # the prepared agents are not changed by a life's online fine-tuning
     assert prepared.agents[0].updates == (2 if method == "roam" else 0)
+
+
+def test_a_radial_goal_ends_a_life_that_has_gone_its_distance_in_any_direction(tiny_set, monkeypatch):
+    from sim_scenes.quadruped import QuadrupedEnv
+
+    # A robot that walks backwards, 1 cm a step: the forward goal never comes, the radial one at step 50.
+    monkeypatch.setattr(QuadrupedEnv, "distance", property(lambda env: -0.01 * env.life_step))
+    monkeypatch.setattr(QuadrupedEnv, "radial_distance", property(lambda env: 0.01 * env.life_step))
+    prepared = prepare("walking", tiny_set[0])
+    cfg = DeployConfig(cap=80, goal_m=0.5, online_finetune=False)
+    forward = run_life(prepared, "friction", cfg)
+    radial = run_life(prepared, "friction", replace(cfg, goal_metric="radial"))
+    assert (forward.steps, forward.reached) == (80, False)
+    assert (radial.steps, radial.reached) == (50, True)
+    assert radial.radial_distance == pytest.approx(0.5) and radial.distance == pytest.approx(-0.5)
+    with pytest.raises(RoamError, match="goal_metric must be one of forward, radial"):
+        run_life(prepared, "friction", replace(cfg, goal_metric="sideways"))
 
 
 def test_unknown_method_is_a_typed_error(tiny_set):

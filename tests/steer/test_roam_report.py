@@ -95,6 +95,12 @@ def test_reports_of_other_settings_or_other_lives_are_refused(halves):
     clash = _report({"roam": [_life("roam", 1, 900)]})  # seed 1 again, another life: other code or behaviors
     with pytest.raises(ReportError, match="seed 1: two different lives"):
         combine_reports([first, clash])
+    # a report from before the goal metric existed measured forward: it pools with forward, not with radial
+    new_forward = _report({"roam": [_life("roam", 7, 300)]}, deploy={**DEPLOY, "goal_metric": "forward"})
+    assert combine_reports([first, new_forward])["methods"]["roam"]["seeds"] == 3
+    radial = _report({"roam": [_life("roam", 7, 300)]}, deploy={**DEPLOY, "goal_metric": "radial"})
+    with pytest.raises(ReportError, match="goal_metric 'forward' against 'radial'"):
+        combine_reports([first, radial])
     with pytest.raises(ReportError, match="not a steer roam bench report"):
         combine_reports([first, {"some": "json"}], ["a.json", "other.json"])
 
