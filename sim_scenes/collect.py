@@ -55,6 +55,9 @@ class CollectConfig:
         other_side: chance that an episode's side and diagonal grasps come from the other side of the object
             than the demonstrator would choose, where that side is clear (:func:`sim_scenes.demonstrators.run_demo`);
             0 (default): never.
+        lower_blockers: where neighbours block both sides of a side or diagonal grasp, come from the side
+            whose tallest blocker is lower (:func:`sim_scenes.scripted.lower_blocked_side`); False (default):
+            the demonstrator's preferred side.
         approach: grasp every object with this strategy (``top-down``, ``side``, ``diagonal``) instead of
             one drawn per episode; every task must allow it (a knock-over is always from the side, a stand-up
             always from the top). None (default): drawn.
@@ -76,6 +79,7 @@ class CollectConfig:
     lying_inward: float = 0.0
     approach: str | None = None
     other_side: float = 0.0
+    lower_blockers: bool = False
 
 
 @dataclass
@@ -111,7 +115,7 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 # Worker side: one environment per process.
 
 _ENV = None
-# run_demo keywords: rollin, press_prob, lying_inward, approach, other_side
+# run_demo keywords: rollin, press_prob, lying_inward, approach, other_side, lower_blockers
 _DEMO_OPTIONS: dict[str, Any] = {}
 
 
@@ -176,6 +180,7 @@ def _demo_options(cfg: CollectConfig) -> dict[str, Any]:
         "lying_inward": cfg.lying_inward,
         "approach": cfg.approach,
         "other_side": cfg.other_side,
+        "lower_blockers": cfg.lower_blockers,
     }
 
 

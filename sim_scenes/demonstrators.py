@@ -343,6 +343,7 @@ def run_demo(
     press_prob: float = 0.0,
     lying_inward: float = 0.0,
     other_side: float = 0.0,
+    lower_blockers: bool = False,
 ) -> Demo:
     """Reset ``env`` with ``seed`` and execute ``task``; returns the demo (check ``demo.truth.success``).
 
@@ -363,6 +364,9 @@ def run_demo(
             drawn from its own stream). The script's choice follows from the layout, so without this a
             demonstration's side is a function of the scene and an instruction naming it (``steer relabel
             --name-sides``) tells a policy nothing the scene does not. 0: never.
+        lower_blockers: where neighbours stand in the corridors of both sides of a side or diagonal grasp,
+            come from the side whose tallest blocker is lower (:func:`sim_scenes.scripted.lower_blocked_side`)
+            instead of the script's preferred side, whose hand may land on a can beside the cup and stall.
     """
     validate_task(task, env.specs)
     rng = np.random.default_rng([seed, 7])  # decorrelated from the scene's placement stream
@@ -379,7 +383,11 @@ def run_demo(
         flip = scripted.other_side(env, task.obj)
         if flip is not None:
             style = replace(style, side=flip)
-    side = style.side if approach != "top-down" else None
+    if lower_blockers:
+        style = replace(style, lower_blockers=True)
+    side = None
+    if approach != "top-down":
+        side = style.side or (scripted.lower_blocked_side(env, task.obj) if lower_blockers else None)
     truth = GroundTruth(
         task=task.text,
         kind=task.kind,

@@ -61,6 +61,9 @@ class Style:
             (see :func:`close_enough`). Off in :meth:`sample`.
         side: the side (``"left"``/``"right"``) every side and diagonal grasp of this demonstration comes
             from, overriding the script's own choice (:func:`approach_vector`); None: the script chooses.
+        lower_blockers: where a neighbour stands in both sides' corridors, come from the side whose tallest
+            blocker is lower (:func:`lower_blocked_side`) instead of the preferred one. Off by default
+            (the shipped data were collected without it).
         rng: random generator for noise and corrections.
         press_rng: random generator of the press decisions, when they should not draw from ``rng`` (then a
             dataset collected with presses differs from one without only in its pressed places); None: ``rng``.
@@ -78,6 +81,7 @@ class Style:
     press_prob: float = 0.0
     close_label: bool = False
     side: str | None = None
+    lower_blockers: bool = False
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     press_rng: np.random.Generator | None = field(default=None, repr=False, compare=False)
     last_label: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -166,17 +170,58 @@ def other_side(env: TabletopEnv, name: str) -> str | None:
 
 def _corridor_clear(env: TabletopEnv, name: str, direction: np.ndarray, length: float = 0.2) -> bool:
     """No other object within a hand's width of the path that ends at ``name`` travelling along ``direction``."""
+    return not _corridor_blockers(env, name, direction, length)
+
+
+def _corridor_blockers(env: TabletopEnv, name: str, direction: np.ndarray, length: float = 0.2) -> list[str]:
+    """The objects within a hand's width (6 cm beyond their radius) of the ``length`` of path that ends at
+    ``name`` travelling along ``direction``."""
     end = env.last_obs["objects"][name][:2]
     start = end - direction[:2] * length
     seg = end - start
+    blockers = []
     for other, pose in env.last_obs["objects"].items():
         if other == name:
             continue
         p = pose[:2]
         t = np.clip(np.dot(p - start, seg) / np.dot(seg, seg), 0.0, 1.0)
         if np.linalg.norm(p - (start + t * seg)) < env.geometry[other].radius + 0.06:
-            return False
-    return True
+            blockers.append(other)
+    return blockers
+
+
+def object_top(env: TabletopEnv, name: str) -> float:
+    """World height of the object's highest point (upright: its top face; lying: its side)."""
+    pose = env.last_obs["objects"][name]
+    g = env.geometry[name]
+    up = abs(object_axis(env, name)[2])
+    return float(pose[2] + up * g.height / 2 + (1.0 - up) * g.radius)
+
+
+def lower_blocked_side(env: TabletopEnv, name: str) -> str | None:
+    """Where neighbours stand in both corridors of a side grasp of ``name``: the side whose tallest blocker
+    is lower (ties: None); None when either corridor is clear (the script's own rule then holds).
+
+    Why: the script otherwise keeps its preferred side, and a hand coming in level with a cup cannot pass
+    over a can beside it: the hand's body lands on the can's top and the approach stalls there until the
+    servo gives up (pouring seeds 4012, 5004, 5005, 7016: 442-451 of the grasp's 450 steps; from the other
+    side, whose blockers are low, 132-239).
+    """
+    tops = {}
+    for side in SIDES:
+        try:
+            v = approach_vector(env, name, "side", side)
+        except SceneError:  # on the line through the robot's base: no left and right
+            return None
+        horizontal = v[:2] / np.linalg.norm(v[:2])
+        blockers = _corridor_blockers(env, name, horizontal)
+        if not blockers:
+            return None
+        tops[side] = max(object_top(env, b) for b in blockers)
+    (a, ta), (b, tb) = tops.items()
+    if abs(ta - tb) < 0.01:
+        return None
+    return a if ta < tb else b
 
 
 def object_axis(env: TabletopEnv, name: str) -> np.ndarray:
@@ -378,6 +423,8 @@ def grasp(
         )
     if side is None and approach != "top-down":
         side = style.side
+    if side is None and approach != "top-down" and style.lower_blockers:
+        side = lower_blocked_side(env, name)
     point, rot = grasp_pose(env, name, approach, side)
     a = rot[:, 2]
     # Pre-grasp: back off along the approach and stay above everything on the table.

@@ -95,6 +95,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "the demonstrator would choose (where that side is clear), so the side is not a function of the "
         "layout and an instruction naming it (relabel --name-sides) can steer it; own stream (default 0)",
     )
+    p.add_argument(
+        "--lower-blockers",
+        action="store_true",
+        help="where neighbours stand in the way of both sides of a side or diagonal grasp, come from the side "
+        "whose tallest blocker is lower (default: the demonstrator's preferred side, where a hand coming in "
+        "level with a cup can land on a can beside it and stall)",
+    )
     return p
 
 
@@ -153,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
         lying_inward=args.lying_inward,
         approach=args.approach,
         other_side=args.other_side,
+        lower_blockers=args.lower_blockers,
     )
     try:
         with tqdm(total=cfg.episodes, desc="collect", unit="episode") as bar:
