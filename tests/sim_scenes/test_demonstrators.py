@@ -251,6 +251,37 @@ def test_other_side_grasps_from_the_side_the_script_would_not_take(env):
     assert seen >= 1
 
 
+def test_lower_blockers_takes_the_side_whose_neighbours_are_lower_when_both_are_blocked(env):
+    """Where neighbours stand in both corridors, ``lower_blockers`` comes from the side with the lower tallest
+    blocker; where one corridor is clear the rule says nothing and the demonstration is as before."""
+    from sim_scenes import scripted
+    from steer_common.rotations import approach_side
+
+    task = Task("pick", "pink cup")
+    env.reset(seed=20)  # both sides blocked; the script prefers the left, the lower blockers are on the right
+    assert approach_side(scripted.approach_vector(env, "pink cup", "side")) == "left"
+    assert scripted.lower_blocked_side(env, "pink cup") == "right"
+    tops = {
+        side: max(
+            scripted.object_top(env, b)
+            for b in scripted._corridor_blockers(
+                env, "pink cup", scripted.approach_vector(env, "pink cup", "side", side)[:2]
+            )
+        )
+        for side in ("left", "right")
+    }
+    assert tops["right"] < tops["left"] - 0.01
+    demo = run_demo(env, task, seed=20, approach="side", record=False, lower_blockers=True)
+    assert approach_side(demo.truth.approach_vector) == "right" and demo.truth.success
+    plain = run_demo(env, task, seed=20, approach="side", record=False)
+    assert approach_side(plain.truth.approach_vector) == "left"
+    env.reset(seed=5)  # the other side is clear here: no rule, the same demonstration either way
+    assert scripted.lower_blocked_side(env, "pink cup") is None
+    a = run_demo(env, task, seed=5, approach="side", record=False, lower_blockers=True)
+    b = run_demo(env, task, seed=5, approach="side", record=False)
+    assert np.array_equal(np.array(a.actions), np.array(b.actions))
+
+
 def test_primitive_detector_follows_the_scripted_pour(env):
     """The state-based termination: each primitive's goal is reached by the script's end, not at its start."""
     from sim_scenes.checkers import PrimitiveDetector
