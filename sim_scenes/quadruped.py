@@ -398,7 +398,7 @@ class QuadrupedEnv:
         (its reward pays for walking in its own forward direction, whichever way that points) still gets there.
         """
         x, y = self.data.qpos[self._root_q], self.data.qpos[self._root_q + 1]
-        return float(np.hypot(x - self._x0, y))
+        return float(np.hypot(x - self._x0, y))  # reset stands it at (x0, 0)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self._qadr].copy()

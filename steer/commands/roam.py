@@ -31,6 +31,7 @@ from pathlib import Path
 
 METHOD_NAMES = ("roam", "roam_noft", "hlc", "rlpd", "walking")  # steer.roam.deploy.METHODS, kept light
 CEILING_NAMES = ("oracle",)  # steer.roam.deploy.CEILINGS: asked for by name, never in the default set
+GOAL_METRIC_NAMES = ("forward", "radial")  # steer.roam.deploy.GOAL_METRICS
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -40,7 +41,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--goal", type=float, default=None, help="goal distance in m (default: the suite's, 10)")
     p.add_argument(
         "--goal-metric",
-        choices=("forward", "radial"),
+        choices=GOAL_METRIC_NAMES,
         default="forward",
         help="how the goal distance is measured: forward, along +x, the heading the robot starts with (the "
         "paper's words; default), or radial, the straight-line distance from the start in any direction "
@@ -300,8 +301,9 @@ def _deploy(args: argparse.Namespace) -> int:
         else f"did not reach the goal in {res.steps} steps"
     )
     print(
-        f"{args.method} on {args.suite}, seed {args.seed}: {goal}, {res.falls} falls, {res.distance:.2f} m forward "
-        f"({res.radial_distance:.2f} m from the start), turned up to {res.max_heading_deg:.0f} deg from the goal's direction, "
+        f"{args.method} on {args.suite}, seed {args.seed}: {goal}, {res.falls} falls, "
+        f"{res.distance:.2f} m forward ({res.radial_distance:.2f} m from the start), "
+        f"turned up to {res.max_heading_deg:.0f} deg from the goal's direction, "
         f"selection accuracy {res.selection_accuracy}, switch rate {res.switch_rate}, {res.wall_s:.1f} s"
     )
     if args.record:

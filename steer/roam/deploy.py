@@ -2,8 +2,9 @@
 
 A *life* is one run of the suite's test schedule (conditions cycling every K steps) until the robot has walked
 ``goal_m`` forward (or, with ``goal_metric="radial"``, as the ROAM authors' code measures it, ``goal_m`` in a
-straight line from the start in any direction) or ``cap`` control steps have passed. A fall (roll or pitch past 30 degrees) counts, and a
-get-up controller stands the robot up where it lies (:meth:`QuadrupedEnv.recover`); the life goes on.
+straight line from the start in any direction) or ``cap`` control steps have passed. A fall (roll or pitch
+past 30 degrees) counts, and a get-up controller stands the robot up where it lies
+(:meth:`QuadrupedEnv.recover`); the life goes on.
 
 Methods (:data:`METHODS`), all from the same prior behaviors and data:
 

@@ -183,6 +183,13 @@ def test_a_radial_goal_ends_a_life_that_has_gone_its_distance_in_any_direction(t
         run_life(prepared, "friction", replace(cfg, goal_metric="sideways"))
 
 
+def test_the_cli_offers_the_goal_metrics_deploy_knows():
+    from steer.commands.roam import GOAL_METRIC_NAMES
+    from steer.roam.deploy import GOAL_METRICS
+
+    assert GOAL_METRIC_NAMES == GOAL_METRICS
+
+
 def test_unknown_method_is_a_typed_error(tiny_set):
     with pytest.raises(RoamError):
         prepare("magic", tiny_set[0])
