@@ -59,6 +59,14 @@ def without_side(instruction: str) -> str:
     return _NAMED_SIDE.sub(APPROACH_PHRASES["side"], instruction)
 
 
+def named_side(instruction: str) -> str | None:
+    """The side a grasp instruction names ("... from the left side" -> ``"left"``), or None."""
+    m = _NAMED_SIDE.search(instruction)
+    if m is None:
+        return None
+    return next(side for side, phrase in SIDE_PHRASES.items() if phrase == m.group(0))
+
+
 def lift_instruction(obj: str) -> str:
     """``lift the pink cup``."""
     return f"lift the {obj}"

@@ -29,7 +29,7 @@ Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 143
 too), 1 when the dataset or the resume state is unusable (the message names the problem and the fix), 2 on
 an option out of range (``--midline-y`` not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk``
 with ``--arm-modes``, a negative ``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside
-[0, 1), ``--close-radius`` outside [0, 0.05], a negative ``--val-samples``, an ``--init`` checkpoint that is
+[0, 1), ``--close-radius`` outside [0, 0.05], a negative ``--val-samples`` or ``--side-code``, an ``--init`` checkpoint that is
 missing or trained with other labels or feature/head options); nothing is written then.
 """
 
@@ -98,6 +98,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         metavar="P",
         help="probability of giving a grasp instruction that names its side ('from the left side', "
         "relabeled with --name-sides) as the plain 'from the side' (default 0.5; no effect on other data)",
+    )
+    p.add_argument(
+        "--side-code",
+        type=float,
+        default=0.0,
+        metavar="C",
+        help="give the side an instruction names ('from the left side') a direction of its own, of length "
+        "C, in the instruction embedding, which MiniLM hardly changes between left and right (e.g. 1.0; "
+        "default 0: none; with --init, 0 keeps the warm start's)",
     )
     p.add_argument(
         "--ema-decay",
@@ -202,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
             arm_modes=args.arm_modes,
             chunk=args.chunk,
             chunk_decay=args.chunk_decay,
+            side_code=args.side_code,
             object_feature_dim=object_feature_dim(midline_y, bearing_from),
         )
     except CheckpointError as exc:  # the config checks its own ranges; name the options, not the fields
@@ -272,6 +282,7 @@ _OPTION_OF_FIELD = {
     "init": "--init",
     "close_radius": "--close-radius",
     "side_augment": "--side-augment",
+    "side_code": "--side-code",
     "val_samples": "--val-samples",
 }
 

@@ -45,6 +45,13 @@ def test_without_side_gives_the_plain_form():
         assert templates.without_side(same) == same
 
 
+def test_named_side_reads_the_side_an_instruction_names():
+    assert templates.named_side("grasp the pink cup from the left side") == "left"
+    assert templates.named_side("grasp the red can from the right side") == "right"
+    for plain in ("grasp the pink cup from the side", "lift the pink cup", "place the left side cup"):
+        assert templates.named_side(plain) is None
+
+
 def _labels() -> EpisodeLabels:
     segs = [
         Segment("grasp", 0, 10, "grasp the pink cup from the side", approach="side"),

@@ -232,6 +232,16 @@ def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
         assert approach_side(log.close_approach) == side
         sides[seed] = side
     assert sides == {104: "right", 103: "right"}
+    # 7016: neighbours in both corridors; the named side is the lower one's, not the script's default
+    from sim_scenes.scripted import approach_vector, lower_blocked_side
+
+    env.reset(seed=7016)
+    own = approach_side(approach_vector(env, "pink cup", "side"))
+    assert (
+        scene_side(env, "pink cup")
+        == lower_blocked_side(env, "pink cup")
+        == {"left": "right", "right": "left"}[own]
+    )
     (plain,) = build_trials("pouring", 1, 104)
     assert plain.programs["dense"][0].instruction == "grasp the pink cup from the side"
     with pytest.raises(EvalError, match="valid: plain, named"):

@@ -1128,3 +1128,57 @@ def test_training_on_named_sides_also_learns_the_plain_command(datasets, cache_d
     with safe_open(str(out0 / "embeddings.safetensors"), "np") as f:
         texts0 = json.loads(f.metadata()["texts"])
     assert sided <= set(texts0) and not plain & set(texts0)
+
+
+def test_side_code_separates_left_from_right_and_leaves_other_instructions_alone():
+    """Two instructions with the same embedding (as MiniLM nearly gives "left" and "right") end
+    ``2 * side_code`` apart, along a fixed direction; other texts and a code of 0 leave them as they were."""
+    from steer.policies.steer_policy.embeddings import code_sides, side_direction
+
+    texts = [
+        "grasp the pink cup from the left side",
+        "grasp the pink cup from the right side",
+        "grasp the pink cup from the side",
+        "lift the pink cup",
+    ]
+    emb = np.tile(np.linspace(-1, 1, 384, dtype=np.float32), (4, 1))
+    coded = code_sides(texts, emb, 0.75)
+    assert np.allclose(coded[0] - coded[1], 1.5 * side_direction(), atol=1e-6)
+    assert np.array_equal(coded[2:], emb[2:]) and np.array_equal(code_sides(texts, emb, 0.0), emb)
+    assert (
+        np.array_equal(side_direction(), side_direction())
+        and abs(np.linalg.norm(side_direction()) - 1) < 1e-6
+    )
+    assert coded is not emb and np.array_equal(emb[0], emb[1])  # the input is not modified
+
+
+def test_side_code_reaches_the_policy_and_is_kept_by_a_warm_start(trained, datasets, cache_dir, tmp_path):
+    """A checkpoint with a side code conditions on "left" and "right" differently at inference where one
+    without it barely does; ``--side-code`` given with ``--init`` is saved, and 0 keeps the warm start's."""
+    import torch
+
+    import steer
+    from steer.policies.steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.errors import CheckpointError
+    from steer.policies.steer_policy.training import train
+
+    out, _ = trained
+    _, dst = datasets
+    left, right = "grasp the pink cup from the left side", "grasp the pink cup from the right side"
+    coded = tmp_path / "coded"
+    small = SteerPolicyConfig(d_model=64, n_layers=2, n_heads=4, n_bins=31, side_code=1.0)
+    train(_cfg(dst, coded, init=out, steps=2, save_every=2, eval_every=2, policy=small), progress=False)
+    assert steer.load_policy(coded).config.side_code == 1.0
+    kept = tmp_path / "kept"
+    train(_cfg(dst, kept, init=coded, steps=2, save_every=2, eval_every=2), progress=False)
+    assert steer.load_policy(kept).config.side_code == 1.0
+    gaps = {}
+    for name, path in (("plain", out), ("coded", coded)):
+        policy = steer.load_policy(path)
+        names = policy.config.object_names
+        with torch.no_grad():
+            a, b = (policy._conditioning(names, t).instruction for t in (left, right))
+        gaps[name] = float(torch.linalg.norm(a - b) / torch.linalg.norm(a))
+    assert gaps["coded"] > 5 * gaps["plain"], gaps
+    with pytest.raises(CheckpointError, match="side_code must be >= 0"):
+        SteerPolicyConfig(side_code=-1.0)

@@ -52,6 +52,10 @@ class SteerPolicyConfig:
             (checkpoints before it). ``steer train`` sets it from ``--midline-y``.
         bearing_from: world ``(x, y)`` of the robot's base, for the object bearing feature (:mod:`.features`),
             or None (no bearing: the default, and checkpoints before it). ``steer train --bearing``.
+        side_code: length of the direction added to the embedding of an instruction that names a grasp's side
+            (:func:`.embeddings.code_sides`: "from the left side" one way, "from the right side" the other),
+            so the network can tell the sides apart; 0 (the default, and checkpoints before it) adds
+            nothing. ``steer train --side-code``.
         n_bins: discretization bins per continuous action dimension (RT-1 style; odd, so that zero motion
             is a bin centre of the symmetric range).
         action_low: lower edge of the bin range of each of the 6 arm action dimensions.
@@ -128,6 +132,7 @@ class SteerPolicyConfig:
     object_feature_dim: int = 17
     midline_y: float | None = None
     bearing_from: list[float] | None = None
+    side_code: float = 0.0
     n_bins: int = 65
     action_low: list[float] = field(default_factory=lambda: [-1.0] * 6)
     action_high: list[float] = field(default_factory=lambda: [1.0] * 6)
@@ -169,6 +174,8 @@ class SteerPolicyConfig:
                 f"object_feature_dim {self.object_feature_dim} does not fit midline_y={self.midline_y} and "
                 f"bearing_from={self.bearing_from} (17 features, +1 with the midline side, +2 with the bearing)"
             )
+        if self.side_code < 0:
+            raise CheckpointError(f"side_code must be >= 0, got {self.side_code}")
         for name in ("close_threshold", "open_threshold"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise CheckpointError(f"{name} is a probability (0 to 1), got {getattr(self, name)}")

@@ -24,6 +24,9 @@ from steer.policies.steer_policy.errors import PolicyError
 TEXT_DIM = 384
 CACHE_FILE = "minilm_embeddings.npz"
 
+#: Seed of the fixed direction that :func:`code_sides` adds to an instruction naming a side.
+SIDE_DIRECTION_SEED = 20261221
+
 
 class EmbedderUnavailable(PolicyError):
     """The MiniLM package is not installed and a text was not in any cache."""
@@ -128,3 +131,33 @@ class TextEmbedder:
     def one(self, text: str) -> np.ndarray:
         """``(384,)`` embedding of one text."""
         return self.embed([text])[0]
+
+
+def side_direction() -> np.ndarray:
+    """The fixed unit ``(384,)`` direction of the side code (the same in every process and checkpoint)."""
+    v = np.random.default_rng(SIDE_DIRECTION_SEED).standard_normal(TEXT_DIM)
+    return (v / np.linalg.norm(v)).astype(np.float32)
+
+
+def code_sides(texts: list[str], embeddings: np.ndarray, side_code: float) -> np.ndarray:
+    """The instruction embeddings with the named side made plain to see: ``+side_code`` times
+    :func:`side_direction` added for "... from the left side", ``-side_code`` times it for "... from the
+    right side"; other texts, and everything when ``side_code`` is 0, unchanged (a copy).
+
+    Why: MiniLM hardly tells the two apart (cosine 0.996 between "grasp the pink cup from the left side"
+    and "... from the right side", against 0.95 between "from the side" and "from the top"), and a policy
+    trained on them came from the commanded side in 45% of 40 grasps (model card, session 29). The side
+    word is one bit; giving it a direction of its own lets the network read it.
+    """
+    from relabel.templates import named_side
+
+    out = np.array(embeddings, dtype=np.float32, copy=True)
+    if side_code == 0:
+        return out
+    sign = {"left": 1.0, "right": -1.0}
+    direction = side_direction()
+    for i, text in enumerate(texts):
+        side = named_side(text)
+        if side is not None:
+            out[i] += side_code * sign[side] * direction
+    return out

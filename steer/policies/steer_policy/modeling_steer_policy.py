@@ -39,7 +39,7 @@ import torch
 from torch import nn
 
 from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
-from steer.policies.steer_policy.embeddings import TextEmbedder
+from steer.policies.steer_policy.embeddings import TextEmbedder, code_sides
 from steer.policies.steer_policy.errors import CheckpointError
 from steer.policies.steer_policy.features import observation_arrays, token_features
 
@@ -504,9 +504,11 @@ class SteerPolicy:
         """The network's instruction- and name-only part, recomputed when either changes."""
         key = (instruction, *names)
         if key != self._conditioning_key:
+            instruction_emb = code_sides(
+                [instruction], self.embedder.embed([instruction]), self.config.side_code
+            )
             self._conditioning_value = self.model.condition(
-                torch.from_numpy(self.embedder.embed(names)),
-                torch.from_numpy(self.embedder.embed([instruction])),
+                torch.from_numpy(self.embedder.embed(names)), torch.from_numpy(instruction_emb)
             )
             self._conditioning_key = key
         assert self._conditioning_value is not None

@@ -151,7 +151,7 @@ class TrainConfig:
             d.pop("side_augment")
         if "init" in d:
             d["init"] = str(Path(d["init"]).resolve())
-        for key, default in (("bearing_from", None), ("arm_modes", 1), ("chunk", 1)):
+        for key, default in (("bearing_from", None), ("arm_modes", 1), ("chunk", 1), ("side_code", 0.0)):
             if d["policy"].get(key) == default:
                 d["policy"].pop(key, None)
         d["policy"].pop("chunk_decay", None)  # inference only: a resumed run may act differently
@@ -809,7 +809,7 @@ def train(
     """
     import torch
 
-    from steer.policies.steer_policy.embeddings import TextEmbedder
+    from steer.policies.steer_policy.embeddings import TextEmbedder, code_sides
     from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel, save_pretrained
 
     if not 0.0 <= cfg.balance <= 1.0:
@@ -864,6 +864,8 @@ def train(
         base = cfg.policy.to_dict() | {"action_low": low, "action_high": high}
     else:  # the bins the weights were trained on; actions outside them fall in the end bins
         base = init.config.to_dict() | {"warm_start": str(Path(cfg.init).resolve())}
+        if cfg.policy.side_code:  # a side code may be given to weights trained without one (0 keeps theirs)
+            base["side_code"] = cfg.policy.side_code
     policy_cfg = SteerPolicyConfig.from_dict(
         base
         | {
@@ -885,7 +887,7 @@ def train(
         texts, aug_table = name_augmentation_table(vocabulary, data.object_names)
     else:
         texts, aug_table = vocabulary, np.arange(len(vocabulary))[:, None]
-    instr_emb = embedder.embed(texts)
+    instr_emb = code_sides(texts, embedder.embed(texts), policy_cfg.side_code)
     aug_table_t = torch.from_numpy(aug_table)
     names_emb = torch.from_numpy(embedder.embed(data.object_names))
     tensors = _Tensors(data, policy_cfg, instr_emb)
