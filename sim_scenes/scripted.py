@@ -224,6 +224,14 @@ def lower_blocked_side(env: TabletopEnv, name: str) -> str | None:
     return a if ta < tb else b
 
 
+def side_with_room(env: TabletopEnv, name: str) -> str | None:
+    """The side (``"left"``/``"right"``) a side grasp of ``name`` has room to come from: the demonstrator's
+    own choice (from the robot's midline outwards, unless a neighbour blocks that corridor), or where
+    neighbours block both, the side whose tallest one is lower (:func:`lower_blocked_side`). None where
+    left and right cannot be told apart (on the line through the robot's base)."""
+    return lower_blocked_side(env, name) or approach_side(approach_vector(env, name, "side"))
+
+
 def object_axis(env: TabletopEnv, name: str) -> np.ndarray:
     """The object's own up axis (its +z) in the world."""
     return quat_to_matrix(env.last_obs["objects"][name][3:])[:, 2]

@@ -114,6 +114,7 @@ def run_task(
             objects=[o.to_dict() for o in session.objects()],
             api=session.api_description(),
             image_png=session.image_png() if send_image else None,
+            named_sides=session.names_sides(),
         )
         plan = planner.plan(ctx)
         program, raw, name = plan.program, plan.raw_reply, plan.planner

@@ -43,12 +43,16 @@ class PlanContext:
         objects: scene objects as dicts (``name``, ``kind``, ``position``, ``upright``, ``lying``...).
         api: the API description (:func:`skills_api.session.api_description`).
         image_png: the scene image as PNG bytes, if the planner should see it.
+        named_sides: whether the backend follows ``grasp(obj, "side", side=...)``
+            (:meth:`skills_api.session.Session.names_sides`); the stub planner then names the side of its
+            pour's grasp (the object's ``side_room``).
     """
 
     task: str
     objects: list[dict[str, Any]]
     api: list[dict[str, Any]] = field(default_factory=list)
     image_png: bytes | None = None
+    named_sides: bool = False
 
 
 @dataclass
@@ -74,15 +78,17 @@ def _q(s: str) -> str:
     return json.dumps(s)
 
 
-def program_for(spec: TaskSpec, kinds: dict[str, str]) -> str:
-    """The stub planner's program for a parsed task (``kinds``: object name -> kind)."""
+def program_for(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None = None) -> str:
+    """The stub planner's program for a parsed task (``kinds``: object name -> kind; ``pour_side``: the
+    side to name in the pour's grasp, or None for the plain "side")."""
     o = _q(spec.obj)
     kind = kinds.get(spec.obj, "")
     grip = '"side"' if kind in ("cup", "can", "potted_plant") else '"top-down"'
     lines = [f"# task: {spec.text or spec.kind}"]
     if spec.kind == "pour":
+        side = f", side={_q(pour_side)}" if pour_side else ""
         lines += [
-            f'grasp({o}, "side")',
+            f'grasp({o}, "side"{side})',
             f"lift({o})",
             f'reorient({o}, "horizontal")',
             f'reorient({o}, "vertical")',
@@ -109,7 +115,11 @@ class StubPlanner:
     def plan(self, context: PlanContext) -> Plan:
         kinds = {o["name"]: o.get("kind", "") for o in context.objects}
         spec = parse_task(context.task, kinds)
-        return Plan(program_for(spec, kinds), self.name, spec=spec)
+        # where the backend follows a named side, say the one with room: a learned policy left to choose
+        # sometimes comes in on a neighbour's side and stalls there (model card, session 31)
+        rooms = {o["name"]: o.get("side_room") for o in context.objects}
+        pour_side = rooms.get(spec.obj) if context.named_sides else None
+        return Plan(program_for(spec, kinds, pour_side), self.name, spec=spec)
 
 
 # ---------------------------------------------------------------------------------------------------------

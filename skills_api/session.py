@@ -88,6 +88,9 @@ class SceneObject:
         lying: lying on its side.
         held: both fingers touch it.
         in_workspace: inside the allowed workspace (graspable).
+        side_room: for an upright object that can be grasped "side": the side ("left"/"right") a side
+            grasp has room to come from (away from a neighbour in the way; where both sides have one, the
+            side of the lower), the value to pass as ``grasp(obj, "side", side=...)``; else None.
     """
 
     name: str
@@ -98,6 +101,7 @@ class SceneObject:
     lying: bool
     held: bool
     in_workspace: bool
+    side_room: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -208,24 +212,39 @@ class Session:
     def objects(self) -> list[SceneObject]:
         """Every object in the scene with its name, kind, position, orientation and whether it is held."""
         from sim_scenes import checkers
+        from sim_scenes.objects import KIND_APPROACHES
+        from sim_scenes.scripted import side_with_room
 
         env = self.env
         out = []
         for name in env.object_names:
             pose = env.object_pose(name)
+            upright = checkers.is_upright(env, name)
+            sideways = upright and "side" in KIND_APPROACHES[env.specs[name].kind]
             out.append(
                 SceneObject(
                     name=name,
                     kind=env.specs[name].kind,
                     position=tuple(round(float(v), 4) for v in pose[:3]),
                     quat=tuple(round(float(v), 4) for v in pose[3:]),
-                    upright=checkers.is_upright(env, name),
+                    upright=upright,
                     lying=checkers.is_lying(env, name),
                     held=bool(env.is_grasped(name)),
                     in_workspace=self._in_workspace(pose[:2]),
+                    side_room=side_with_room(env, name) if sideways else None,
                 )
             )
         return out
+
+    def names_sides(self) -> bool:
+        """Whether this session's backend follows a named side, ``grasp(obj, "side", side=...)``: the
+        scripted reference does; a learned policy does when its checkpoint was trained on named sides
+        (loads it)."""
+        load = getattr(self.backend, "load", None)
+        if load is None:
+            return True
+        load()
+        return bool(getattr(self.backend, "knows_sides", True))
 
     def image(self, camera: str | None = None, size: int | None = None) -> np.ndarray:
         """An RGB image (H, W, 3 uint8) of the scene from ``camera`` (default the config's)."""

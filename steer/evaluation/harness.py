@@ -280,13 +280,12 @@ POUR_SIDES: tuple[str, ...] = ("plain", "named")
 
 
 def scene_side(env: Any, obj: str) -> str | None:
-    """The side to grasp ``obj`` from in the scene as it stands: where the scripted demonstrator's side
-    approach comes from (:func:`sim_scenes.scripted.approach_vector`), named as the relabeler names it;
-    where neighbours block both sides, the side whose tallest one is lower
-    (:func:`sim_scenes.scripted.lower_blocked_side`, ``steer collect --lower-blockers``)."""
-    from sim_scenes.scripted import approach_vector, lower_blocked_side
+    """The side to grasp ``obj`` from in the scene as it stands (:func:`sim_scenes.scripted.side_with_room`):
+    where the scripted demonstrator's side approach comes from, and where neighbours block both sides, the
+    side whose tallest one is lower (``steer collect --lower-blockers``)."""
+    from sim_scenes.scripted import side_with_room
 
-    return lower_blocked_side(env, obj) or approach_side(approach_vector(env, obj, "side"))
+    return side_with_room(env, obj)
 
 
 def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[Trial]:

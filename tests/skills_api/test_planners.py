@@ -23,6 +23,7 @@ from skills_api import (
 
 KINDS = {"pink cup": "cup", "blue bowl": "bowl", "red can": "can", "green block": "block"}
 OBJECTS = [{"name": n, "kind": k, "position": (0.0, 0.0, 0.85), "upright": True} for n, k in KINDS.items()]
+POUR_TASK = "pour the balls from the pink cup into the bowl"
 POUR = [
     'grasp("pink cup", "side")',
     'lift("pink cup")',
@@ -80,6 +81,22 @@ def test_stub_pour_is_the_five_steer_commands() -> None:
     for text in PHRASINGS[("pour", "pink cup")]:
         body = [ln for ln in _plan(text).splitlines() if not ln.startswith("#")]
         assert body == POUR
+
+
+def test_stub_pour_names_the_side_with_room_only_where_the_backend_follows_it() -> None:
+    """``named_sides``: the pour's grasp names the cup's ``side_room``; without it, or without a side_room,
+    the plain "side" (a checkpoint trained before named sides would refuse the named one)."""
+    objs = [o | ({"side_room": "left"} if o["name"] == "pink cup" else {}) for o in OBJECTS]
+    stub = make_planner("stub")
+    named = stub.plan(PlanContext(POUR_TASK, objs, api_description(), named_sides=True)).program
+    assert 'grasp("pink cup", "side", side="left")' in named.splitlines()
+    assert [ln for ln in named.splitlines() if not ln.startswith("#")][1:] == POUR[1:]
+    validate(named)
+    for ctx in (
+        PlanContext(POUR_TASK, objs, api_description()),
+        PlanContext(POUR_TASK, OBJECTS, [], named_sides=True),
+    ):
+        assert [ln for ln in stub.plan(ctx).program.splitlines() if not ln.startswith("#")] == POUR
 
 
 def test_stub_programs_per_kind() -> None:

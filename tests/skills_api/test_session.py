@@ -126,6 +126,23 @@ def test_policy_backend_refuses_place_near_for_a_checkpoint_that_never_saw_it(
         s.place("pink cup", near="blue bowl")
 
 
+def test_objects_say_the_side_with_room_and_the_stub_pour_names_it(session: Session, env) -> None:
+    """``SceneObject.side_room`` is the scene's side with room for a side grasp (upright cups and cans
+    only); the reference backend follows named sides, so the stub's pour names it (pouring seed 7016: both
+    corridors blocked, the lower side's)."""
+    from sim_scenes.scripted import lower_blocked_side
+
+    session.reset(7016)
+    objs = {o.name: o for o in session.objects()}
+    assert objs["pink cup"].side_room == lower_blocked_side(env, "pink cup") is not None
+    assert objs["blue bowl"].side_room is None and objs["green block"].side_room is None
+    assert session.names_sides()
+    outcome = run_task(session, POUR_TASK, make_planner("stub"), seed=7016)
+    assert f'grasp("pink cup", "side", side="{objs["pink cup"].side_room}")' in outcome.program
+    session.reset(0, {"lying": ["pink cup"]})
+    assert next(o for o in session.objects() if o.name == "pink cup").side_room is None
+
+
 def test_grasp_from_a_named_side(session: Session, env, tmp_path, monkeypatch) -> None:
     """``grasp(obj, "side", side=...)``: validated, said in the policy language, and honoured by the
     reference backend; a checkpoint that never saw named sides refuses it with the fix."""
