@@ -25,12 +25,13 @@ STEER=${STEER:-.venv/bin/steer}
 export HF_HUB_OFFLINE=1
 mkdir -p "$WORK"
 
-collect() {  # collect NAME SEED [steer collect options...]
-  local name=$1 seed=$2
+collect() {  # collect NAME SEED [--name-sides] [steer collect options...]
+  local name=$1 seed=$2 relabel=()
   shift 2
+  if [ "${1:-}" = "--name-sides" ]; then relabel=(--name-sides); shift; fi
   [ -f "$WORK/$name/meta/info.json" ] || "$STEER" collect --workers 2 --out "$WORK/$name" --seed "$seed" "$@"
   [ -f "$WORK/${name}_steer/meta/info.json" ] ||
-    "$STEER" relabel "$WORK/$name" "$WORK/${name}_steer" --score "$WORK/$name/groundtruth.jsonl"
+    "$STEER" relabel "$WORK/$name" "$WORK/${name}_steer" --score "$WORK/$name/groundtruth.jsonl" "${relabel[@]}"
 }
 collect sim3 3 --episodes 480 --press-prob 0.5
 collect sim5 5 --episodes 480 --press-prob 0.5
@@ -50,14 +51,22 @@ train rt1_s19 original --steps 10000 > "$WORK/train_rt1_s19.log" 2>&1 &
 wait
 tail -n 4 "$WORK/train_steer_s19.log" "$WORK/train_rt1_s19.log"
 
-collect cupcan 11 --episodes 240 --press-prob 0.5 --tasks "pick pink cup" "pick red can"
-collect sim11 11 --episodes 480 --press-prob 0.5
+# stage 2 (session 31): each side grasp's side named in its instruction (relabel --name-sides), where
+# neighbours block both sides the demonstrator coming from the lower one's (--lower-blockers, session 30)
+collect cupcan_lb 11 --name-sides --episodes 240 --press-prob 0.5 --lower-blockers \
+  --tasks "pick pink cup" "pick red can"
+collect sim11 11 --name-sides --episodes 480 --press-prob 0.5
 # 200 stand-ups, three in four of a cup or can lying with its top towards the midline (session 23)
-collect upright13 13 --episodes 200 --press-prob 0.5 --lying-inward 0.75 \
+collect upright13 13 --name-sides --episodes 200 --press-prob 0.5 --lying-inward 0.75 \
   --tasks "place pink cup upright" "place red can upright"
-DATA=("$WORK/cupcan_steer" "$WORK/sim11_steer" "$WORK/upright13_steer")
-# 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say 14,000)
-train steer dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
+# 240 side picks of the cup and the can (session 30), listed twice below: drawn twice as often
+collect side_lb 21 --name-sides --episodes 240 --press-prob 0.5 --approach side --lower-blockers \
+  --tasks "pick pink cup" "pick red can"
+DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/upright13_steer" "$WORK/side_lb_steer"
+  "$WORK/side_lb_steer" "$WORK/sim_picks_steer")
+# 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say
+# 14,000); the named side given a direction of its own in the instruction embedding (--side-code)
+train steer dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 --side-code 1.0 \
   > "$WORK/train_steer.log" 2>&1 &
 train rt1_baseline original --init "$WORK/rt1_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
   > "$WORK/train_rt1.log" 2>&1 &

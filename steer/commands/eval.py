@@ -77,11 +77,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument(
         "--pour-side",
-        choices=("plain", "named"),
-        default="plain",
+        choices=("auto", "plain", "named"),
+        default="auto",
         help="how the pouring program's first command is worded: 'grasp the pink cup from the side' "
-        "(plain, the default) or naming the side a person at the table would choose, 'from the left side' "
-        "(named: where the scripted demonstrator comes from; for policies relabeled with --name-sides)",
+        "(plain) or naming the side with room, 'from the left side' (named: where the scripted "
+        "demonstrator comes from, the lower neighbour's side where both have one; what the skill API's "
+        "stub planner says to a backend that follows named sides). auto (default): named for a checkpoint "
+        "trained with `steer train --side-code`, plain for the others and the oracle",
     )
     p.add_argument("--episodes", type=int, default=5, help="seeds per case (default 5)")
     p.add_argument("--seed", type=int, default=0, help="first scene seed (default 0)")
@@ -89,6 +91,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--json", metavar="PATH", help="write summaries and per-episode rows as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def _auto_pour_side(source: str) -> str:
+    """``named`` for a checkpoint trained to follow named sides (a side code), else ``plain``."""
+    if source == "oracle":
+        return "plain"
+    from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+
+    return "named" if SteerPolicyConfig.load(source).side_code > 0 else "plain"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -110,11 +121,6 @@ def run(args: argparse.Namespace) -> int:
             methods.append(MethodSpec("baseline", baseline, args.termination, args.gripper))
     if args.oracle and policy != "oracle":
         methods.append(MethodSpec("oracle", "oracle"))
-    try:
-        n = len(build_trials(args.suite, args.episodes, args.seed, args.pour_side))
-    except EvalError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
     for m in methods:
         if m.source != "oracle" and not os.path.isfile(os.path.join(m.source, "model.safetensors")):
             print(
@@ -123,6 +129,12 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
+        m.pour_side = args.pour_side if args.pour_side != "auto" else _auto_pour_side(m.source)
+    try:
+        n = len(build_trials(args.suite, args.episodes, args.seed, methods[0].pour_side or "plain"))
+    except EvalError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     from tqdm import tqdm
 
     bar = tqdm(total=n * len(methods), unit="episode", disable=args.no_progress, desc="eval")
@@ -145,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"  {m.label}: {m.source}"
             + ("" if m.source == "oracle" else f" (termination: {m.termination}, gripper: {m.gripper})")
+            + (f", pour side: {m.pour_side}" if args.suite in ("pouring", "all") else "")
         )
     print(format_table(summaries))
     print(f"{sum(len(r) for r in rows.values())} episodes in {time.perf_counter() - t0:.0f} s")
@@ -156,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
             "methods": {m.label: m.source for m in methods},
             "termination": args.termination,
             "pour_side": args.pour_side,
+            "pour_sides": {m.label: m.pour_side for m in methods},
             "gripper": args.gripper,
             "summary": summaries,
             "rows": rows,

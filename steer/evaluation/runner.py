@@ -21,13 +21,16 @@ class MethodSpec:
     """One evaluated method: a label and ``oracle`` or a checkpoint path (language read from its config).
 
     ``termination``: how a policy's commands end, ``head`` or ``state``; ``gripper``: ``policy`` or ``hold``
-    (:func:`steer.evaluation.executors.run_policy_call`). The oracle ends with its script.
+    (:func:`steer.evaluation.executors.run_policy_call`). The oracle ends with its script. ``pour_side``:
+    this method's wording of the pour's grasp (:data:`steer.evaluation.harness.POUR_SIDES`), or None for
+    :func:`evaluate`'s.
     """
 
     label: str
     source: str
     termination: str = "state"
     gripper: str = "policy"
+    pour_side: str | None = None
 
     def make_executor(self) -> tuple[Any, str]:
         """``(executor, language)`` for this method (loads the checkpoint; imports torch)."""
@@ -54,7 +57,7 @@ class MethodSpec:
 def _worker(args: tuple[MethodSpec, str, int, int, list[int], str]) -> list[dict[str, Any]]:
     method, suite, episodes, seed, indices, pour_side = args
     executor, language = method.make_executor()
-    trials = build_trials(suite, episodes, seed, pour_side)
+    trials = build_trials(suite, episodes, seed, method.pour_side or pour_side)
     rows = list(run_trials(executor, language, [trials[i] for i in indices]))
     for r in rows:
         r["method"] = method.label
@@ -83,7 +86,8 @@ def evaluate(
         if workers <= 1:
             executor, language = method.make_executor()
             rows = []
-            for row in run_trials(executor, language, build_trials(suite, episodes, seed, pour_side)):
+            trials = build_trials(suite, episodes, seed, method.pour_side or pour_side)
+            for row in run_trials(executor, language, trials):
                 row["method"] = method.label
                 rows.append(row)
                 if progress:

@@ -290,3 +290,17 @@ def test_sides_suite_measures_the_executed_side_on_the_oracle():
     s = summarize(rows)["sides"]
     assert s["match_rate"] == 1.0 and s["confusion"] == {"left": {"left": 1}, "right": {"right": 1}}
     assert "side matches command" in format_table({"oracle": summarize(rows)})
+
+
+def test_auto_pour_side_is_named_for_a_checkpoint_with_a_side_code(tmp_path):
+    """``steer eval --pour-side auto`` (the default): a checkpoint trained with ``--side-code`` is told the
+    side with room, the others (and the oracle) the plain "from the side"."""
+    from steer.commands.eval import _auto_pour_side
+    from steer.policies.steer_policy import SteerPolicyConfig
+
+    for name, code in (("coded", 1.0), ("plain", 0.0)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "config.json").write_text(SteerPolicyConfig(side_code=code).to_json())
+    assert _auto_pour_side(str(tmp_path / "coded")) == "named"
+    assert _auto_pour_side(str(tmp_path / "plain")) == "plain"
+    assert _auto_pour_side("oracle") == "plain"
