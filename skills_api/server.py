@@ -60,6 +60,7 @@ class ObjectModel(BaseModel):
     lying: bool
     held: bool
     in_workspace: bool
+    side_room: str | None = Field(None, description="the side a side grasp has room to come from")
 
 
 class SceneModel(BaseModel):
@@ -84,6 +85,7 @@ class CallResultModel(BaseModel):
     state: ObjectModel
     eef_pos: tuple[float, float, float]
     gripper_closed: bool
+    side: str | None = Field(None, description="the side a side grasp was told to come from")
 
 
 class ResetRequest(BaseModel):

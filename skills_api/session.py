@@ -126,6 +126,7 @@ class CallResult:
         state: the object's state after the call.
         eef_pos: gripper position after the call.
         gripper_closed: the gripper is closed after the call.
+        side: the side a side grasp was told to come from (``grasp(obj, "side", side=...)``), else None.
     """
 
     index: int
@@ -142,6 +143,7 @@ class CallResult:
     state: SceneObject
     eef_pos: tuple[float, float, float]
     gripper_closed: bool
+    side: str | None = None
 
     def __bool__(self) -> bool:
         return self.success
@@ -154,6 +156,8 @@ class CallResult:
         args = [json.dumps(self.object)] + ([] if self.arg is None else [json.dumps(self.arg)])
         if self.primitive == "place" and self.arg is not None:
             args[-1] = f"near={json.dumps(self.arg)}"
+        if self.side is not None:
+            args.append(f"side={json.dumps(self.side)}")
         return f"{self.primitive}({', '.join(args)})"
 
 
@@ -446,6 +450,7 @@ class Session:
             state=state,
             eef_pos=tuple(round(float(v), 4) for v in env.last_obs["eef_pos"]),
             gripper_closed=bool(np.mean(np.abs(env.last_obs["gripper_qpos"])) < 0.02),
+            side=side,
         )
         self.history.append(result)
         if self._recorder is not None:

@@ -67,6 +67,8 @@ def test_scene_reset_and_errors(server: httpx.Client) -> None:
     scene = server.post("/reset", json={"seed": 0}).json()
     assert [o["name"] for o in scene["objects"]] == ["pink cup", "blue bowl", "red can", "green block"]
     assert scene["backend"] == "reference" and scene["total_steps"] == 0
+    rooms = {o["name"]: o["side_room"] for o in scene["objects"]}
+    assert rooms["pink cup"] in ("left", "right") and rooms["blue bowl"] is None
     r = server.post("/grasp", json={"object": "kettle", "approach": "side"})
     assert (
         r.status_code == 400

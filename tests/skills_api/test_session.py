@@ -169,6 +169,7 @@ def test_grasp_from_a_named_side(session: Session, env, tmp_path, monkeypatch) -
     monkeypatch.setattr(env, "step", spy)
     r = session.grasp("red can", "side", side="left")
     assert r.instruction == "grasp the red can from the left side"
+    assert r.side == "left" and r.call_text() == 'grasp("red can", "side", side="left")'
     assert r.success and approach_side(closes[0]) == "left"
     monkeypatch.setattr(env, "step", real_step)
 
