@@ -34,6 +34,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -129,7 +130,10 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
-        m.pour_side = args.pour_side if args.pour_side != "auto" else _auto_pour_side(m.source)
+    methods = [
+        replace(m, pour_side=args.pour_side if args.pour_side != "auto" else _auto_pour_side(m.source))
+        for m in methods
+    ]
     try:
         n = len(build_trials(args.suite, args.episodes, args.seed, methods[0].pour_side or "plain"))
     except EvalError as err:
@@ -146,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         args.seed,
         args.workers,
         progress=bar.update,
-        pour_side=args.pour_side,
+        pour_side="plain",  # each method carries its own (above)
     )
     bar.close()
     summaries = {label: summarize(r) for label, r in rows.items()}

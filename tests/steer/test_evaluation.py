@@ -304,3 +304,19 @@ def test_auto_pour_side_is_named_for_a_checkpoint_with_a_side_code(tmp_path):
     assert _auto_pour_side(str(tmp_path / "coded")) == "named"
     assert _auto_pour_side(str(tmp_path / "plain")) == "plain"
     assert _auto_pour_side("oracle") == "plain"
+
+
+def test_eval_cli_writes_each_methods_pour_side(tmp_path, capsys):
+    """``steer eval`` end to end on one oracle pour: the table names the pour side and the JSON records it
+    per method (auto: plain for the oracle)."""
+    import json
+
+    from steer.cli import main
+
+    out = tmp_path / "pour.json"
+    args = ["eval", "--policy", "oracle", "--baseline", "none", "--suite", "pouring", "--episodes", "1"]
+    assert main([*args, "--seed", "0", "--json", str(out), "--no-progress"]) == 0
+    assert "pour side: plain" in capsys.readouterr().out
+    payload = json.loads(out.read_text())
+    assert payload["pour_side"] == "auto" and payload["pour_sides"] == {"oracle": "plain"}
+    assert len(payload["rows"]["oracle"]) == 1
