@@ -7,17 +7,23 @@
 # 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, side by side, one torch
-# thread each (the checkpoints shipped in session 19: steer_s19, rt1_s19), 4. collect 920 more (240 picks of
-# the pink cup and the red can, 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and the can,
-# three in four lying with the top towards the midline, seed 13) and continue both checkpoints on them
-# for 4000 steps (`--init`), each demonstrated close extended back over the frames already at the closing
-# pose (`--close-radius 0.012`): the shipped steer and rt1_baseline (session 23), 5. evaluate those on every
-# suite (steerability also on the seeds from 2000 and 3000 and the held-out seeds from 6000 and 8000, pouring
-# also on the seeds from 4000 and the held-out ones from 5000 and 7000; the scripted oracle beside them on
-# pouring and steerability from 3000). Commands end on the state-based success detector (steer eval's default
-# --termination state). Each collection and training is skipped when its output exists, so an interrupted run
-# continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints (without
-# train_state.pt) into steer/assets/policies/ to ship them. About 3.2 h on 2 cores, 2.2 h of it collecting.
+# thread each (the checkpoints shipped in session 19: steer_s19, rt1_s19), 4. collect 1160 more (240 picks
+# of the pink cup and the red can, the demonstrator coming from the lower neighbour's side where both sides
+# are blocked, `--lower-blockers`, seed 11; 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and
+# the can, three in four lying with the top towards the midline, seed 13; 240 side picks of the cup and the
+# can with --lower-blockers, seed 21), relabel them naming each side grasp's side (`--name-sides`), and
+# continue both checkpoints for 4000 steps (`--init`) on them and stage 1's bowl and block picks, each
+# demonstrated close extended back over the frames already at the closing pose (`--close-radius 0.012`),
+# the named side given its own direction in the instruction embedding (`--side-code 1.0`): the shipped
+# steer and rt1_baseline (session 31), 5. evaluate those on every suite (steerability also on the seeds
+# from 2000 and 3000 and the held-out seeds from 6000 and 8000, pouring also on the seeds from 4000 and the
+# held-out ones from 5000, 7000, 9000, 10000 and 11000; the pour's grasp names the side with room for STEER,
+# `steer eval --pour-side auto`; the scripted oracle beside them on pouring and steerability from 3000; the
+# named sides followed, `--suite sides`). Commands end on the state-based success detector (steer eval's
+# default --termination state). Each collection and training is skipped when its output exists, so an
+# interrupted run continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints
+# (without train_state.pt) into steer/assets/policies/ to ship them. About 3.4 h on 2 cores, 2.4 h of it
+# collecting.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-data/default_policies}
@@ -93,3 +99,10 @@ evaluate pouring 20 5000 eval_pouring_5000.json --oracle
 # held out a second time (session 21, new seeds, run once on the session-19 weights)
 evaluate steerability 4 8000 eval_steerability_8000.json --oracle
 evaluate pouring 20 7000 eval_pouring_7000.json --oracle
+# held out a third time (session 31): 9000 seen while choosing between two candidates, 10000 and 11000 run once
+for seed in 9000 10000 11000; do
+  evaluate pouring 20 "$seed" "eval_pouring_$seed.json"
+done
+# does STEER come from the side it is told? (the baseline's coarse tasks cannot say a side)
+"$STEER" eval --policy "$WORK/steer" --baseline none --suite sides --episodes 10 --seed 3000 --workers 2 \
+  --no-progress --json "$WORK/eval_sides.json"
