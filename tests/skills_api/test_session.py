@@ -188,14 +188,15 @@ def test_pour_translates_each_call_and_records_the_rollout(session: Session, tmp
     out = tmp_path / "pour"
     outcome = run_task(session, POUR_TASK, make_planner("stub"), seed=1, record=out)
     calls = outcome.run.calls
+    # the reference backend follows named sides, so the stub names the cup's side with room (its left here)
     assert [c.instruction for c in calls] == [
-        templates.grasp_instruction("pink cup", "side"),
+        templates.grasp_instruction("pink cup", "side", "left"),
         templates.lift_instruction("pink cup"),
         templates.reorient_instruction("pink cup", "horizontal"),
         templates.reorient_instruction("pink cup", "vertical"),
         templates.place_instruction("pink cup"),
     ]
-    assert calls[0].instruction == "grasp the pink cup from the side"
+    assert calls[0].instruction == "grasp the pink cup from the left side" and calls[0].side == "left"
     assert [c.line for c in calls] == [2, 3, 4, 5, 6]
     assert all(c.success for c in calls), [c.reason for c in calls]
     assert outcome.success, "scripted pour on seed 1 should empty the cup"
