@@ -42,14 +42,18 @@ def command_stages(rows: list[dict]) -> list[dict[str, Any]]:
     A command is *reached* when every command before it finished by itself (rather than at its step cap),
     and *finished* when it did too; so ``finished / reached`` of each command is its own success rate on the
     states the earlier ones left, and the first command whose rate is low is where the program breaks.
-    ``rows`` are episodes of one case (the same program); each entry gives the command's ``instruction``.
+    ``rows`` are episodes of one case (the same program); each entry gives the command's ``instruction``,
+    a grasp that names its side in its plain form (a named pour says "left" in one scene, "right" in the
+    next: the same command of the program).
     """
+    from relabel.templates import without_side
+
     stages: list[dict[str, Any]] = []
     for r in rows:
         ok = True
         for i, c in enumerate(r.get("commands", [])):
             if i == len(stages):
-                stages.append({"instruction": c["instruction"], "reached": 0, "finished": 0})
+                stages.append({"instruction": without_side(c["instruction"]), "reached": 0, "finished": 0})
             if not ok:
                 break
             stages[i]["reached"] += 1

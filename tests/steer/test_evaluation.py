@@ -116,6 +116,15 @@ def test_pouring_report_says_where_each_program_breaks():
     # the coarse program gets its own block, not the dense program's labels
     assert "1. knock pink cup over" in table and table.count("where the program breaks") == 2
     json.dumps(summarize(steer))
+    # a named pour's grasp says a different side per scene: still the program's first command
+    named = [row([True] * 5), row([False] + [True] * 4)]
+    for r, side in zip(named, ("left", "right"), strict=True):
+        r["commands"][0]["instruction"] = f"grasp the pink cup from the {side} side"
+    assert [(s["instruction"], s["reached"], s["finished"]) for s in command_stages(named)][0] == (
+        "grasp the pink cup from the side",
+        2,
+        1,
+    )
 
 
 def test_executed_approach_is_none_without_a_close():
