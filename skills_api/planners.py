@@ -1,7 +1,7 @@
 """Planners: turn a task description into a program for the skill API, behind one interface, chosen by name.
 
 - ``stub`` (the default): offline and deterministic; maps task descriptions to programs by rules
-  (:mod:`skills_api.tasks`).
+  (:mod:`skills_api.tasks`); its pour names the cup's side with room where the backend follows named sides.
 - ``human``: an interactive REPL that shows the API and the scene; the person types the program.
 - ``openai``: any OpenAI-compatible chat-completions endpoint, configured by the environment variables
   ``STEER_OPENAI_BASE_URL`` (e.g. ``http://127.0.0.1:8000/v1``), ``STEER_OPENAI_MODEL`` and

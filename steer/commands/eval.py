@@ -9,6 +9,7 @@ Suites (``--suite``, or ``all``):
   blocks undisturbed), in the ``tabletop_novel`` scene; success and partial success.
 - ``pouring`` (never demonstrated): grasp from the side, lift, reorient horizontal, reorient vertical, place;
   success = no ball left in the cup and the cup upright on the table (target: STEER >= 90% over 20 seeds). The
+  first grasp names the side with room for a checkpoint trained with a side code (``--pour-side``). The
   baseline runs the best program its coarse tasks allow: knock the cup over, then place it upright.
 - ``naming``: grasp + lift with short, synonym, over-specified and generic object names; drop from the scene
   name (target: <= 10 points).
@@ -130,13 +131,15 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
-    methods = [
-        replace(m, pour_side=args.pour_side if args.pour_side != "auto" else _auto_pour_side(m.source))
-        for m in methods
-    ]
+    from steer.policies.steer_policy.errors import CheckpointError
+
     try:
-        n = len(build_trials(args.suite, args.episodes, args.seed, methods[0].pour_side or "plain"))
-    except EvalError as err:
+        methods = [
+            replace(m, pour_side=args.pour_side if args.pour_side != "auto" else _auto_pour_side(m.source))
+            for m in methods
+        ]
+        n = len(build_trials(args.suite, args.episodes, args.seed, methods[0].pour_side))
+    except (EvalError, CheckpointError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     from tqdm import tqdm

@@ -329,3 +329,17 @@ def test_eval_cli_writes_each_methods_pour_side(tmp_path, capsys):
     payload = json.loads(out.read_text())
     assert payload["pour_side"] == "auto" and payload["pour_sides"] == {"oracle": "plain"}
     assert len(payload["rows"]["oracle"]) == 1
+
+
+def test_eval_cli_refuses_a_checkpoint_whose_config_is_unreadable(tmp_path, capsys):
+    """``--pour-side auto`` reads the checkpoint's config; a broken one is an error naming the file, exit 2."""
+    from steer.cli import main
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "model.safetensors").write_bytes(b"")
+    (bad / "config.json").write_text("{not json")
+    args = ["eval", "--policy", str(bad), "--baseline", "none", "--suite", "pouring", "--episodes", "1"]
+    assert main([*args, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "config.json is not valid JSON" in err and "Traceback" not in err
