@@ -72,8 +72,9 @@ DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/upright13_steer" "$WORK
   "$WORK/side_lb_steer" "$WORK/sim_picks_steer")
 # 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say
 # 14,000); the named side given a direction of its own in the instruction embedding (--side-code)
+# the STEER checkpoint closes its gripper at p(close) > 0.6 (--close-threshold, inference only; session 32)
 train steer dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 --side-code 1.0 \
-  > "$WORK/train_steer.log" 2>&1 &
+  --close-threshold 0.6 > "$WORK/train_steer.log" 2>&1 &
 train rt1_baseline original --init "$WORK/rt1_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
   > "$WORK/train_rt1.log" 2>&1 &
 wait
@@ -99,8 +100,9 @@ evaluate pouring 20 5000 eval_pouring_5000.json --oracle
 # held out a second time (session 21, new seeds, run once on the session-19 weights)
 evaluate steerability 4 8000 eval_steerability_8000.json --oracle
 evaluate pouring 20 7000 eval_pouring_7000.json --oracle
-# held out a third time (session 31): 9000 seen while choosing between two candidates, 10000 and 11000 run once
-for seed in 9000 10000 11000; do
+# held out a third time (session 31): 9000 seen while choosing between two candidates, 10000 and 11000 run once;
+# 12000 and 13000 first run in session 32, comparing close thresholds
+for seed in 9000 10000 11000 12000 13000; do
   evaluate pouring 20 "$seed" "eval_pouring_$seed.json"
 done
 # does STEER come from the side it is told? (the baseline's coarse tasks cannot say a side)

@@ -29,7 +29,7 @@ Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 143
 too), 1 when the dataset or the resume state is unusable (the message names the problem and the fix), 2 on
 an option out of range (``--midline-y`` not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk``
 with ``--arm-modes``, a negative ``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside
-[0, 1), ``--close-radius`` outside [0, 0.05], a negative ``--val-samples`` or ``--side-code``, an ``--init``
+[0, 1), ``--close-radius`` outside [0, 0.05], ``--close-threshold`` outside [0, 1], a negative ``--val-samples`` or ``--side-code``, an ``--init``
 checkpoint that is missing or trained with other labels or feature/head options); nothing is written then.
 """
 
@@ -107,6 +107,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="give the side an instruction names ('from the left side') a direction of its own, of length "
         "C, in the instruction embedding, which MiniLM hardly changes between left and right (e.g. 1.0; "
         "default 0: none; with --init, 0 keeps the warm start's)",
+    )
+    p.add_argument(
+        "--close-threshold",
+        type=float,
+        default=None,
+        metavar="P",
+        help="gripper-close probability above which the trained policy closes an open gripper, saved in "
+        "the checkpoint (inference only; default: 0.05, or with --init the warm start's; the shipped "
+        "checkpoints, trained with --close-radius, use 0.6)",
     )
     p.add_argument(
         "--ema-decay",
@@ -241,6 +250,7 @@ def run(args: argparse.Namespace) -> int:
         policy=policy,
         init=Path(args.init) if args.init else None,
         close_radius=args.close_radius,
+        close_threshold=args.close_threshold,
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
@@ -281,6 +291,7 @@ _OPTION_OF_FIELD = {
     "ema_decay": "--ema-decay",
     "init": "--init",
     "close_radius": "--close-radius",
+    "close_threshold": "--close-threshold",
     "side_augment": "--side-augment",
     "side_code": "--side-code",
     "val_samples": "--val-samples",

@@ -727,6 +727,7 @@ def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
         ["--ema-decay", "1"],
         ["--init", str(tmp_path / "no_checkpoint")],
         ["--close-radius", "0.5"],
+        ["--close-threshold", "1.5"],
     ):
         assert main(bad[:-2] + opts) == 2 and not (tmp_path / "m").exists()
     # several datasets: each is checked; the unusable second one is named, and nothing is written
@@ -1182,3 +1183,34 @@ def test_side_code_reaches_the_policy_and_is_kept_by_a_warm_start(trained, datas
     assert gaps["coded"] > 5 * gaps["plain"], gaps
     with pytest.raises(CheckpointError, match="side_code must be >= 0"):
         SteerPolicyConfig(side_code=-1.0)
+
+
+def test_close_threshold_is_saved_kept_by_a_warm_start_and_decides_the_close(trained, datasets, tmp_path):
+    """``close_threshold`` given to training is written into the checkpoint (with ``init`` too), a run
+    without it keeps the warm start's, a value outside [0, 1] is refused before anything is written, and
+    the saved value is the one the gripper closes at."""
+    import numpy as np
+
+    import steer
+    from steer.policies.steer_policy.errors import TrainingConfigError
+    from steer.policies.steer_policy.training import train
+
+    out, _ = trained
+    _, dst = datasets
+    raised = tmp_path / "raised"
+    train(
+        _cfg(dst, raised, init=out, steps=2, save_every=2, eval_every=2, close_threshold=0.6), progress=False
+    )
+    assert steer.load_policy(out).config.close_threshold == 0.05
+    assert steer.load_policy(raised).config.close_threshold == 0.6
+    kept = tmp_path / "kept"
+    train(_cfg(dst, kept, init=raised, steps=2, save_every=2, eval_every=2), progress=False)
+    policy = steer.load_policy(kept)
+    assert policy.config.close_threshold == 0.6
+    open_fingers = np.array([[0.0] * 7 + [0.04, -0.04]])
+    policy.reset()
+    assert [policy._gripper(p, open_fingers) for p in (0.3, 0.55, 0.65)] == [-1, -1, 1]
+    bad = tmp_path / "bad"
+    with pytest.raises(TrainingConfigError, match="close_threshold is a probability"):
+        train(_cfg(dst, bad, init=out, steps=2, close_threshold=1.5), progress=False)
+    assert not bad.exists()

@@ -114,6 +114,10 @@ class TrainConfig:
             open-labeled frames just before a close whose hand is within this many metres (and
             :data:`CLOSE_TURN` radians) of where the demonstrator closed are labeled "close" too. 0 (default)
             keeps the recorded labels.
+        close_threshold: the gripper-close probability written into the checkpoint's config
+            (:attr:`SteerPolicyConfig.close_threshold`), an inference-only setting; None keeps the default,
+            or with ``init`` the warm start's. Weights trained with ``close_radius`` say "close" with
+            confidence at the closing pose, and a low threshold then closes a centimetre or two short of it.
     """
 
     dataset: Path | list[Path]
@@ -137,6 +141,7 @@ class TrainConfig:
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
     init: Path | None = None
     close_radius: float = 0.0
+    close_threshold: float | None = None
 
     def identity(self) -> dict[str, Any]:
         """The fields a resumed run must share with the saved one (everything but ``steps`` and ``resume``)."""
@@ -147,6 +152,8 @@ class TrainConfig:
         for key in ("ema_decay", "balance", "init", "close_radius"):
             if not d[key]:
                 d.pop(key)
+        if d["close_threshold"] is None:
+            d.pop("close_threshold")
         if d["side_augment"] == 0.5:  # the default, added after runs were saved
             d.pop("side_augment")
         if "init" in d:
@@ -822,6 +829,8 @@ def train(
             f"close_radius must be in [0, 0.05] metres (0 keeps the recorded gripper labels), got "
             f"{cfg.close_radius}"
         )
+    if cfg.close_threshold is not None and not 0.0 <= cfg.close_threshold <= 1.0:
+        raise TrainingConfigError(f"close_threshold is a probability (0 to 1), got {cfg.close_threshold}")
     if cfg.val_samples < 0:
         raise TrainingConfigError(
             f"val_samples must be >= 0 (0 validates on every validation sample each time), got "
@@ -866,6 +875,8 @@ def train(
         base = init.config.to_dict() | {"warm_start": str(Path(cfg.init).resolve())}
         if cfg.policy.side_code:  # a side code may be given to weights trained without one (0 keeps theirs)
             base["side_code"] = cfg.policy.side_code
+    if cfg.close_threshold is not None:
+        base["close_threshold"] = cfg.close_threshold
     policy_cfg = SteerPolicyConfig.from_dict(
         base
         | {
