@@ -72,11 +72,11 @@ DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/upright13_steer" "$WORK
   "$WORK/side_lb_steer" "$WORK/sim_picks_steer")
 # 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say
 # 14,000); the named side given a direction of its own in the instruction embedding (--side-code)
-# the STEER checkpoint closes its gripper at p(close) > 0.6 (--close-threshold, inference only; session 32)
+# both checkpoints close their gripper at p(close) > 0.6 (--close-threshold, inference only; session 32)
 train steer dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 --side-code 1.0 \
   --close-threshold 0.6 > "$WORK/train_steer.log" 2>&1 &
 train rt1_baseline original --init "$WORK/rt1_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
-  > "$WORK/train_rt1.log" 2>&1 &
+  --close-threshold 0.6 > "$WORK/train_rt1.log" 2>&1 &
 wait
 tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
 

@@ -69,8 +69,8 @@ class SteerPolicyConfig:
             says ~0.000, so a low threshold does not close early there. Chosen on steerability seeds
             1000-1002 of the seed-0 checkpoint (approach match 0.5: 33%, 0.3: 54%, 0.2: 67%, 0.1: 75%,
             0.05: 83%, 0.02: 83%). Weights trained with ``close_radius`` (``steer train --close-radius``) say
-            0.6-0.98 at the grasp pose, and 0.05 closes them 1-2 cm short of it: the shipped STEER checkpoint
-            uses 0.6 (``steer train --close-threshold``; pouring 130/140 against 124/140 at 0.05).
+            0.6-0.98 at the grasp pose, and 0.05 closes them 1-2 cm short of it: both shipped checkpoints use
+            0.6 (``steer train --close-threshold``; STEER pours 130/140 there against 124/140 at 0.05).
         open_threshold: gripper-close probability below which a CLOSED gripper opens, once it has been
             closed for ``close_hold_steps`` steps. Above 0.5 for the mirror reason of ``close_threshold``:
             the demonstrator lets go once the object touches the table within a tolerance the policy cannot
