@@ -176,6 +176,17 @@ def _name_parts(name: str, kind: str | None) -> tuple[str, str, str]:
     return prefix, noun, KIND_SYNONYMS.get(kind or noun, noun)
 
 
+#: Made-up object names for name swapping (``steer train --name-swap``): colours x nouns of things in no
+#: scene, and none of the novel scene's nouns or the naming evaluation's, so that those stay unseen.
+SWAP_COLORS: tuple[str, ...] = ("orange", "purple", "black", "gray", "white", "brown", "red", "yellow")
+SWAP_NOUNS: tuple[str, ...] = ("bottle", "jar", "box", "toy", "sponge", "vase")
+
+
+def swap_names() -> list[str]:
+    """The :data:`SWAP_COLORS` x :data:`SWAP_NOUNS` names ("orange bottle", ...), in a fixed order."""
+    return [f"{c} {n}" for c in SWAP_COLORS for n in SWAP_NOUNS]
+
+
 def name_variants(name: str, kind: str) -> dict[str, str]:
     """The naming evaluation's forms of an object's scene name.
 

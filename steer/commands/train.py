@@ -101,6 +101,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "relabeled with --name-sides) as the plain 'from the side' (default 0.5; no effect on other data)",
     )
     p.add_argument(
+        "--name-swap",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="probability of renaming a training sample's object, in its instruction and its object token "
+        "alike, to a made-up name ('orange bottle'), so the policy finds an object it was never shown by "
+        "its name (default 0: off)",
+    )
+    p.add_argument(
+        "--pointer-loss",
+        type=float,
+        default=0.0,
+        metavar="W",
+        help="weight of a cross-entropy term teaching the network's target pointer which object each "
+        "instruction acts on (e.g. 1.0 with --name-swap; default 0: off)",
+    )
+    p.add_argument(
         "--side-code",
         type=float,
         default=0.0,
@@ -108,6 +125,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="give the side an instruction names ('from the left side') a direction of its own, of length "
         "C, in the instruction embedding, which MiniLM hardly changes between left and right (e.g. 1.0; "
         "default 0: none; with --init, 0 keeps the warm start's)",
+    )
+    p.add_argument(
+        "--name-match",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="add the sentence encoder's similarity of the instruction and each object name, times a "
+        "learned scale starting at S, to the target pointer, so it finds objects by names never trained on "
+        "(e.g. 10; default 0: none; with --init, 0 keeps the warm start's)",
     )
     p.add_argument(
         "--close-threshold",
@@ -222,6 +248,7 @@ def run(args: argparse.Namespace) -> int:
             chunk=args.chunk,
             chunk_decay=args.chunk_decay,
             side_code=args.side_code,
+            name_match=args.name_match,
             object_feature_dim=object_feature_dim(midline_y, bearing_from),
         )
     except CheckpointError as exc:  # the config checks its own ranges; name the options, not the fields
@@ -246,6 +273,8 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         name_augment=args.name_augment,
         side_augment=args.side_augment,
+        name_swap=args.name_swap,
+        pointer_loss=args.pointer_loss,
         ema_decay=args.ema_decay,
         balance=args.balance,
         policy=policy,
@@ -294,7 +323,10 @@ _OPTION_OF_FIELD = {
     "close_radius": "--close-radius",
     "close_threshold": "--close-threshold",
     "side_augment": "--side-augment",
+    "name_swap": "--name-swap",
+    "pointer_loss": "--pointer-loss",
     "side_code": "--side-code",
+    "name_match": "--name-match",
     "val_samples": "--val-samples",
 }
 

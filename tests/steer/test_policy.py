@@ -846,6 +846,63 @@ def test_name_augmentation_paraphrases_the_object_acted_on_not_the_place_target(
     assert all(v.endswith("near the blue bowl") for v in variants)
 
 
+def test_name_swap_table_renames_the_object_acted_on_to_every_made_up_name():
+    from relabel.templates import name_variants, swap_names
+    from sim_scenes.tabletop import novel_objects
+    from steer.policies.steer_policy.training import name_swap_table
+
+    pool = swap_names()
+    novel = {w for spec in novel_objects() for w in spec.name.split()[1:]}
+    novel |= {v.split()[-1] for spec in novel_objects() for v in name_variants(spec.name, spec.kind).values()}
+    assert len(pool) == len(set(pool)) and not {p.split()[-1] for p in pool} & (
+        novel | {"cup", "can", "block"}
+    )
+    texts = ["place the red can near the blue bowl", "lift the pink mug", "wait", f"lift the {pool[0]}"]
+    swapped, target, table = name_swap_table(texts, ["pink cup", "red can", "blue bowl"], pool)
+    assert target.tolist() == [1, -1, -1, -1]  # a paraphrase, no object, or already made up: never renamed
+    assert table.shape == (4, len(pool)) and len(swapped) == len(pool)
+    assert [swapped[table[0, q]] for q in (0, 5)] == [
+        f"place the {pool[0]} near the blue bowl",
+        f"place the {pool[5]} near the blue bowl",
+    ]
+
+
+def test_name_swap_training_finds_an_object_by_a_name_never_trained_on(trained, datasets, tmp_path):
+    """Warm-started with the name-match term and trained with made-up names swapped in (instruction and token
+    alike), the policy's target pointer picks an object called by a name in neither the data nor the swap
+    pool, where the warm start's does not; the renamed instructions are not saved with the checkpoint; the
+    options are checked and recorded for resuming."""
+    import numpy as np
+
+    import steer
+    from steer.policies.steer_policy.errors import TrainingConfigError, TrainingResumeError
+    from steer.policies.steer_policy.modeling_steer_policy import load_pretrained
+    from steer.policies.steer_policy.training import train
+
+    _, dst = datasets
+    out = tmp_path / "swap"
+    cfg = _cfg(dst, out, init=trained[0], steps=100, name_swap=0.3, pointer_loss=1.0)
+    cfg.policy.name_match = 10.0
+    train(cfg, progress=False)
+    assert steer.load_policy(out).config.name_match == 10.0
+    _, vocabulary = load_pretrained(out)
+    assert not any("bottle" in t or "sponge" in t for t in vocabulary)
+
+    def pointer(path, names, instruction):
+        return steer.load_policy(path)._conditioning(names, instruction).pointer.detach().numpy()[0]
+
+    names = ["pink cup", "blue bowl", "teal kettle", "green block"]  # the red can, renamed
+    swapped = pointer(out, names, "lift the teal kettle")
+    plain = pointer(trained[0], names, "lift the teal kettle")
+    assert swapped.argmax() == 2 and swapped[2] > 0.5 > plain[2], (swapped, plain)
+    with pytest.raises(TrainingResumeError, match="name_swap, pointer_loss, policy"):
+        train(_cfg(dst, out, init=trained[0], steps=110, resume=True), progress=False)
+    with pytest.raises(TrainingConfigError, match="name_swap is a probability"):
+        train(_cfg(dst, tmp_path / "bad", name_swap=-0.1), progress=False)
+    assert not (tmp_path / "bad").exists()
+    assert np.isclose(swapped.sum(), 1.0)
+
+
 def test_local_mean_decoding_stays_inside_the_winning_mode():
     from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
     from steer.policies.steer_policy.modeling_steer_policy import bins_to_actions, local_mean_actions

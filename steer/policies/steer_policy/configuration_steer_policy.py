@@ -56,6 +56,12 @@ class SteerPolicyConfig:
             (:func:`.embeddings.code_sides`: "from the left side" one way, "from the right side" the other),
             so the network can tell the sides apart; 0 (the default, and checkpoints before it) adds
             nothing. ``steer train --side-code``.
+        name_match: starting weight of a name-match term in the target pointer's score: the cosine between
+            the instruction's MiniLM embedding and each object name's, times a learned scale that starts at
+            this value, added to the learned query-key score. The similarity is the sentence encoder's, not
+            learned from the training objects' names, so it points at an object called by a name never
+            trained on ("grasp the white kettle from the top" -> "white kettle"). 0 (the default, and
+            checkpoints before it): no such term. ``steer train --name-match``.
         n_bins: discretization bins per continuous action dimension (RT-1 style; odd, so that zero motion
             is a bin centre of the symmetric range).
         action_low: lower edge of the bin range of each of the 6 arm action dimensions.
@@ -135,6 +141,7 @@ class SteerPolicyConfig:
     midline_y: float | None = None
     bearing_from: list[float] | None = None
     side_code: float = 0.0
+    name_match: float = 0.0
     n_bins: int = 65
     action_low: list[float] = field(default_factory=lambda: [-1.0] * 6)
     action_high: list[float] = field(default_factory=lambda: [1.0] * 6)
@@ -178,6 +185,8 @@ class SteerPolicyConfig:
             )
         if self.side_code < 0:
             raise CheckpointError(f"side_code must be >= 0, got {self.side_code}")
+        if self.name_match < 0:
+            raise CheckpointError(f"name_match must be >= 0, got {self.name_match}")
         for name in ("close_threshold", "open_threshold"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise CheckpointError(f"{name} is a probability (0 to 1), got {getattr(self, name)}")

@@ -121,6 +121,8 @@ class SteerPolicyModel(nn.Module):
         # instruction means is learned from text alone; its pose features then reach the heads directly.
         self.point_q = nn.Linear(config.text_dim, config.pointer_dim)
         self.point_k = nn.Linear(config.text_dim, config.pointer_dim)
+        # and, with name_match, how alike the sentence encoder finds the instruction and each name
+        self.match_scale = nn.Parameter(torch.tensor(float(config.name_match))) if config.name_match else None
         self.target_in = _mlp(config.object_feature_dim, d, d)
         self.trunk = _mlp(3 * d, 2 * d, d)
         self.arm_head = nn.Linear(d, config.chunk * config.arm_modes * 6 * config.n_bins)
@@ -159,6 +161,12 @@ class SteerPolicyModel(nn.Module):
             names = names.unsqueeze(0).expand(b, names.shape[0], names.shape[-1])
         score = (self.point_q(instruction).unsqueeze(1) * self.point_k(names)).sum(-1)
         score = score / self.config.pointer_dim**0.5
+        if self.match_scale is not None:
+            cos = (
+                nn.functional.normalize(instruction, dim=-1).unsqueeze(1)
+                * nn.functional.normalize(names, dim=-1)
+            ).sum(-1)
+            score = score + self.match_scale * cos
         if object_mask is not None:
             score = score.masked_fill(object_mask, float("-inf"))
         return Conditioning(

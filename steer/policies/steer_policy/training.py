@@ -98,6 +98,17 @@ class TrainConfig:
             (:func:`relabel.templates.without_side`), so a policy trained on named sides still follows the
             plain command, choosing a side itself. Applied before the name paraphrase; no effect on data
             without named sides.
+        name_swap: probability that a training sample's objects are renamed to made-up names
+            (:func:`relabel.templates.swap_names`: "orange bottle", "gray jar"), distinct within the sample:
+            the object its instruction acts on (as for ``name_augment``) in the instruction and its token
+            alike, and every object the instruction does not mention in its token. The policy then learns to
+            find the object named by matching names rather than by knowing the training objects', and what to
+            do with objects it knows only by their poses (as it knows objects never demonstrated). Applied
+            after the paraphrase, to instructions that still carry the scene name. 0 (default) off.
+        pointer_loss: weight of a cross-entropy term that teaches the target pointer (the network's
+            attention from the instruction to the object names) the object each sample's instruction acts on;
+            without it the pointer learns only from the actions, too slowly to match names it was never
+            shown. 0 (default) off.
         ema_decay: keep an exponential moving average of the weights with this decay per step (the
             effective decay ramps up as ``min(ema_decay, (1 + step) / (10 + step))``); validation and the
             saved inference weights are the average, ``train_state.pt`` keeps both. 0 turns it off.
@@ -136,6 +147,8 @@ class TrainConfig:
     resume: bool = False
     name_augment: float = 0.3
     side_augment: float = 0.5
+    name_swap: float = 0.0
+    pointer_loss: float = 0.0
     ema_decay: float = 0.0
     balance: float = 0.0
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig)
@@ -149,7 +162,7 @@ class TrainConfig:
         for k in ("steps", "resume", "out", "eval_every", "val_samples", "save_every"):
             d.pop(k)
         # options added after runs were saved are left out at their defaults, so those runs resume
-        for key in ("ema_decay", "balance", "init", "close_radius"):
+        for key in ("ema_decay", "balance", "init", "close_radius", "name_swap", "pointer_loss"):
             if not d[key]:
                 d.pop(key)
         if d["close_threshold"] is None:
@@ -158,7 +171,13 @@ class TrainConfig:
             d.pop("side_augment")
         if "init" in d:
             d["init"] = str(Path(d["init"]).resolve())
-        for key, default in (("bearing_from", None), ("arm_modes", 1), ("chunk", 1), ("side_code", 0.0)):
+        for key, default in (
+            ("bearing_from", None),
+            ("arm_modes", 1),
+            ("chunk", 1),
+            ("side_code", 0.0),
+            ("name_match", 0.0),
+        ):
             if d["policy"].get(key) == default:
                 d["policy"].pop(key, None)
         d["policy"].pop("chunk_decay", None)  # inference only: a resumed run may act differently
@@ -463,12 +482,9 @@ def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> t
     index = {t: i for i, t in enumerate(texts)}
     rows: list[list[int]] = []
     for i, text in enumerate(vocabulary):
-        found = [
-            (m.start(), -len(n), n) for n in object_names if (m := re.search(rf"\b{re.escape(n)}\b", text))
-        ]
+        name = acted_on(text, object_names)
         row = [i]
-        if found:
-            name = min(found)[2]  # the object acted on comes first ("place the pink cup near the blue bowl")
+        if name is not None:
             for form in training_name_forms(name):
                 variant = re.sub(rf"\b{re.escape(name)}\b", form, text, count=1)
                 if variant not in index:
@@ -479,6 +495,38 @@ def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> t
     width = max(len(r) for r in rows)
     table = np.array([r + [r[0]] * (width - len(r)) for r in rows], dtype=np.int64)
     return texts, table
+
+
+def acted_on(text: str, object_names: list[str]) -> str | None:
+    """The scene name in ``text`` of the object acted on: the first one mentioned, the longest where names
+    overlap ("place the pink cup near the blue bowl": "pink cup"); None when it names none (whole words)."""
+    found = [(m.start(), -len(n), n) for n in object_names if (m := re.search(rf"\b{re.escape(n)}\b", text))]
+    return min(found)[2] if found else None
+
+
+def name_swap_table(
+    texts: list[str], object_names: list[str], pool: list[str]
+) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Every instruction with the object it acts on renamed to each made-up name, for ``name_swap``.
+
+    Returns:
+        ``(swapped, target, table)``: ``swapped`` the renamed instructions; ``target[i]`` the index in
+        ``object_names`` of the object text ``i`` acts on (-1: it names none, or a made-up name is in it);
+        ``table[i, q]`` the index in ``swapped`` of text ``i`` with that name replaced by ``pool[q]``
+        (0 where ``target[i]`` is -1; never read there), shape ``(len(texts), len(pool))``.
+    """
+    swapped: list[str] = []
+    target = np.full(len(texts), -1, dtype=np.int64)
+    table = np.zeros((len(texts), len(pool)), dtype=np.int64)
+    for i, text in enumerate(texts):
+        name = acted_on(text, object_names)
+        if name is None or any(re.search(rf"\b{re.escape(q)}\b", text) for q in pool):
+            continue
+        target[i] = object_names.index(name)
+        for q, made_up in enumerate(pool):
+            table[i, q] = len(swapped)
+            swapped.append(re.sub(rf"\b{re.escape(name)}\b", made_up, text, count=1))
+    return swapped, target, table
 
 
 def side_generalization(vocabulary: list[str]) -> tuple[list[str], np.ndarray]:
@@ -640,7 +688,13 @@ def chunk_nll(chunk_logits: Any, bins: Any, future: Any) -> Any:
 
 
 def compute_loss(
-    model: Any, t: _Tensors, names: Any, idx: Any, instr: Any = None
+    model: Any,
+    t: _Tensors,
+    names: Any,
+    idx: Any,
+    instr: Any = None,
+    pointer_target: Any = None,
+    pointer_weight: float = 0.0,
 ) -> tuple[Any, dict[str, float]]:
     """Loss of samples ``idx``: arm-bin cross-entropy + gripper cross-entropy (action samples) + termination BCE.
 
@@ -649,6 +703,8 @@ def compute_loss(
     With action chunking (``chunk`` > 1) it is the cross-entropy averaged over the chunk (:func:`chunk_nll`).
 
     ``instr`` overrides the samples' instruction indices (name augmentation); default: their own.
+    ``pointer_target`` ``(B,)`` (the object each sample's instruction acts on, -1 for none) adds
+    ``pointer_weight`` x the cross-entropy of the target pointer against it.
 
     Returns:
         ``(loss tensor, metrics)`` with ``loss``, ``arm``, ``gripper``, ``done`` and accuracies.
@@ -670,6 +726,12 @@ def compute_loss(
     grip = (grip_ce * act).sum() / n_act
     done = F.binary_cross_entropy_with_logits(out["done"], t.done[idx])
     loss = arm + grip + done
+    pointer = None
+    if pointer_target is not None and pointer_weight > 0:
+        named = pointer_target >= 0
+        picked = out["pointer"][named, pointer_target[named]]
+        pointer = -torch.log(picked.clamp_min(1e-8)).sum() / named.sum().clamp_min(1)
+        loss = loss + pointer_weight * pointer
     with torch.no_grad():
         near = ((out["arm"].argmax(-1) - t.bins[fr]).abs() <= 1).float().mean(1)
         pred_done = out["done"] > 0
@@ -685,6 +747,8 @@ def compute_loss(
             "done_precision": tp / max(1, pred_done.sum().item()),
             "done_recall": tp / max(1, tgt_done.sum().item()),
         }
+        if pointer is not None:
+            metrics["pointer"] = float(pointer)
     return loss, metrics
 
 
@@ -831,6 +895,10 @@ def train(
         )
     if cfg.close_threshold is not None and not 0.0 <= cfg.close_threshold <= 1.0:
         raise TrainingConfigError(f"close_threshold is a probability (0 to 1), got {cfg.close_threshold}")
+    if cfg.pointer_loss < 0:
+        raise TrainingConfigError(f"pointer_loss is a weight (>= 0), got {cfg.pointer_loss}")
+    if not 0.0 <= cfg.name_swap <= 1.0:
+        raise TrainingConfigError(f"name_swap is a probability (0 to 1), got {cfg.name_swap}")
     if cfg.val_samples < 0:
         raise TrainingConfigError(
             f"val_samples must be >= 0 (0 validates on every validation sample each time), got "
@@ -875,6 +943,8 @@ def train(
         base = init.config.to_dict() | {"warm_start": str(Path(cfg.init).resolve())}
         if cfg.policy.side_code:  # a side code may be given to weights trained without one (0 keeps theirs)
             base["side_code"] = cfg.policy.side_code
+        if cfg.policy.name_match and not init.config.name_match:  # likewise the name-match term
+            base["name_match"] = cfg.policy.name_match
     if cfg.close_threshold is not None:
         base["close_threshold"] = cfg.close_threshold
     policy_cfg = SteerPolicyConfig.from_dict(
@@ -901,7 +971,30 @@ def train(
     instr_emb = code_sides(texts, embedder.embed(texts), policy_cfg.side_code)
     aug_table_t = torch.from_numpy(aug_table)
     names_emb = torch.from_numpy(embedder.embed(data.object_names))
+    swap_target_t = swap_table_t = pool_emb = None
+    if cfg.name_swap > 0:
+        from relabel.templates import swap_names
+
+        pool = swap_names()
+        swapped, swap_target, swap_table = name_swap_table(texts, data.object_names, pool)
+        # an embedder of its own: the renamed instructions are training data, not saved with the checkpoint
+        swap_embedder = TextEmbedder()
+        instr_emb = np.concatenate(
+            [instr_emb, code_sides(swapped, swap_embedder.embed(swapped), policy_cfg.side_code)]
+        )
+        swap_target_t = torch.from_numpy(swap_target)
+        # the objects an instruction does not mention are renamed too ("near the blue bowl" keeps its bowl)
+        mentioned = torch.tensor(
+            [[bool(re.search(rf"\b{re.escape(n)}\b", t)) for n in data.object_names] for t in texts]
+        )
+        swap_table_t = torch.from_numpy(swap_table + len(texts))  # the renamed rows follow the texts
+        pool_emb = torch.from_numpy(swap_embedder.embed(pool))
     tensors = _Tensors(data, policy_cfg, instr_emb)
+    pointer_target_t = None
+    if cfg.pointer_loss > 0:  # the object each recorded instruction acts on (augmentation keeps it)
+        names_at = {n: i for i, n in enumerate(data.object_names)}
+        acted = [acted_on(text, data.object_names) for text in data.vocabulary]
+        pointer_target_t = torch.tensor([-1 if a is None else names_at[a] for a in acted])
     sample_weights = None
     if cfg.balance > 0:
         w = balanced_sample_weights(
@@ -913,7 +1006,10 @@ def train(
     model = SteerPolicyModel(policy_cfg)
     model.set_normalization(data.robot[frame_is_train], data.objects[frame_is_train])
     if init is not None:  # its weights and its normalization buffers, which the weights were fitted to
-        model.load_state_dict(init.state_dict())
+        # a name-match term the warm start lacks starts at its configured weight
+        missing, _ = model.load_state_dict(init.state_dict(), strict=False)
+        if set(missing) - {"match_scale"}:
+            raise TrainingConfigError(f"--init {cfg.init}: its weights lack {', '.join(sorted(missing))}")
     decay = [p for n, p in model.named_parameters() if p.dim() >= 2 and "type_emb" not in n]
     no_decay = [p for n, p in model.named_parameters() if p.dim() < 2 or "type_emb" in n]
     opt = torch.optim.AdamW(
@@ -936,7 +1032,8 @@ def train(
             raise TrainingResumeError(f"--resume: {state_path} does not exist; start without --resume")
         saved = torch.load(state_path, weights_only=True)
         if saved["identity"] != identity:
-            diff = sorted(k for k in identity if saved["identity"].get(k) != identity[k])
+            keys = set(identity) | set(saved["identity"])  # an option given to one run only is a difference
+            diff = sorted(k for k in keys if saved["identity"].get(k) != identity.get(k))
             raise TrainingResumeError(
                 f"--resume: {out} was trained with different settings ({', '.join(diff)}); "
                 "use the same options or a new --out"
@@ -1026,7 +1123,20 @@ def train(
                 swap = torch.rand(instr.shape, generator=gen) < cfg.name_augment
                 alt = aug_table_t[instr, torch.randint(0, aug_table_t.shape[1], instr.shape, generator=gen)]
                 instr = torch.where(swap, alt, instr)
-            loss, m = compute_loss(model, tensors, names_emb, batch_idx, instr)
+            names = names_emb
+            if swap_target_t is not None:
+                target = swap_target_t[instr]
+                renamed = (torch.rand(instr.shape, generator=gen) < cfg.name_swap) & (target >= 0)
+                # distinct made-up names per sample: the first for the object acted on, one per other object
+                k = names_emb.shape[0]
+                made_up = torch.rand(instr.shape[0], pool_emb.shape[0], generator=gen).argsort(1)[:, : k + 1]
+                rename = renamed[:, None] & ~mentioned[instr]
+                names = torch.where(rename[..., None], pool_emb[made_up[:, 1:]], names_emb)
+                rows = renamed.nonzero(as_tuple=True)[0]
+                names[rows, target[rows]] = pool_emb[made_up[rows, 0]]
+                instr = torch.where(renamed, swap_table_t[instr, made_up[:, 0]], instr)
+            pointer_target = None if pointer_target_t is None else pointer_target_t[tensors.instr[batch_idx]]
+            loss, m = compute_loss(model, tensors, names, batch_idx, instr, pointer_target, cfg.pointer_loss)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
