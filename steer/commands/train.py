@@ -105,9 +105,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         type=float,
         default=0.0,
         metavar="P",
-        help="probability of renaming a training sample's object, in its instruction and its object token "
-        "alike, to a made-up name ('orange bottle'), so the policy finds an object it was never shown by "
-        "its name (default 0: off)",
+        help="probability of renaming a training sample's objects to made-up names ('orange bottle'): the "
+        "one its instruction acts on in the instruction and its token alike, the others in their tokens, so "
+        "the policy finds an object it was never shown by its name (default 0: off)",
     )
     p.add_argument(
         "--pointer-loss",
