@@ -976,6 +976,10 @@ def train(
         from relabel.templates import swap_names
 
         pool = swap_names()
+        if len(pool) <= len(data.object_names):  # each sample's objects get distinct made-up names
+            raise TrainingConfigError(
+                f"name_swap needs more made-up names ({len(pool)}) than objects ({len(data.object_names)})"
+            )
         swapped, swap_target, swap_table = name_swap_table(texts, data.object_names, pool)
         # an embedder of its own: the renamed instructions are training data, not saved with the checkpoint
         swap_embedder = TextEmbedder()
