@@ -29,9 +29,9 @@ Exit status: 0 on success (also after Ctrl-C, once the checkpoint is saved), 143
 too), 1 when the dataset or the resume state is unusable (the message names the problem and the fix), 2 on
 an option out of range (``--midline-y`` not a number, ``--arm-modes`` or ``--chunk`` below 1, ``--chunk``
 with ``--arm-modes``, a negative ``--chunk-decay``, ``--balance`` outside [0, 1], ``--ema-decay`` outside
-[0, 1), ``--close-radius`` outside [0, 0.05], ``--close-threshold`` outside [0, 1], a negative
-``--val-samples`` or ``--side-code``, an ``--init`` checkpoint that is missing or trained with other labels
-or feature/head options); nothing is written then.
+[0, 1), ``--close-radius`` outside [0, 0.05], ``--close-threshold`` or ``--name-swap`` outside [0, 1], a
+negative ``--val-samples``, ``--side-code``, ``--name-match`` or ``--pointer-loss``, an ``--init`` checkpoint
+that is missing or trained with other labels or feature/head options); nothing is written then.
 """
 
 from __future__ import annotations

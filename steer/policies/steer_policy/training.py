@@ -497,10 +497,15 @@ def name_augmentation_table(vocabulary: list[str], object_names: list[str]) -> t
     return texts, table
 
 
+def _mention(name: str, text: str) -> re.Match[str] | None:
+    """Where ``text`` names ``name`` as whole words ("pink cup" not in "pink cups"), or None."""
+    return re.search(rf"\b{re.escape(name)}\b", text)
+
+
 def acted_on(text: str, object_names: list[str]) -> str | None:
     """The scene name in ``text`` of the object acted on: the first one mentioned, the longest where names
     overlap ("place the pink cup near the blue bowl": "pink cup"); None when it names none (whole words)."""
-    found = [(m.start(), -len(n), n) for n in object_names if (m := re.search(rf"\b{re.escape(n)}\b", text))]
+    found = [(m.start(), -len(n), n) for n in object_names if (m := _mention(n, text))]
     return min(found)[2] if found else None
 
 
@@ -520,7 +525,7 @@ def name_swap_table(
     table = np.zeros((len(texts), len(pool)), dtype=np.int64)
     for i, text in enumerate(texts):
         name = acted_on(text, object_names)
-        if name is None or any(re.search(rf"\b{re.escape(q)}\b", text) for q in pool):
+        if name is None or any(_mention(q, text) for q in pool):
             continue
         target[i] = object_names.index(name)
         for q, made_up in enumerate(pool):
@@ -988,9 +993,7 @@ def train(
         )
         swap_target_t = torch.from_numpy(swap_target)
         # the objects an instruction does not mention are renamed too ("near the blue bowl" keeps its bowl)
-        mentioned = torch.tensor(
-            [[bool(re.search(rf"\b{re.escape(n)}\b", t)) for n in data.object_names] for t in texts]
-        )
+        mentioned = torch.tensor([[_mention(n, t) is not None for n in data.object_names] for t in texts])
         swap_table_t = torch.from_numpy(swap_table + len(texts))  # the renamed rows follow the texts
         pool_emb = torch.from_numpy(swap_embedder.embed(pool))
     tensors = _Tensors(data, policy_cfg, instr_emb)
