@@ -14,6 +14,10 @@ Suites (``--suite``, or ``all``):
 - ``naming``: grasp + lift with short, synonym, over-specified and generic object names; drop from the scene
   name (target: <= 10 points).
 
+Asked for by name only (not in ``all``): ``sides`` ("grasp X from the left side"; the executed side) and
+``move_near`` (the cup, the can and the block carried to the blue bowl: grasp, lift, "place X near the blue
+bowl", or the coarse "move X near blue bowl"; success and how much nearer the bowl it ended).
+
 A checkpoint trained on dense labels is sent STEER's primitive instructions; one trained with ``--labels
 original`` is sent coarse tasks (and, for steerability, the same dense grasp command: it has no other way to
 be asked for an approach). ``--oracle`` adds the scripted demonstrator as an upper reference.
@@ -59,8 +63,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--suite",
         default="all",
-        help="steerability, new_objects, pouring, naming or all (default all); also sides (not in all): "
-        "'grasp X from the left/right side', the executed side measured (policies relabeled with --name-sides)",
+        help="steerability, new_objects, pouring, naming or all (default all); also, not in all, sides: "
+        "'grasp X from the left/right side', the executed side measured (policies relabeled with --name-sides), "
+        "and move_near: the cup, can and block carried to the blue bowl (grasp, lift, 'place X near the bowl')",
     )
     p.add_argument(
         "--termination",

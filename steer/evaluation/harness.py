@@ -29,6 +29,10 @@ Suites (issue 4, section 4):
 - ``sides`` (asked for by name, not part of ``all``; for policies relabeled with ``--name-sides``): "grasp X
   from the left side" and "... right side" for the cup and the can; the executed side is read from the
   wrist at the close (:func:`steer_common.rotations.approach_side`), scored as steerability is.
+- ``move_near`` (asked for by name, not part of ``all``): the cup, the can and the block carried to the blue
+  bowl, the demo's "move X near Y" as the stub planner writes it (grasp, lift, "place X near the blue
+  bowl"); success is the task's checker (footprints under 10 cm apart, set down, moved over 3 cm), beside
+  the gap left and the distance moved.
 """
 
 from __future__ import annotations
@@ -390,12 +394,56 @@ def side_trials(episodes: int, seed: int) -> list[Trial]:
     return trials
 
 
+#: The destination of the move-near suite, and the grasp the stub planner takes for each object it carries.
+MOVE_NEAR_DESTINATION = "blue bowl"
+MOVE_NEAR_GRASPS: dict[str, str] = {"cup": "side", "can": "side", "block": "top-down"}
+
+
+def move_near_trials(episodes: int, seed: int) -> list[Trial]:
+    """Carry each object to the blue bowl: grasp, lift, "place X near the blue bowl" (dense; the grasp the
+    stub planner takes) or the coarse "move X near blue bowl" (original)."""
+    from sim_scenes.tabletop import scene_config
+
+    bowl = MOVE_NEAR_DESTINATION
+
+    def score(env: Any, log: EpisodeLog, obj: str) -> dict[str, Any]:
+        from sim_scenes import checkers
+
+        xy, bowl_xy = env.object_pose(obj)[:2], env.object_pose(bowl)[:2]
+        gap = np.linalg.norm(xy - bowl_xy) - env.geometry[obj].radius - env.geometry[bowl].radius
+        return {
+            "success": checkers.task_success(env, "move_near", obj, bowl),
+            "partial": obj in log.grasped,
+            "gap_cm": round(100 * float(gap), 1),  # between the footprints at the end
+            "moved_cm": round(100 * checkers.moved(env, obj), 1),  # a block set down where it stood: ~0
+        }
+
+    trials = []
+    for spec in scene_config("tabletop").objects:
+        if spec.kind not in MOVE_NEAR_GRASPS:
+            continue
+        obj, approach = spec.name, MOVE_NEAR_GRASPS[spec.kind]
+        programs = {
+            "dense": [
+                *_grasp_then_lift(obj, approach),
+                Command(place_instruction(obj, bowl), "place", obj, bowl, PLACE_STEPS),
+            ],
+            "original": [Command(original_task("move_near", obj, bowl), "move_near", obj, bowl, TASK_STEPS)],
+        }
+        trials += [
+            Trial("move_near", obj, "tabletop", seed + i, programs, partial(score, obj=obj), watch=(obj,))
+            for i in range(episodes)
+        ]
+    return trials
+
+
 SUITE_BUILDERS: dict[str, Callable[[int, int], list[Trial]]] = {
     "steerability": steerability_trials,
     "new_objects": new_object_trials,
     "pouring": pouring_trials,
     "naming": naming_trials,
     "sides": side_trials,
+    "move_near": move_near_trials,
 }
 
 

@@ -82,8 +82,9 @@ def summarize_outcomes(rows: list[dict]) -> dict[str, Any]:
             for c, rs in cases.items()
         },
     }
-    if rows and "balls_left" in rows[0]:
-        out["mean_balls_left"] = round(sum(r["balls_left"] for r in rows) / len(rows), 3)
+    for key in ("balls_left", "gap_cm", "moved_cm"):  # pouring; move_near
+        if rows and key in rows[0]:
+            out[f"mean_{key}"] = round(sum(r[key] for r in rows) / len(rows), 3)
     return out
 
 
@@ -108,6 +109,7 @@ SUMMARIZERS = {
     "pouring": summarize_outcomes,
     "naming": summarize_naming,
     "sides": summarize_steerability,
+    "move_near": summarize_outcomes,
 }
 
 
@@ -198,6 +200,9 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
                             for d in get
                         ],
                     )
+            if suite == "move_near":
+                row("gap to the bowl, cm (mean)", [str(d.get("mean_gap_cm", "-")) for d in get])
+                row("distance moved, cm (mean)", [str(d.get("mean_moved_cm", "-")) for d in get])
             if suite == "pouring":
                 row("balls left in the cup (mean)", [str(d.get("mean_balls_left", "-")) for d in get])
                 for c in sorted({c for d in get for c in d.get("per_case", {})}):

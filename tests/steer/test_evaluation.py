@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -299,6 +300,26 @@ def test_sides_suite_measures_the_executed_side_on_the_oracle():
     s = summarize(rows)["sides"]
     assert s["match_rate"] == 1.0 and s["confusion"] == {"left": {"left": 1}, "right": {"right": 1}}
     assert "side matches command" in format_table({"oracle": summarize(rows)})
+
+
+def test_move_near_suite_scores_the_oracle_carrying_each_object_to_the_bowl():
+    trials = build_trials("move_near", 1, 0)
+    assert {t.case for t in trials} == {"pink cup", "red can", "green block"}
+    assert "move_near" not in {t.suite for t in build_trials("all", 1, 0)}  # asked for by name only
+    block = _pick(trials, "green block")
+    assert block[0].programs["dense"][-1].instruction == "place the green block near the blue bowl"
+    assert [c.primitive for c in block[0].programs["original"]] == ["move_near"]
+    (row,) = run_trials(OracleExecutor(), "dense", block)
+    assert row["success"] and row["partial"] and row["moved_cm"] > 3 and row["gap_cm"] < 10
+    # the same block lifted and set down where it stood is not near the bowl, nor any closer
+    set_down = [*block[0].programs["dense"][:2], Command("place the green block", "place", "green block")]
+    (row,) = run_trials(
+        OracleExecutor(), "dense", [dataclasses.replace(block[0], programs={"dense": set_down})]
+    )
+    assert not row["success"] and row["partial"] and row["moved_cm"] < 3
+    s = summarize([row])["move_near"]
+    assert s["success_rate"] == 0.0 and s["partial_rate"] == 1.0 and s["mean_moved_cm"] == row["moved_cm"]
+    assert "distance moved, cm (mean)" in format_table({"oracle": summarize([row])})
 
 
 def test_auto_pour_side_is_named_for_a_checkpoint_with_a_side_code(tmp_path):

@@ -846,6 +846,19 @@ def test_name_augmentation_paraphrases_the_object_acted_on_not_the_place_target(
     assert all(v.endswith("near the blue bowl") for v in variants)
 
 
+def test_the_pointer_loss_aims_a_near_instruction_at_its_destination():
+    # the place of "move X near Y" goes to Y: a pointer taught X there set the block down where it stood
+    from steer.policies.steer_policy.training import aimed_at
+
+    names = ["green block", "blue bowl", "red can"]
+    assert aimed_at("place the green block near the blue bowl", names) == "blue bowl"
+    assert aimed_at("move the green block near the blue bowl", names) == "blue bowl"
+    assert aimed_at("grasp the green block from the top", names) == "green block"
+    assert aimed_at("place the red can", names) == "red can"
+    assert aimed_at("place the red can near the teal kettle", names) == "red can"  # unknown destination
+    assert aimed_at("wait", names) is None
+
+
 def test_name_swap_table_renames_the_object_acted_on_to_every_made_up_name():
     from relabel.templates import name_variants, swap_names
     from sim_scenes.tabletop import novel_objects

@@ -106,9 +106,10 @@ class TrainConfig:
             do with objects it knows only by their poses (as it knows objects never demonstrated). Applied
             after the paraphrase, to instructions that still carry the scene name. 0 (default) off.
         pointer_loss: weight of a cross-entropy term that teaches the target pointer (the network's
-            attention from the instruction to the object names) the object each sample's instruction acts on;
-            without it the pointer learns only from the actions, too slowly to match names it was never
-            shown. 0 (default) off.
+            attention from the instruction to the object names) the object each sample's instruction aims
+            at (:func:`aimed_at`: the destination of "place the pink cup near the blue bowl", else the
+            object acted on); without it the pointer learns only from the actions, too slowly to match
+            names it was never shown. 0 (default) off.
         ema_decay: keep an exponential moving average of the weights with this decay per step (the
             effective decay ramps up as ``min(ema_decay, (1 + step) / (10 + step))``); validation and the
             saved inference weights are the average, ``train_state.pt`` keeps both. 0 turns it off.
@@ -507,6 +508,14 @@ def acted_on(text: str, object_names: list[str]) -> str | None:
     overlap ("place the pink cup near the blue bowl": "pink cup"); None when it names none (whole words)."""
     found = [(m.start(), -len(n), n) for n in object_names if (m := _mention(n, text))]
     return min(found)[2] if found else None
+
+
+def aimed_at(text: str, object_names: list[str]) -> str | None:
+    """The scene name in ``text`` of the object its motion is aimed at, the pointer loss's target: where it
+    names a destination, that ("place the pink cup near the blue bowl": "blue bowl", the object whose pose
+    says where to go once the cup is in hand); otherwise the object acted on (:func:`acted_on`)."""
+    _, near, destination = text.partition(" near ")
+    return (near and acted_on(destination, object_names)) or acted_on(text, object_names)
 
 
 def name_swap_table(
@@ -998,10 +1007,10 @@ def train(
         pool_emb = torch.from_numpy(swap_embedder.embed(pool))
     tensors = _Tensors(data, policy_cfg, instr_emb)
     pointer_target_t = None
-    if cfg.pointer_loss > 0:  # the object each recorded instruction acts on (augmentation keeps it)
+    if cfg.pointer_loss > 0:  # the object each recorded instruction aims at (augmentation keeps it)
         names_at = {n: i for i, n in enumerate(data.object_names)}
-        acted = [acted_on(text, data.object_names) for text in data.vocabulary]
-        pointer_target_t = torch.tensor([-1 if a is None else names_at[a] for a in acted])
+        aims = [aimed_at(text, data.object_names) for text in data.vocabulary]
+        pointer_target_t = torch.tensor([-1 if a is None else names_at[a] for a in aims])
     sample_weights = None
     if cfg.balance > 0:
         w = balanced_sample_weights(
