@@ -511,11 +511,13 @@ def acted_on(text: str, object_names: list[str]) -> str | None:
 
 
 def aimed_at(text: str, object_names: list[str]) -> str | None:
-    """The scene name in ``text`` of the object its motion is aimed at, the pointer loss's target: where it
-    names a destination, that ("place the pink cup near the blue bowl": "blue bowl", the object whose pose
-    says where to go once the cup is in hand); otherwise the object acted on (:func:`acted_on`)."""
+    """The scene name in ``text`` of the object its motion is aimed at, the pointer loss's target: for a
+    place near another object, that one ("place the pink cup near the blue bowl": "blue bowl", the object
+    whose pose says where to go once the cup is in hand); otherwise the object acted on (:func:`acted_on`;
+    the coarse "move the pink cup near the blue bowl" starts by going to the cup)."""
     _, near, destination = text.partition(" near ")
-    return (near and acted_on(destination, object_names)) or acted_on(text, object_names)
+    placing = near and text.startswith("place ")
+    return (placing and acted_on(destination, object_names)) or acted_on(text, object_names)
 
 
 def name_swap_table(
