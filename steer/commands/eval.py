@@ -16,7 +16,7 @@ Suites (``--suite``, or ``all``):
 
 Asked for by name only (not in ``all``): ``sides`` ("grasp X from the left side"; the executed side) and
 ``move_near`` (the cup, the can and the block carried to the blue bowl: grasp, lift, "place X near the blue
-bowl", or the coarse "move X near blue bowl"; success and how much nearer the bowl it ended).
+bowl", or the coarse "move X near blue bowl"; success, the gap left to the bowl and the distance moved).
 
 A checkpoint trained on dense labels is sent STEER's primitive instructions; one trained with ``--labels
 original`` is sent coarse tasks (and, for steerability, the same dense grasp command: it has no other way to
