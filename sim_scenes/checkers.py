@@ -42,10 +42,15 @@ def lifted(env: TabletopEnv, name: str, min_height: float = 0.05) -> bool:
     return bool(env.is_grasped(name) and env.object_pose(name)[2] - z0 > min_height)
 
 
+def footprint_gap(env: TabletopEnv, name: str, other: str) -> float:
+    """The gap between the two objects' footprints on the table (metres; negative where they overlap)."""
+    d = np.linalg.norm(env.object_pose(name)[:2] - env.object_pose(other)[:2])
+    return float(d - env.geometry[name].radius - env.geometry[other].radius)
+
+
 def near(env: TabletopEnv, name: str, other: str, max_gap: float = 0.10) -> bool:
     """The gap between the two objects' footprints is at most ``max_gap`` metres."""
-    d = np.linalg.norm(env.object_pose(name)[:2] - env.object_pose(other)[:2])
-    return bool(d - env.geometry[name].radius - env.geometry[other].radius < max_gap)
+    return footprint_gap(env, name, other) < max_gap
 
 
 def balls_in_cup(env: TabletopEnv, cup: str) -> int:

@@ -37,6 +37,13 @@ KIND_APPROACHES: dict[str, tuple[str, ...]] = {
     "block": ("top-down",),
 }
 
+
+def default_grasp(kind: str) -> str:
+    """The approach a task that names none grasps ``kind`` with (the stub planner's programs, the move-near
+    evaluation): from the side where the kind allows it, else from the top (an unknown kind too)."""
+    return "side" if "side" in KIND_APPROACHES.get(kind, ()) else "top-down"
+
+
 #: Kinds that can be stood upright or laid down (reoriented in the hand).
 REORIENTABLE: tuple[str, ...] = ("cup", "can")
 

@@ -81,9 +81,11 @@ def _q(s: str) -> str:
 def program_for(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None = None) -> str:
     """The stub planner's program for a parsed task (``kinds``: object name -> kind; ``pour_side``: the
     side to name in the pour's grasp, or None for the plain "side")."""
+    from sim_scenes.objects import default_grasp
+
     o = _q(spec.obj)
     kind = kinds.get(spec.obj, "")
-    grip = '"side"' if kind in ("cup", "can", "potted_plant") else '"top-down"'
+    grip = _q(default_grasp(kind))
     lines = [f"# task: {spec.text or spec.kind}"]
     if spec.kind == "pour":
         side = f", side={_q(pour_side)}" if pour_side else ""

@@ -394,14 +394,16 @@ def side_trials(episodes: int, seed: int) -> list[Trial]:
     return trials
 
 
-#: The destination of the move-near suite, and the grasp the stub planner takes for each object it carries.
+#: The destination of the move-near suite, and the kinds it carries there.
 MOVE_NEAR_DESTINATION = "blue bowl"
-MOVE_NEAR_GRASPS: dict[str, str] = {"cup": "side", "can": "side", "block": "top-down"}
+MOVE_NEAR_KINDS: tuple[str, ...] = ("cup", "can", "block")
 
 
 def move_near_trials(episodes: int, seed: int) -> list[Trial]:
     """Carry each object to the blue bowl: grasp, lift, "place X near the blue bowl" (dense; the grasp the
-    stub planner takes) or the coarse "move X near blue bowl" (original)."""
+    stub planner takes, :func:`sim_scenes.objects.default_grasp`) or the coarse "move X near blue bowl"
+    (original)."""
+    from sim_scenes.objects import default_grasp
     from sim_scenes.tabletop import scene_config
 
     bowl = MOVE_NEAR_DESTINATION
@@ -409,20 +411,18 @@ def move_near_trials(episodes: int, seed: int) -> list[Trial]:
     def score(env: Any, log: EpisodeLog, obj: str) -> dict[str, Any]:
         from sim_scenes import checkers
 
-        xy, bowl_xy = env.object_pose(obj)[:2], env.object_pose(bowl)[:2]
-        gap = np.linalg.norm(xy - bowl_xy) - env.geometry[obj].radius - env.geometry[bowl].radius
         return {
             "success": checkers.task_success(env, "move_near", obj, bowl),
             "partial": obj in log.grasped,
-            "gap_cm": round(100 * float(gap), 1),  # between the footprints at the end
+            "gap_cm": round(100 * checkers.footprint_gap(env, obj, bowl), 1),  # at the end
             "moved_cm": round(100 * checkers.moved(env, obj), 1),  # a block set down where it stood: ~0
         }
 
     trials = []
     for spec in scene_config("tabletop").objects:
-        if spec.kind not in MOVE_NEAR_GRASPS:
+        if spec.kind not in MOVE_NEAR_KINDS:
             continue
-        obj, approach = spec.name, MOVE_NEAR_GRASPS[spec.kind]
+        obj, approach = spec.name, default_grasp(spec.kind)
         programs = {
             "dense": [
                 *_grasp_then_lift(obj, approach),
