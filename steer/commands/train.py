@@ -78,10 +78,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "--val-samples",
         type=int,
-        default=20000,
+        default=5000,
         metavar="N",
         help="validate on a fixed subset of N validation samples until the last step, which uses all of "
-        "them (default 20000; 0: all of them every time; the trained weights are the same either way)",
+        "them (default 5000; 0: all of them every time; the trained weights are the same either way)",
     )
     p.add_argument("--save-every", type=int, default=500, help="checkpoint interval in steps (default 500)")
     p.add_argument(

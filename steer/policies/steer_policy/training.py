@@ -86,8 +86,9 @@ class TrainConfig:
             samples, drawn once from ``seed`` (so every point of the curve is measured on the same samples);
             the last step's validation, what ``train_log.json`` reports, uses all of them. On the shipped
             recipe's first 10,000 steps (68,097 validation samples) validating all of them every 250 steps
-            made the run 848 s instead of 672 s (session 25, the same data and VM). 0 validates on all of
-            them every time. Neither changes the trained weights.
+            made the run 848 s instead of 672 s with 20,000 (session 25, the same data and VM); the default
+            5000 (session 37) leaves the curve's points where they were at a quarter of their cost. 0
+            validates on all of them every time. None of these changes the trained weights.
         save_every: checkpoint interval in steps.
         resume: continue from ``out/train_state.pt``.
         name_augment: probability that a training sample's instruction names its object by a paraphrase
@@ -143,7 +144,7 @@ class TrainConfig:
     seed: int = 0
     val_fraction: float = 0.15
     eval_every: int = 250
-    val_samples: int = 20000
+    val_samples: int = 5000
     save_every: int = 500
     resume: bool = False
     name_augment: float = 0.3
