@@ -136,6 +136,7 @@ def bench_training(dataset: Path, steps: int) -> float:
         compute_loss,
         load_training_data,
     )
+    from steer_common.memory import keep_freed_memory
 
     cfg = TrainConfig(dataset=dataset, out=Path(tempfile.mkdtemp()))
     data = load_training_data(dataset, "dense")
@@ -151,6 +152,7 @@ def bench_training(dataset: Path, steps: int) -> float:
     batches = [torch.randint(0, t.frame.numel(), (cfg.batch_size,), generator=gen) for _ in range(steps)]
 
     model.train()
+    keep_freed_memory()  # as steer train does before its loop
     t0 = time.perf_counter()
     for idx in batches:
         loss, _ = compute_loss(model, t, names, idx)

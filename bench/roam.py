@@ -109,6 +109,9 @@ def bench_learner(n: int, critics: int = 10, hidden: tuple[int, ...] = (256, 256
 
     from steer.rl.buffer import ReplayBuffer
     from steer.rl.sac import SAC, SACConfig
+    from steer_common.memory import keep_freed_memory
+
+    keep_freed_memory()  # as the learners' loops do (steer.rl.loop.train_online, ROAM's fine-tuning and lives)
 
     rng = np.random.default_rng(0)
     buf = ReplayBuffer(44, 12, 4096)

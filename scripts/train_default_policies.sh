@@ -52,8 +52,8 @@ train() {  # train OUT LABELS [steer train options...]
   shift 2
   [ -f "$WORK/$out/train_state.pt" ] && resume=(--resume)
   "$STEER" train --dataset "${DATA[@]}" --out "$WORK/$out" --labels "$labels" --balance 0.5 \
-    --seed 2 --threads "$THREADS" --no-progress "${resume[@]}" "$@"
-}
+    --seed 2 --threads "$THREADS" --eval-every 1000 --no-progress "${resume[@]}" "$@"
+}  # validating every 1000 steps, not 250, changes no weight and saves about 40 s of the three stages
 THREADS=1  # stages 1 and 2 train the two checkpoints side by side, one torch thread each
 train steer_s19 dense --steps 10000 > "$WORK/train_steer_s19.log" 2>&1 &
 train rt1_s19 original --steps 10000 > "$WORK/train_rt1_s19.log" 2>&1 &

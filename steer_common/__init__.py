@@ -1,4 +1,5 @@
-"""Shared low-level helpers: rotations and dataset I/O.
+"""Shared low-level helpers: rotations, dataset I/O, the machine a benchmark ran on, and the allocator setting
+that training loops share (:func:`steer_common.memory.keep_freed_memory`).
 
 This package imports none of the project's other packages, so every layer (sim_scenes, relabel, steer,
 skills_api) may depend on it.

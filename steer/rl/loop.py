@@ -21,6 +21,7 @@ from steer.rl.buffer import ReplayBuffer, sample_symmetric
 from steer.rl.checkpoint import atomic_write_bytes, load_checkpoint, save_checkpoint
 from steer.rl.errors import CheckpointError
 from steer.rl.sac import SAC
+from steer_common.memory import keep_freed_memory
 
 
 class Env(Protocol):
@@ -112,6 +113,7 @@ def train_online(
     ep_ret, ep_len = 0.0, 0
     warm = 0 if prior is not None and len(prior) else config.start_steps
     t0 = time.perf_counter() - stats.wall_s
+    keep_freed_memory()  # each update frees what the next allocates again: keep it mapped (about 25% faster)
     while stats.step < config.steps:
         action = rng.uniform(-1, 1, agent.act_dim).astype(np.float32) if stats.step < warm else agent.act(obs)
         nxt, rew, term, trunc, _ = env.step(action)

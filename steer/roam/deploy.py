@@ -43,6 +43,7 @@ from steer.roam.behaviors import BehaviorSet
 from steer.roam.errors import RoamError
 from steer.roam.finetune import FinetuneConfig, cross_entropy_term, finetune_critics, labelled_states
 from steer.roam.selection import BehaviorStack, FastValues
+from steer_common.memory import keep_freed_memory
 
 METHODS = ("roam", "roam_noft", "hlc", "rlpd", "walking")
 CEILINGS = ("oracle",)
@@ -287,6 +288,7 @@ def _run_life(
     fast = FastValues(stack, seed=cfg.seed) if stack is not None else None  # shares the stack's weights
     rng = np.random.default_rng(cfg.seed)
     env = make_life_env(suite, prepared.spring_reference)
+    keep_freed_memory()  # online fine-tuning frees and allocates the same tensors every step: keep them mapped
     obs, _ = env.reset(seed=cfg.seed)
     res = LifeResult(prepared.method, suite_name, cfg.seed, cfg.cap, False, 0, 0.0, 0.0)
     finetune = cfg.online_finetune and prepared.finetune

@@ -23,6 +23,7 @@ from steer.rl.buffer import ReplayBuffer
 from steer.rl.sac import SAC
 from steer.roam.behaviors import Behavior, BehaviorSet
 from steer.roam.selection import BehaviorStack, softmax_probs
+from steer_common.memory import keep_freed_memory
 
 
 @dataclass
@@ -75,6 +76,7 @@ def finetune_critics(
     rng = np.random.default_rng(cfg.seed)
     stack = BehaviorStack(agents, cfg.n_actions, seed=cfg.seed)
     n = len(agents)
+    keep_freed_memory()  # the updates' tensors, freed and allocated again every step, stay mapped
     for step in range(cfg.steps):
         states, labels = labelled_states(buffers, cfg.ce_states_per_behavior, rng)
         others = stack.values(states)  # (n, S), no grad

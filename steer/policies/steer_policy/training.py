@@ -899,6 +899,7 @@ def train(
 
     from steer.policies.steer_policy.embeddings import TextEmbedder, code_sides
     from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel, save_pretrained
+    from steer_common.memory import keep_freed_memory
 
     if not 0.0 <= cfg.balance <= 1.0:
         raise TrainingConfigError(
@@ -1120,6 +1121,7 @@ def train(
 
         bar = tqdm(total=cfg.steps, initial=start, desc="train", unit="step")
     model.train()
+    keep_freed_memory()  # each step frees what the next allocates again: keep it mapped (8-15% of a step)
     step = start
     interrupted = False
     t_loop = time.perf_counter()
