@@ -154,10 +154,11 @@ def bench_training(dataset: Path, steps: int) -> float:
     model.train()
     keep_freed_memory()  # as steer train does before its loop
     t0 = time.perf_counter()
-    for idx in batches:
-        loss, _ = compute_loss(model, t, names, idx)
+    for idx in batches:  # as steer train's loop, less its augmentations
+        loss, _ = compute_loss(model, t, names, idx, details=False)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
     train_sps = steps / (time.perf_counter() - t0)
     t0 = time.perf_counter()

@@ -289,6 +289,42 @@ def test_training_data_labels(datasets, cache_dir):
     assert (~dense.sample_act).sum() > 0 and dense.sample_done[~dense.sample_act].all()
 
 
+def test_the_training_loops_loss_is_the_detailed_one(datasets, cache_dir):
+    """``compute_loss(..., details=False)`` (what the training loop calls) gives the same loss, and gradient,
+    as the detailed call the validation makes, with the loss alone in its metrics."""
+    import torch
+
+    from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.embeddings import TextEmbedder
+    from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel
+    from steer.policies.steer_policy.training import _Tensors, action_range, compute_loss, load_training_data
+
+    data = load_training_data(datasets[1], "dense")
+    low, high = action_range(data.actions)
+    cfg = SteerPolicyConfig(d_model=32, n_heads=2, n_bins=21, action_low=low, action_high=high)
+    embedder = TextEmbedder()
+    t = _Tensors(data, cfg, embedder.embed(data.vocabulary))
+    names = torch.from_numpy(embedder.embed(data.object_names))
+    torch.manual_seed(0)
+    model = SteerPolicyModel(cfg).train()
+    idx = torch.arange(min(64, t.frame.numel()))
+    results = []
+    for details in (True, False):
+        model.zero_grad(set_to_none=True)
+        torch.manual_seed(3)  # the same dropout
+        loss, metrics = compute_loss(model, t, names, idx, details=details)
+        loss.backward()
+        results.append(
+            (loss.detach(), metrics, [p.grad.clone() for p in model.parameters() if p.grad is not None])
+        )
+    (loss, full, grads), (lean_loss, lean, lean_grads) = results
+    assert torch.equal(loss, lean_loss) and full["loss"] == lean["loss"] == float(loss)
+    assert lean.keys() == {"loss"} and {"arm", "gripper", "done", "arm_acc_1bin"} <= full.keys()
+    assert len(grads) == len(lean_grads) > 0 and all(
+        torch.equal(a, b) for a, b in zip(grads, lean_grads, strict=True)
+    )
+
+
 def test_datasets_merge_into_one(datasets, cache_dir):
     """Two datasets train as one: episodes renumbered after each other, vocabularies merged, objects checked."""
     import dataclasses

@@ -712,6 +712,7 @@ def compute_loss(
     instr: Any = None,
     pointer_target: Any = None,
     pointer_weight: float = 0.0,
+    details: bool = True,
 ) -> tuple[Any, dict[str, float]]:
     """Loss of samples ``idx``: arm-bin cross-entropy + gripper cross-entropy (action samples) + termination BCE.
 
@@ -721,7 +722,8 @@ def compute_loss(
 
     ``instr`` overrides the samples' instruction indices (name augmentation); default: their own.
     ``pointer_target`` ``(B,)`` (the object each sample's instruction acts on, -1 for none) adds
-    ``pointer_weight`` x the cross-entropy of the target pointer against it.
+    ``pointer_weight`` x the cross-entropy of the target pointer against it. With ``details=False`` the
+    metrics hold the loss alone (all the training loop records; the rest cost 0.35 ms a step).
 
     Returns:
         ``(loss tensor, metrics)`` with ``loss``, ``arm``, ``gripper``, ``done`` and accuracies.
@@ -749,6 +751,8 @@ def compute_loss(
         picked = out["pointer"][named, pointer_target[named]]
         pointer = -torch.log(picked.clamp_min(1e-8)).sum() / named.sum().clamp_min(1)
         loss = loss + pointer_weight * pointer
+    if not details:
+        return loss, {"loss": loss.item()}
     with torch.no_grad():
         near = ((out["arm"].argmax(-1) - t.bins[fr]).abs() <= 1).float().mean(1)
         pred_done = out["done"] > 0
@@ -1157,7 +1161,9 @@ def train(
                 names[rows, target[rows]] = pool_emb[made_up[rows, 0]]
                 instr = torch.where(renamed, swap_table_t[instr, made_up[:, 0]], instr)
             pointer_target = None if pointer_target_t is None else pointer_target_t[tensors.instr[batch_idx]]
-            loss, m = compute_loss(model, tensors, names, batch_idx, instr, pointer_target, cfg.pointer_loss)
+            loss, m = compute_loss(
+                model, tensors, names, batch_idx, instr, pointer_target, cfg.pointer_loss, details=False
+            )
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
