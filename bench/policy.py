@@ -10,7 +10,8 @@
   beside going through ``TransformerEncoderLayer.forward``, each pair timed alternately in the same run.
 - **Training throughput**: optimizer steps/s of ``steer train``'s loop at the default batch size on
   ``--dataset`` (a relabeled dataset; default: the shipped checkpoint's record of its training run when the
-  dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead).
+  dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead),
+  and the loss alone (what the loop computes) beside the loss with the accuracies validation logs.
 - **Default training wall-clock** (target at most 20 minutes on 2 cores): read from the shipped
   checkpoint's ``train_log.json`` (``steps_per_second`` and ``seconds`` of the run that produced it, plus,
   for a warm start, ``init_steps`` and ``init_seconds`` of the runs before it), and projected from this run's
@@ -170,6 +171,18 @@ def bench_training(dataset: Path, steps: int) -> float:
         f"training: {train_sps:.1f} steps/s at batch {cfg.batch_size} ({train_sps * cfg.batch_size:,.0f} samples/s, "
         f"torch threads {torch.get_num_threads()}); forward only (same batches): {fwd_sps:.1f} steps/s, "
         f"ratio {train_sps / fwd_sps:.2f}"
+    )
+    # The loss alone (what steer train's loop asks for since session 41) beside the loss with the accuracies
+    # validation logs, timed alternately on the same batch.
+    with torch.no_grad():
+        lean_ms, detailed_ms = _paired_median_ms(
+            lambda: compute_loss(model, t, names, batches[0], details=False),
+            lambda: compute_loss(model, t, names, batches[0]),
+            steps,
+        )
+    print(
+        f"  loss: {lean_ms:.2f} ms alone, {detailed_ms:.2f} ms with the accuracies; "
+        f"{detailed_ms - lean_ms:.2f} ms a step saved, ratio {detailed_ms / lean_ms:.3f}"
     )
     return train_sps
 

@@ -723,7 +723,7 @@ def compute_loss(
     ``instr`` overrides the samples' instruction indices (name augmentation); default: their own.
     ``pointer_target`` ``(B,)`` (the object each sample's instruction acts on, -1 for none) adds
     ``pointer_weight`` x the cross-entropy of the target pointer against it. With ``details=False`` the
-    metrics hold the loss alone (all the training loop records; the rest cost 0.35 ms a step).
+    metrics hold the loss alone (all the training loop records; the rest cost about 0.4 ms a step).
 
     Returns:
         ``(loss tensor, metrics)`` with ``loss``, ``arm``, ``gripper``, ``done`` and accuracies.
@@ -1125,7 +1125,7 @@ def train(
 
         bar = tqdm(total=cfg.steps, initial=start, desc="train", unit="step")
     model.train()
-    keep_freed_memory()  # each step frees what the next allocates again: keep it mapped (8-15% of a step)
+    keep_freed_memory()  # each step frees what the next allocates again: keep it mapped (stage 1: 1.7%)
     step = start
     interrupted = False
     t_loop = time.perf_counter()
