@@ -11,7 +11,9 @@
 - **Training throughput**: optimizer steps/s of ``steer train``'s loop at the default batch size on
   ``--dataset`` (a relabeled dataset; default: the shipped checkpoint's record of its training run when the
   dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead),
-  and the loss alone (what the loop computes) beside the loss with the accuracies validation logs.
+  and the loss alone (what the loop computes) beside the loss with the accuracies validation logs, and the
+  loop on one torch thread beside two threads with LayerNorm's backward on one (the same weights,
+  ``steer train --threads 2 --reduce-threads 1``), in alternate blocks of 10 steps.
 - **Default training wall-clock** (target at most 20 minutes on 2 cores): read from the shipped
   checkpoint's ``train_log.json`` (``steps_per_second`` and ``seconds`` of the run that produced it, plus,
   for a warm start, ``init_steps`` and ``init_seconds`` of the runs before it), and projected from this run's
@@ -130,6 +132,7 @@ def bench_training(dataset: Path, steps: int) -> float:
     from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
     from steer.policies.steer_policy.embeddings import TextEmbedder
     from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel
+    from steer.policies.steer_policy.threads import layer_norm_backward_threads, torch_threads
     from steer.policies.steer_policy.training import (
         TrainConfig,
         _Tensors,
@@ -183,6 +186,27 @@ def bench_training(dataset: Path, steps: int) -> float:
     print(
         f"  loss: {lean_ms:.2f} ms alone, {detailed_ms:.2f} ms with the accuracies; "
         f"{detailed_ms - lean_ms:.2f} ms a step saved, ratio {detailed_ms / lean_ms:.3f}"
+    )
+    # The weights of a one-thread run, trained on one thread and on two with LayerNorm's backward on one
+    # (steer train --threads 2 --reduce-threads 1; .threads): blocks of 10 steps of the loop, alternately.
+    threads = torch.get_num_threads()
+    hooks = layer_norm_backward_threads(model, 1)  # on one thread a no-op, so the two differ only in threads
+
+    def block(n: int) -> None:
+        with torch_threads(n):
+            for idx in batches[:10]:
+                loss, _ = compute_loss(model, t, names, idx, details=False)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+                opt.step()
+
+    one_ms, two_ms = _paired_median_ms(lambda: block(1), lambda: block(2), max(1, steps // 10))
+    for h in hooks:
+        h.remove()
+    print(
+        f"  one-thread weights: {1e4 / one_ms:.1f} steps/s on 1 thread, {1e4 / two_ms:.1f} on 2 with LayerNorm's "
+        f"backward on 1 (--reduce-threads 1), ratio {one_ms / two_ms:.2f} (torch threads back to {threads})"
     )
     return train_sps
 

@@ -6,8 +6,9 @@
 # 1. collect 1440 scripted demonstrations, half their places pressed onto the table (three collections of the
 # 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
-# baseline (the same frames with their original coarse tasks) on all four as one, side by side, one torch
-# thread each (the checkpoints shipped in session 19: steer_s19, rt1_s19), 4. collect 1160 more (240 picks of
+# baseline (the same frames with their original coarse tasks) on all four as one, one after the other, each
+# with the weights of a one-thread run on two threads (`--threads 2 --reduce-threads 1`; the checkpoints
+# shipped in session 19, trained side by side on one thread each: steer_s19, rt1_s19), 4. collect 1160 more (240 picks of
 # the pink cup and the red can, the demonstrator coming from the lower neighbour's side where both sides are
 # blocked, `--lower-blockers`, seed 11; 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and the
 # can, three in four lying with the top towards the midline, seed 13; 240 side picks of the cup and the can
@@ -52,12 +53,15 @@ train() {  # train OUT LABELS [steer train options...]
   shift 2
   [ -f "$WORK/$out/train_state.pt" ] && resume=(--resume)
   "$STEER" train --dataset "${DATA[@]}" --out "$WORK/$out" --labels "$labels" --balance 0.5 \
-    --seed 2 --threads "$THREADS" --eval-every 1000 --no-progress "${resume[@]}" "$@"
+    --seed 2 --threads 2 "${REDUCE[@]}" --eval-every 1000 --no-progress "${resume[@]}" "$@"
 }  # validating every 1000 steps, not 250, changes no weight and saves about 40 s of the three stages
-THREADS=1  # stages 1 and 2 train the two checkpoints side by side, one torch thread each
-train steer_s19 dense --steps 10000 > "$WORK/train_steer_s19.log" 2>&1 &
-train rt1_s19 original --steps 10000 > "$WORK/train_rt1_s19.log" 2>&1 &
-wait
+# Stages 1 and 2 were trained on one torch thread each, the two checkpoints side by side. LayerNorm's
+# backward is the one kernel whose sums depend on the thread count: run on one thread (--reduce-threads 1),
+# it gives two-thread runs the one-thread weights bit for bit (session 42), and each run, one after the
+# other, gets both cores.
+REDUCE=(--reduce-threads 1)
+train steer_s19 dense --steps 10000 > "$WORK/train_steer_s19.log" 2>&1
+train rt1_s19 original --steps 10000 > "$WORK/train_rt1_s19.log" 2>&1
 tail -n 4 "$WORK/train_steer_s19.log" "$WORK/train_rt1_s19.log"
 
 # stage 2 (session 31): each side grasp's side named in its instruction (relabel --name-sides), where
@@ -77,10 +81,9 @@ DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/upright13_steer" "$WORK
 # 14,000); the named side given a direction of its own in the instruction embedding (--side-code)
 # both checkpoints close their gripper at p(close) > 0.6 (--close-threshold, inference only; session 32)
 train steer_s31 dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 --side-code 1.0 \
-  --close-threshold 0.6 > "$WORK/train_steer_s31.log" 2>&1 &
+  --close-threshold 0.6 > "$WORK/train_steer_s31.log" 2>&1
 train rt1_s31 original --init "$WORK/rt1_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
-  --close-threshold 0.6 > "$WORK/train_rt1_s31.log" 2>&1 &
-wait
+  --close-threshold 0.6 > "$WORK/train_rt1_s31.log" 2>&1
 tail -n 4 "$WORK/train_steer_s31.log" "$WORK/train_rt1_s31.log"
 
 # stage 3 (sessions 33-36): the object's name made to matter, so that a new object is grasped by its own name.
@@ -89,12 +92,12 @@ tail -n 4 "$WORK/train_steer_s31.log" "$WORK/train_rt1_s31.log"
 # side), half the samples' objects renamed to made-up names in instruction and tokens alike (--name-swap 0.5),
 # a cross-entropy term teaching the target pointer which object the instruction aims at (--pointer-loss 1.0:
 # the object acted on, or the destination of "place X near Y"), and the sentence encoder's instruction-to-name
-# similarity added to that pointer (--name-match 10). Two torch threads, one run after the other: training
-# with one thread and with two is not bit-identical, and the shipped weights were trained with two.
+# similarity added to that pointer (--name-match 10). Two torch threads with their own LayerNorm sums (no
+# --reduce-threads), one run after the other: the shipped weights were trained so.
 collect sim31 31 --name-sides --episodes 320 --press-prob 0.5
 DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/sim31_steer" "$WORK/upright13_steer"
   "$WORK/side_lb_steer" "$WORK/side_lb_steer" "$WORK/sim_picks_steer" "$WORK/sim_picks_steer")
-THREADS=2
+REDUCE=()
 NAMES=(--lr 2e-4 --steps 3000 --close-radius 0.012 --name-swap 0.5 --pointer-loss 1.0 --name-match 10)
 train steer dense --init "$WORK/steer_s31" "${NAMES[@]}" > "$WORK/train_steer.log" 2>&1
 train rt1_baseline original --init "$WORK/rt1_s31" "${NAMES[@]}" > "$WORK/train_rt1.log" 2>&1

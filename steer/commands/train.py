@@ -208,6 +208,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "(default 0.25; 0 weighs all equally)",
     )
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument(
+        "--reduce-threads",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run LayerNorm's backward, the one kernel whose sums depend on the thread count, on N threads and "
+        "the rest on --threads: --threads 2 --reduce-threads 1 trains the weights of a --threads 1 run bit for "
+        "bit, faster (the recipe's stages 1 and 2); default 0: all on --threads",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -281,6 +290,7 @@ def run(args: argparse.Namespace) -> int:
         init=Path(args.init) if args.init else None,
         close_radius=args.close_radius,
         close_threshold=args.close_threshold,
+        reduce_threads=args.reduce_threads,
     )
     try:
         result = train(cfg, progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
@@ -328,6 +338,7 @@ _OPTION_OF_FIELD = {
     "side_code": "--side-code",
     "name_match": "--name-match",
     "val_samples": "--val-samples",
+    "reduce_threads": "--reduce-threads",
 }
 
 

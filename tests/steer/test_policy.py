@@ -504,6 +504,66 @@ def test_resume_gives_the_same_result(datasets, cache_dir, tmp_path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_layer_norm_backward_threads_gives_the_one_thread_gradients():
+    """On two threads LayerNorm's weight and bias gradients are two partial sums added; hooked, its backward
+    runs on one thread (the sums of a one-thread run) and the count is set back after it."""
+    import torch
+
+    from steer.policies.steer_policy.threads import layer_norm_backward_threads, torch_threads
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(128 * 9, 64, generator=g, requires_grad=True)  # a batch of 128 samples' 9 tokens
+    dy = torch.randn(128 * 9, 64, generator=g)
+    norm = torch.nn.LayerNorm(64)
+
+    def backward(threads: int, hooked: bool) -> tuple[list, int]:
+        handles = layer_norm_backward_threads(norm, 1) if hooked else []
+        norm.zero_grad(set_to_none=True)
+        x.grad = None
+        with torch_threads(threads):
+            norm(x).backward(dy)
+            after = torch.get_num_threads()
+        for h in handles:
+            h.remove()
+        return [norm.weight.grad.clone(), norm.bias.grad.clone(), x.grad.clone()], after
+
+    one, _ = backward(1, hooked=False)
+    two, _ = backward(2, hooked=False)
+    hooked, threads_after = backward(2, hooked=True)
+    if all(torch.equal(a, b) for a, b in zip(one, two, strict=True)):
+        pytest.skip("this torch's LayerNorm backward gives the same sums on one thread and on two")
+    assert torch.equal(two[2], one[2])  # the input's gradient never differed: row by row
+    assert all(torch.equal(a, b) for a, b in zip(hooked, one, strict=True))
+    assert threads_after == 2
+
+
+def test_reduce_threads_trains_the_one_thread_weights_on_two_threads(datasets, cache_dir, tmp_path):
+    """``reduce_threads=1`` on two threads: the weights and losses of a one-thread run, bit for bit."""
+    import json
+
+    import torch
+    from safetensors.torch import load_file
+
+    from steer.policies.steer_policy.errors import TrainingConfigError
+    from steer.policies.steer_policy.threads import torch_threads
+    from steer.policies.steer_policy.training import train
+
+    kw = dict(steps=20, save_every=20, eval_every=10, batch_size=128, val_fraction=0.5)
+    with torch_threads(1):
+        one = train(_cfg(datasets[1], tmp_path / "one", **kw), progress=False)
+    with torch_threads(2):
+        two = train(_cfg(datasets[1], tmp_path / "two", reduce_threads=1, **kw), progress=False)
+    assert two.history == one.history
+    a = load_file(str(tmp_path / "one" / "model.safetensors"))
+    b = load_file(str(tmp_path / "two" / "model.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    log = json.loads((tmp_path / "two" / "train_log.json").read_text())
+    assert (log["threads"], log["reduce_threads"]) == (2, 1)
+    with pytest.raises(TrainingConfigError, match="reduce_threads"):
+        train(_cfg(datasets[1], tmp_path / "bad", reduce_threads=-1, **kw), progress=False)
+    assert not (tmp_path / "bad").exists()
+
+
 def test_validation_subset_leaves_the_weights_and_the_final_validation_unchanged(
     datasets, cache_dir, tmp_path
 ):

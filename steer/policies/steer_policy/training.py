@@ -131,6 +131,11 @@ class TrainConfig:
             (:attr:`SteerPolicyConfig.close_threshold`), an inference-only setting; None keeps the default,
             or with ``init`` the warm start's. Weights trained with ``close_radius`` say "close" with
             confidence at the closing pose, and a low threshold then closes a centimetre or two short of it.
+        reduce_threads: run LayerNorm's backward, the one kernel of the step whose sums depend on the thread
+            count, on this many threads (:mod:`.threads`), the rest of the step on torch's own count: with 1,
+            a run on two threads gets the weights of a one-thread run bit for bit (tested), faster. 0
+            (default) leaves LayerNorm on torch's count too. Like the thread count, not part of a run's
+            identity: resuming with another changes the weights from there on.
     """
 
     dataset: Path | list[Path]
@@ -157,11 +162,12 @@ class TrainConfig:
     init: Path | None = None
     close_radius: float = 0.0
     close_threshold: float | None = None
+    reduce_threads: int = 0
 
     def identity(self) -> dict[str, Any]:
         """The fields a resumed run must share with the saved one (everything but ``steps`` and ``resume``)."""
         d = asdict(self)
-        for k in ("steps", "resume", "out", "eval_every", "val_samples", "save_every"):
+        for k in ("steps", "resume", "out", "eval_every", "val_samples", "save_every", "reduce_threads"):
             d.pop(k)
         # options added after runs were saved are left out at their defaults, so those runs resume
         for key in ("ema_decay", "balance", "init", "close_radius", "name_swap", "pointer_loss"):
@@ -903,6 +909,7 @@ def train(
 
     from steer.policies.steer_policy.embeddings import TextEmbedder, code_sides
     from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel, save_pretrained
+    from steer.policies.steer_policy.threads import layer_norm_backward_threads
     from steer_common.memory import keep_freed_memory
 
     if not 0.0 <= cfg.balance <= 1.0:
@@ -925,6 +932,11 @@ def train(
         raise TrainingConfigError(
             f"val_samples must be >= 0 (0 validates on every validation sample each time), got "
             f"{cfg.val_samples}"
+        )
+    if cfg.reduce_threads < 0:
+        raise TrainingConfigError(
+            f"reduce_threads must be >= 0 (0: LayerNorm's backward on torch's thread count), got "
+            f"{cfg.reduce_threads}"
         )
     if not 0.0 <= cfg.ema_decay < 1.0:
         raise TrainingConfigError(
@@ -1125,6 +1137,8 @@ def train(
 
         bar = tqdm(total=cfg.steps, initial=start, desc="train", unit="step")
     model.train()
+    # LayerNorm's gradient sums as on that many threads, and so their weights (.threads)
+    hooks = layer_norm_backward_threads(model, cfg.reduce_threads) if cfg.reduce_threads else []
     keep_freed_memory()  # each step frees what the next allocates again: keep it mapped (stage 1: 1.7%)
     step = start
     interrupted = False
@@ -1198,6 +1212,8 @@ def train(
     finally:
         if bar is not None:
             bar.close()
+        for hook in hooks:
+            hook.remove()
         for sig, handler in old_handlers.items():
             signal.signal(sig, handler)
     loop_s = time.perf_counter() - t_loop
@@ -1223,6 +1239,9 @@ def train(
         "vocabulary": data.vocabulary,
         "steps_per_second": result.steps_per_second,
         "seconds": result.seconds,
+        # the weights depend on these (.threads), though a resumed run may change them
+        "threads": torch.get_num_threads(),
+        "reduce_threads": cfg.reduce_threads,
         "validation_seconds": val_seconds,
         "validation_samples": int(val_idx.numel()),
         "first_train_loss": history["train"][0] if history["train"] else None,
