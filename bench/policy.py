@@ -13,7 +13,7 @@
   dataset is absent), beside a forward-only pass over the same batches (the backward + optimizer overhead),
   and the loss alone (what the loop computes) beside the loss with the accuracies validation logs, and the
   loop on one torch thread beside two threads with LayerNorm's backward on one (the same weights,
-  ``steer train --threads 2 --reduce-threads 1``), in alternate blocks of 10 steps.
+  ``steer train --threads 2 --reduce-threads 1``), in alternate blocks of 50 steps.
 - **Default training wall-clock** (target at most 20 minutes on 2 cores): read from the shipped
   checkpoint's ``train_log.json`` (``steps_per_second`` and ``seconds`` of the run that produced it, plus,
   for a warm start, ``init_steps`` and ``init_seconds`` of the runs before it), and projected from this run's
@@ -188,25 +188,34 @@ def bench_training(dataset: Path, steps: int) -> float:
         f"{detailed_ms - lean_ms:.2f} ms a step saved, ratio {detailed_ms / lean_ms:.3f}"
     )
     # The weights of a one-thread run, trained on one thread and on two with LayerNorm's backward on one
-    # (steer train --threads 2 --reduce-threads 1; .threads): blocks of 10 steps of the loop, alternately.
+    # (steer train --threads 2 --reduce-threads 1; .threads): blocks of 50 steps of the loop, alternately, each
+    # after 5 untimed steps (switching the count costs the first steps after it: 10-step blocks measured 0.92).
     threads = torch.get_num_threads()
     hooks = layer_norm_backward_threads(model, 1)  # on one thread a no-op, so the two differ only in threads
 
-    def block(n: int) -> None:
+    def block(n: int) -> float:
         with torch_threads(n):
-            for idx in batches[:10]:
-                loss, _ = compute_loss(model, t, names, idx, details=False)
+            for i in range(55):
+                if i == 5:
+                    t0 = time.perf_counter()
+                loss, _ = compute_loss(model, t, names, batches[i % len(batches)], details=False)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
                 opt.step()
+        return 50 / (time.perf_counter() - t0)
 
-    one_ms, two_ms = _paired_median_ms(lambda: block(1), lambda: block(2), max(1, steps // 10))
+    one, two = [], []
+    for _ in range(max(2, steps // 100)):
+        one.append(block(1))
+        two.append(block(2))
     for h in hooks:
         h.remove()
+    one_sps, two_sps = statistics.median(one), statistics.median(two)
     print(
-        f"  one-thread weights: {1e4 / one_ms:.1f} steps/s on 1 thread, {1e4 / two_ms:.1f} on 2 with LayerNorm's "
-        f"backward on 1 (--reduce-threads 1), ratio {one_ms / two_ms:.2f} (torch threads back to {threads})"
+        f"  one-thread weights: {one_sps:.1f} steps/s on 1 thread, {two_sps:.1f} on 2 with LayerNorm's backward "
+        f"on 1 (--reduce-threads 1), ratio {two_sps / one_sps:.2f} (median of {len(one)} blocks of 50 each; "
+        f"torch threads back to {threads})"
     )
     return train_sps
 

@@ -8,25 +8,26 @@
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, one after the other, each
 # with the weights of a one-thread run on two threads (`--threads 2 --reduce-threads 1`; the checkpoints
-# shipped in session 19, trained side by side on one thread each: steer_s19, rt1_s19), 4. collect 1160 more (240 picks of
-# the pink cup and the red can, the demonstrator coming from the lower neighbour's side where both sides are
-# blocked, `--lower-blockers`, seed 11; 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and the
-# can, three in four lying with the top towards the midline, seed 13; 240 side picks of the cup and the can
-# with --lower-blockers, seed 21), relabel them naming each side grasp's side (`--name-sides`), and continue
-# both checkpoints for 4000 steps (`--init`) on them and stage 1's bowl and block picks, each demonstrated
-# close extended back over the frames already at the closing pose (`--close-radius 0.012`), the named side
-# given its own direction in the instruction embedding (`--side-code 1.0`; session 31: steer_s31, rt1_s31), 5.
-# collect 320 more of the 8 default tasks (seed 31) and continue both for 3000 steps on stage 2's data, these
-# and the bowl and block picks, with the object names made to matter (`--name-swap 0.5 --pointer-loss 1.0
-# --name-match 10`): the shipped steer and rt1_baseline (session 36), 6. evaluate those on every suite
-# (steerability also on the seeds from 2000 and 3000 and the held-out seeds from 6000 and 8000, pouring also
-# on the seeds from 4000 and the held-out ones from 5000, 7000, 9000, 10000, 11000, 12000 and 13000; the
-# pour's grasp names the side with room for STEER, `steer eval --pour-side auto`; the scripted oracle beside
-# them on pouring and steerability from 3000; the named sides followed, `--suite sides`; objects carried near
-# the bowl, `--suite move_near`). Commands end on the state-based success detector (steer eval's default
-# --termination state). Each collection and training is skipped when its output exists, so an interrupted run
-# continues (`steer train --resume` picks up the last checkpoint). Copy the checkpoints (without
-# train_state.pt) into steer/assets/policies/ to ship them. About 3.8 h on 2 cores, 2.7 h of it collecting.
+# shipped in session 19, trained side by side on one thread each: steer_s19, rt1_s19), 4. collect 1160 more
+# (240 picks of the pink cup and the red can, the demonstrator coming from the lower neighbour's side where
+# both sides are blocked, `--lower-blockers`, seed 11; 480 of the 8 default tasks, seed 11; 200 stand-ups of
+# the cup and the can, three in four lying with the top towards the midline, seed 13; 240 side picks of the
+# cup and the can with --lower-blockers, seed 21), relabel them naming each side grasp's side
+# (`--name-sides`), and continue both checkpoints for 4000 steps (`--init`) on them and stage 1's bowl and
+# block picks, each demonstrated close extended back over the frames already at the closing pose
+# (`--close-radius 0.012`), the named side given its own direction in the instruction embedding (`--side-code
+# 1.0`; session 31: steer_s31, rt1_s31), 5. collect 320 more of the 8 default tasks (seed 31) and continue
+# both for 3000 steps on stage 2's data, these and the bowl and block picks, with the object names made to
+# matter (`--name-swap 0.5 --pointer-loss 1.0 --name-match 10`): the shipped steer and rt1_baseline (session
+# 36), 6. evaluate those on every suite (steerability also on the seeds from 2000 and 3000 and the held-out
+# seeds from 6000 and 8000, pouring also on the seeds from 4000 and the held-out ones from 5000, 7000, 9000,
+# 10000, 11000, 12000 and 13000; the pour's grasp names the side with room for STEER, `steer eval --pour-side
+# auto`; the scripted oracle beside them on pouring and steerability from 3000; the named sides followed,
+# `--suite sides`; objects carried near the bowl, `--suite move_near`). Commands end on the state-based
+# success detector (steer eval's default --termination state). Each collection and training is skipped when
+# its output exists, so an interrupted run continues (`steer train --resume` picks up the last checkpoint).
+# Copy the checkpoints (without train_state.pt) into steer/assets/policies/ to ship them. About 3.8 h on 2
+# cores, 2.7 h of it collecting.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-data/default_policies}
