@@ -155,15 +155,18 @@ def bench_training(dataset: Path, steps: int) -> float:
     gen = torch.Generator().manual_seed(0)
     batches = [torch.randint(0, t.frame.numel(), (cfg.batch_size,), generator=gen) for _ in range(steps)]
 
-    model.train()
-    keep_freed_memory()  # as steer train does before its loop
-    t0 = time.perf_counter()
-    for idx in batches:  # as steer train's loop, less its augmentations
+    def train_step(idx) -> None:  # as steer train's loop, less its augmentations
         loss, _ = compute_loss(model, t, names, idx, details=False)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
+
+    model.train()
+    keep_freed_memory()  # as steer train does before its loop
+    t0 = time.perf_counter()
+    for idx in batches:
+        train_step(idx)
     train_sps = steps / (time.perf_counter() - t0)
     t0 = time.perf_counter()
     with torch.no_grad():
@@ -198,11 +201,7 @@ def bench_training(dataset: Path, steps: int) -> float:
             for i in range(55):
                 if i == 5:
                     t0 = time.perf_counter()
-                loss, _ = compute_loss(model, t, names, batches[i % len(batches)], details=False)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-                opt.step()
+                train_step(batches[i % len(batches)])
         return 50 / (time.perf_counter() - t0)
 
     one, two = [], []

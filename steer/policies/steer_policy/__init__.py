@@ -8,7 +8,9 @@ Modules:
 - :mod:`.embeddings`: the offline MiniLM instruction/name embedder with a vocabulary cache;
 - :mod:`.modeling_steer_policy`: the torch model (:class:`SteerPolicyModel`) and the inference wrapper
   (:class:`SteerPolicy`, what ``steer.load_policy`` returns);
-- :mod:`.training`: ``steer train`` (dataset reading, split, loop, checkpoints, resume, curve).
+- :mod:`.training`: ``steer train`` (dataset reading, split, loop, checkpoints, resume, curve);
+- :mod:`.threads`: LayerNorm's backward on fewer threads than the rest of a step, so more threads train the
+  weights of fewer (``steer train --reduce-threads``).
 
 Nothing here imports torch at package import time.
 """
