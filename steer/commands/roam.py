@@ -48,6 +48,13 @@ def _common(p: argparse.ArgumentParser) -> None:
         "(the authors' code: a robot that has turned still gets there)",
     )
     p.add_argument("--update-every", type=int, default=1, help="online fine-tuning every N steps (default 1)")
+    p.add_argument(
+        "--utd",
+        type=int,
+        default=1,
+        help="critic updates per online fine-tuning step (default 1; the paper uses a high update-to-data "
+        "ratio, RLPD's 20, which costs about that many times the CPU per step)",
+    )
     p.add_argument("--no-online-finetune", action="store_true", help="select only, never fine-tune online")
     p.add_argument("--beta", type=float, default=0.5, help="ROAM's cross-entropy weight (default 0.5)")
     p.add_argument("--ft-steps", type=int, default=300, help="critic fine-tuning steps (default 300)")
@@ -176,6 +183,7 @@ def _configs(args: argparse.Namespace):
         goal_m=args.goal,
         goal_metric=args.goal_metric,
         update_every=args.update_every,
+        utd=args.utd,
         online_finetune=not args.no_online_finetune,
         temperature=args.temperature,
         online_values=not args.frozen_values,

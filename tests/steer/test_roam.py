@@ -319,6 +319,32 @@ def test_online_cross_entropy_keeps_a_behavior_from_taking_over_anothers_states(
         assert gap > 0.4 * gap_before, (gap_before, gap)  # measured 1.38
 
 
+@pytest.mark.parametrize("utd", [1, 3])
+def test_utd_sets_the_critic_updates_of_each_online_step(two_behaviors, utd):
+    import copy
+
+    from steer.cli import build_parser
+    from steer.commands.roam import _configs
+    from steer.roam.deploy import online_update
+
+    agents, priors = two_behaviors
+    agent = copy.deepcopy(agents[0])
+    online = _region_buffer((-1.0, 0.0), 64, seed=5)
+    cfg = DeployConfig(batch_size=16, utd=utd)
+    rng = np.random.default_rng(0)
+    before = agent.updates
+    for _ in range(4):
+        online_update(agent, 0, online, priors, None, cfg, rng)
+    assert agent.updates - before == 4 * utd
+    args = build_parser().parse_args(["roam", "bench", "--suite", "friction", "--utd", str(utd)])
+    assert _configs(args)[0].utd == utd
+
+
+def test_a_utd_below_one_is_a_typed_error(tiny_set):
+    with pytest.raises(RoamError, match="utd and update_every must be at least 1"):
+        run_life(prepare("rlpd", tiny_set[0]), "friction", DeployConfig(cap=2, utd=0))
+
+
 def test_online_cross_entropy_needs_the_value_stack(two_behaviors, tiny_set):
     from steer.roam.deploy import online_update
 
