@@ -295,7 +295,10 @@ def _run_life(
     if not 0.0 <= cfg.online_beta < 1.0:
         raise RoamError(f"online_beta must be in [0, 1), got {cfg.online_beta}")
     if cfg.utd < 1 or cfg.update_every < 1:
-        raise RoamError(f"utd and update_every must be at least 1, got {cfg.utd} and {cfg.update_every}")
+        raise RoamError(
+            f"utd and update_every must be at least 1, got {cfg.utd} and {cfg.update_every}: "
+            "pass --utd / --update-every 1 or more"
+        )
     ce_beta = (
         cfg.online_beta if prepared.method == "roam" else 0.0
     )  # ROAM's own loss; the ablations stay plain
