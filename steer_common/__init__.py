@@ -5,6 +5,15 @@ This package imports none of the project's other packages, so every layer (sim_s
 skills_api) may depend on it.
 """
 
-from steer_common.errors import SteerCommonError
+from steer_common.errors import CheckpointError, DatasetIOError, SteerCommonError
+from steer_common.files import atomic_write, atomic_write_bytes, atomic_write_text, slug
 
-__all__ = ["SteerCommonError"]
+__all__ = [
+    "CheckpointError",
+    "DatasetIOError",
+    "SteerCommonError",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "slug",
+]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import steer_common.errors
+
 
 class RLError(Exception):
     """Base class of every error :mod:`steer.rl` raises."""
@@ -15,5 +17,5 @@ class ReplayError(RLError):
     """A replay buffer was asked for something it cannot give (sampling when empty, wrong shapes)."""
 
 
-class CheckpointError(RLError):
+class CheckpointError(RLError, steer_common.errors.CheckpointError):
     """A checkpoint is missing, incomplete, corrupt, or was written for different shapes or versions."""

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import steer_common.errors
+
 
 class PolicyError(Exception):
     """Base class of every error the STEER policy raises."""
 
 
-class CheckpointError(PolicyError):
+class CheckpointError(PolicyError, steer_common.errors.CheckpointError):
     """A checkpoint directory is missing, incomplete, corrupt or from an incompatible version."""
 
 
