@@ -19,15 +19,7 @@ Example::
     print(outcome.success)
 """
 
-from skills_api.backends import (
-    BACKEND_NAMES,
-    Backend,
-    BackendResult,
-    PolicyBackend,
-    ReferenceBackend,
-    ReferenceConfig,
-    make_backend,
-)
+from skills_api.backends import BACKEND_NAMES, PolicyBackend, make_backend
 from skills_api.errors import (
     BackendUnavailable,
     InvalidCall,
@@ -78,8 +70,6 @@ __all__ = [
     "PLANNER_NAMES",
     "PROGRAM_API",
     "TASK_KINDS",
-    "Backend",
-    "BackendResult",
     "BackendUnavailable",
     "CallResult",
     "HumanPlanner",
@@ -95,8 +85,6 @@ __all__ = [
     "ProgramError",
     "ProgramRejected",
     "ProgramRun",
-    "ReferenceBackend",
-    "ReferenceConfig",
     "SandboxLimits",
     "SceneObject",
     "Session",

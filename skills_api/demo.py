@@ -9,7 +9,6 @@ sandbox on the session's backend, check the task in the simulator and record the
 from __future__ import annotations
 
 import json
-import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ from typing import Any
 from skills_api.orchestrate import TaskOutcome, format_call, run_task
 from skills_api.planners import Planner, make_planner
 from skills_api.session import Session
+from steer_common.files import slug
 
 #: The demo's tasks, pouring first (the paper's new task for seen objects).
 DEMO_TASKS: tuple[str, ...] = (
@@ -51,10 +51,6 @@ class DemoResult:
         }
 
 
-def slug(text: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:48]
-
-
 def run_demo(
     session: Session,
     out: str | Path | None,
@@ -71,7 +67,11 @@ def run_demo(
     for task in tasks:
         for seed in seeds:
             n += 1
-            record = result.out / f"{n:02d}_{slug(task)}_seed{seed}" if result.out else None
+            record = (
+                result.out / f"{n:02d}_{slug(task, '-', lower=True, max_len=48)}_seed{seed}"
+                if result.out
+                else None
+            )
             echo(f"== task {n}: {task} (seed {seed})")
             outcome = run_task(
                 session,

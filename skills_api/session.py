@@ -26,7 +26,7 @@ import numpy as np
 
 from relabel.templates import APPROACH_PHRASES, REORIENT_TARGETS, SIDE_PHRASES, primitive_instruction
 from sim_scenes.tabletop import TABLE_TOP_Z
-from skills_api.backends import Backend, BackendResult, StopCall, make_backend
+from skills_api.backends import StopCall, make_backend
 from skills_api.errors import (
     InvalidCall,
     StepBudgetExceeded,
@@ -35,6 +35,7 @@ from skills_api.errors import (
     WorkspaceError,
 )
 from skills_api.recording import Recorder
+from steer.evaluation.executors import Command, Executor
 
 #: The functions a program (or planner) may call, in the order the system prompt lists them.
 PROGRAM_API: tuple[str, ...] = ("grasp", "lift", "reorient", "place", "objects")
@@ -170,10 +171,10 @@ class Session:
         backend: an existing backend (else built from ``config.backend``).
     """
 
-    def __init__(self, config: SessionConfig | None = None, env: Any = None, backend: Backend | None = None):
+    def __init__(self, config: SessionConfig | None = None, env: Any = None, backend: Executor | None = None):
         self.config = config or SessionConfig()
         self._env = env
-        self.backend: Backend = backend or make_backend(self.config.backend, self.config.checkpoint)
+        self.backend: Executor = backend or make_backend(self.config.backend, self.config.checkpoint)
         self.history: list[CallResult] = []
         self.total_steps = 0
         self.current_line: int | None = None
@@ -420,15 +421,13 @@ class Session:
         t0 = time.perf_counter()
         reason = None
         try:
-            res: BackendResult = self.backend.execute(
-                env, instruction, primitive, obj, arg, budget, step, side=side
-            )
-            terminated = res.terminated
+            res = self.backend.execute(env, Command(instruction, primitive, obj, arg, budget, side), step)
+            terminated = res.finished
             if not terminated:
-                reason = f"step limit ({budget}) reached"
+                reason = res.reason or f"step limit ({budget}) reached"
         except StopCall as stop:
             terminated, reason = False, stop.reason
-        except SceneError as err:  # the scripted primitive refused the situation
+        except SceneError as err:  # the backend refused the situation (e.g. an action of the wrong shape)
             terminated, reason = False, str(err)
         duration = time.perf_counter() - t0
         success = terminated and self._estimate(primitive, obj, arg, start_z)

@@ -2,13 +2,16 @@
 
 - ``observation.state`` (9): end-effector position, end-effector quaternion (xyzw), two finger positions.
 - ``observation.environment_state`` (7 per object): each object's position and xyzw quaternion, named
-  ``<slug>.pos.x`` ... ``<slug>.quat.w`` with ``slug`` the object name with spaces as underscores.
+  ``<slug>.pos.x`` ... ``<slug>.quat.w`` with ``slug`` the object name with spaces as underscores
+  (:func:`steer_common.files.slug`).
 - ``action`` (7): OSC_POSE delta (translation, axis-angle rotation) and the gripper command (-1 open, +1 close).
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+from steer_common.files import slug
 
 FPS = 20
 ROBOT_TYPE = "panda"
@@ -26,11 +29,6 @@ STATE_NAMES: list[str] = [
     "gripper_qpos.right",
 ]
 ACTION_NAMES: list[str] = ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]
-
-
-def slug(name: str) -> str:
-    """``pink cup`` -> ``pink_cup`` (feature and MuJoCo names cannot hold spaces)."""
-    return name.replace(" ", "_")
 
 
 def object_state_names(objects: list[str]) -> list[str]:

@@ -41,6 +41,8 @@ import sys
 import time
 from dataclasses import replace
 
+from steer_common.files import atomic_write_text
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -186,9 +188,6 @@ def run(args: argparse.Namespace) -> int:
             "summary": summaries,
             "rows": rows,
         }
-        tmp = args.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(payload, f, indent=1, default=str)
-        os.replace(tmp, args.json)
+        atomic_write_text(args.json, json.dumps(payload, indent=1, default=str))
         print(f"wrote {args.json}")
     return 0

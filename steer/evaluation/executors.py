@@ -1,26 +1,32 @@
-"""Who executes the commands of an evaluation episode: a learned policy, or the scripted oracle.
+"""Who executes one primitive command: a learned policy, or the scripted demonstrator.
 
-A :class:`Command` is one instruction the evaluation sends, in the executor's own language: a dense STEER
-instruction (``"grasp the pink cup from the side"``) or a coarse RT-1-style task (``"knock pink cup over"``).
+The one execution protocol of the project, shared by the evaluation harness (:mod:`steer.evaluation.harness`)
+and the skill API's sessions (:mod:`skills_api.session`, whose backends are executors). A :class:`Command` is
+one instruction in the executor's own language: a dense STEER instruction (``"grasp the pink cup from the
+side"``) or a coarse RT-1-style task (``"knock pink cup over"``), with the structured call behind it.
 Executors run one command until they say it is finished or ``max_steps`` pass, stepping the environment only
-through the ``step`` callable the harness hands them, so that every executor is measured the same way.
+through the ``step`` callable their caller hands them, so that every executor is measured (recorded, limited)
+the same way.
 
 - :class:`PolicyExecutor`: a trained policy (``steer.load_policy``); it sees only the instruction string and
   observations, so naming and steering tests are tests of the policy. When a command is finished is decided
   by the policy's termination head (``termination="head"``) or by a success detector from simulator state
   (``"state"``, :class:`sim_scenes.checkers.PrimitiveDetector`; coarse tasks have none and use the head).
 - :class:`OracleExecutor`: the noise-free scripted demonstrator, which reads the structured call. It is the
-  harness's own test: an ideal executor must score the oracle's known numbers.
+  harness's own test (an ideal executor must score the oracle's known numbers) and the skill API's
+  ``reference`` backend (what a perfect policy would do).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+#: Applies one action (7 values) to the environment and returns the new observation; the caller's hook for
+#: recording and limits (it may raise to end the command early).
 StepFn = Callable[[np.ndarray], dict[str, Any]]
 
 
@@ -47,13 +53,30 @@ class Command:
     side: str | None = None
 
 
+@dataclass(frozen=True)
+class CommandResult:
+    """What an executor reports for one command.
+
+    Attributes:
+        steps: control steps it took.
+        finished: the command ended by itself (False: cut off by ``max_steps``, or refused).
+        reason: why it gave up when it refused the situation (the scripted demonstrator's message), else None.
+    """
+
+    steps: int
+    finished: bool
+    reason: str | None = None
+
+
+@runtime_checkable
 class Executor(Protocol):
-    """Runs one :class:`Command` on an environment."""
+    """Runs one :class:`Command` on an environment (``name``: its label in reports and recordings)."""
 
     name: str
 
-    def execute(self, env: Any, command: Command, step: StepFn) -> tuple[int, bool]:
-        """Run ``command``; returns ``(steps taken, finished by itself)``."""
+    def execute(self, env: Any, command: Command, step: StepFn) -> CommandResult:
+        """Run ``command`` on ``env`` (a :class:`sim_scenes.tabletop.TabletopEnv`; ``env.last_obs`` is the
+        latest observation), every action through ``step``."""
         ...
 
 
@@ -79,7 +102,7 @@ def run_policy_call(
     termination: str = "state",
     min_steps: int = 3,
     gripper: str = "policy",
-) -> tuple[int, bool]:
+) -> CommandResult:
     """Run one instruction with a learned policy until it is finished or ``max_steps`` pass.
 
     Args:
@@ -94,7 +117,7 @@ def run_policy_call(
             the network's).
 
     Returns:
-        ``(steps taken, finished by itself)``.
+        the steps taken and whether the command finished by itself.
     """
     if termination not in TERMINATIONS:
         raise ValueError(f"unknown termination {termination!r}; valid: {', '.join(TERMINATIONS)}")
@@ -116,12 +139,12 @@ def run_policy_call(
         else:
             finished = head is not None and n >= min_steps and head(obs, instruction)
         if finished and n >= min_steps:
-            return n, True
+            return CommandResult(n, True)
         action = np.asarray(policy.act(obs, instruction), dtype=np.float64)
         if hold:
             action[6] = 1.0
         obs = step(action)
-    return max_steps, False
+    return CommandResult(max_steps, False)
 
 
 class PolicyExecutor:
@@ -148,7 +171,7 @@ class PolicyExecutor:
         self.min_steps = min_steps
         self.gripper = gripper
 
-    def execute(self, env: Any, command: Command, step: StepFn) -> tuple[int, bool]:
+    def execute(self, env: Any, command: Command, step: StepFn) -> CommandResult:
         return run_policy_call(
             env,
             self.policy,
@@ -165,14 +188,18 @@ class PolicyExecutor:
 
 
 class OracleExecutor:
-    """The scripted demonstrator (noise-free ``Style()``), reading the structured command."""
+    """The scripted demonstrator (noise-free ``Style()``), reading the structured command.
 
-    name = "oracle"
+    Args:
+        seed: seed of its choices (the spot ``place`` picks near another object, a coarse task's approach).
+        name: label in reports and recordings (``oracle`` in evaluation, ``reference`` in the skill API).
+    """
 
-    def __init__(self, seed: int = 0):
+    def __init__(self, seed: int = 0, name: str = "oracle"):
         self.seed = seed
+        self.name = name
 
-    def execute(self, env: Any, command: Command, step: StepFn) -> tuple[int, bool]:
+    def execute(self, env: Any, command: Command, step: StepFn) -> CommandResult:
         from sim_scenes.demonstrators import primitive_actions
         from sim_scenes.errors import SceneError
 
@@ -184,9 +211,9 @@ class OracleExecutor:
             )
             for action in actions:
                 if n >= command.max_steps:
-                    return n, False
+                    return CommandResult(n, False)
                 step(action)
                 n += 1
-        except SceneError:  # the script refused the situation (e.g. nothing held): not finished
-            return n, False
-        return n, True
+        except SceneError as err:  # the script refused the situation (e.g. nothing held): not finished
+            return CommandResult(n, False, str(err))
+        return CommandResult(n, True)

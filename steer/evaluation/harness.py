@@ -144,8 +144,10 @@ def run_episode(env: Any, executor: Executor, trial: Trial, language: str) -> tu
 
     program = trial.programs[language]
     for command in program(env) if callable(program) else program:
-        steps, finished = executor.execute(env, command, step)
-        log.commands.append({"instruction": command.instruction, "steps": steps, "finished": finished})
+        result = executor.execute(env, command, step)
+        log.commands.append(
+            {"instruction": command.instruction, "steps": result.steps, "finished": result.finished}
+        )
     # Hold still with the last gripper command before scoring: an executor that stops right after commanding
     # the gripper closed has not yet closed the fingers (the scripted grasp holds for 10 steps itself).
     hold = np.zeros(7)
@@ -187,12 +189,45 @@ def _lift_scorer(obj: str, avoid_parts: bool = False, undisturbed: tuple[str, ..
     return score
 
 
+def _match_scorer(obj: str, want: str, executed: Callable[[EpisodeLog], str | None]) -> Scorer:
+    """Scores whether the executed approach or side (``executed(log)``; None: never closed) is ``want``."""
+
+    def score(env: Any, log: EpisodeLog) -> dict[str, Any]:
+        got = executed(log)
+        return {
+            "commanded": want,
+            "executed": got or "none",
+            "match": got == want,
+            "grasped": bool(env.is_grasped(obj)),
+        }
+
+    return score
+
+
+def _executed_side(log: EpisodeLog) -> str | None:
+    return approach_side(log.close_approach) if log.close_approach is not None else None
+
+
 def _grasp_then_lift(obj: str, approach: str, name: str | None = None) -> list[Command]:
     said = name or obj
     return [
         Command(grasp_instruction(said, approach), "grasp", obj, approach, GRASP_STEPS),
         Command(lift_instruction(said), "lift", obj, None, LIFT_STEPS),
     ]
+
+
+def _pick_programs(obj: str, approach: str, said: str | None = None) -> dict[str, list[Command]]:
+    """Grasp + lift (dense) or the coarse "pick" (original), calling the object ``said`` (default ``obj``)."""
+    said = said or obj
+    return {
+        "dense": _grasp_then_lift(obj, approach, name=said),
+        "original": [Command(original_task("pick", said), "pick", obj, None, TASK_STEPS)],
+    }
+
+
+def _seeds(episodes: int, seed: int, **trial: Any) -> list[Trial]:
+    """``episodes`` trials of one case, on the seeds ``seed``, ``seed + 1``, ... (``trial``: the other fields)."""
+    return [Trial(seed=seed + i, **trial) for i in range(episodes)]
 
 
 def steerability_trials(episodes: int, seed: int) -> list[Trial]:
@@ -206,28 +241,16 @@ def steerability_trials(episodes: int, seed: int) -> list[Trial]:
             program = [
                 Command(grasp_instruction(spec.name, approach), "grasp", spec.name, approach, GRASP_STEPS)
             ]
-
-            def score(env: Any, log: EpisodeLog, obj: str = spec.name, want: str = approach) -> dict:
-                executed = _executed_approach(log)
-                return {
-                    "commanded": want,
-                    "executed": executed,
-                    "match": executed == want,
-                    "grasped": bool(env.is_grasped(obj)),
-                }
-
-            for i in range(episodes):
-                trials.append(
-                    Trial(
-                        "steerability",
-                        f"{spec.name}/{approach}",
-                        "tabletop",
-                        seed + i,
-                        {"dense": program, "original": program},
-                        score,
-                        watch=(spec.name,),
-                    )
-                )
+            trials += _seeds(
+                episodes,
+                seed,
+                suite="steerability",
+                case=f"{spec.name}/{approach}",
+                scene="tabletop",
+                programs={"dense": program, "original": program},
+                scorer=_match_scorer(spec.name, approach, _executed_approach),
+                watch=(spec.name,),
+            )
     return trials
 
 
@@ -240,22 +263,16 @@ def new_object_trials(episodes: int, seed: int) -> list[Trial]:
     ]
     trials = []
     for obj, approach, extra in cases:
-        programs = {
-            "dense": _grasp_then_lift(obj, approach),
-            "original": [Command(original_task("pick", obj), "pick", obj, None, TASK_STEPS)],
-        }
-        for i in range(episodes):
-            trials.append(
-                Trial(
-                    "new_objects",
-                    obj,
-                    "tabletop_novel",
-                    seed + i,
-                    programs,
-                    _lift_scorer(obj, **extra),
-                    watch=(obj,),
-                )
-            )
+        trials += _seeds(
+            episodes,
+            seed,
+            suite="new_objects",
+            case=obj,
+            scene="tabletop_novel",
+            programs=_pick_programs(obj, approach),
+            scorer=_lift_scorer(obj, **extra),
+            watch=(obj,),
+        )
     return trials
 
 
@@ -312,10 +329,16 @@ def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[T
     programs: dict[str, Any] = pouring_program()
     if pour_side == "named":
         programs["dense"] = lambda env: pouring_program("pink cup", scene_side(env, "pink cup"))["dense"]
-    return [
-        Trial("pouring", "pink cup", "tabletop", seed + i, programs, score, watch=("pink cup",))
-        for i in range(episodes)
-    ]
+    return _seeds(
+        episodes,
+        seed,
+        suite="pouring",
+        case="pink cup",
+        scene="tabletop",
+        programs=programs,
+        scorer=score,
+        watch=("pink cup",),
+    )
 
 
 #: Objects and grasp strategies of the naming suite, per scene.
@@ -335,22 +358,16 @@ def naming_trials(episodes: int, seed: int) -> list[Trial]:
         kind = next(o.kind for o in scene_config(scene).objects if o.name == obj)
         variants = {"canonical": obj, **name_variants(obj, kind)}
         for form, said in variants.items():
-            programs = {
-                "dense": _grasp_then_lift(obj, approach, name=said),
-                "original": [Command(original_task("pick", said), "pick", obj, None, TASK_STEPS)],
-            }
-            for i in range(episodes):
-                trials.append(
-                    Trial(
-                        "naming",
-                        f"{obj}/{form}:{said}",
-                        scene,
-                        seed + i,
-                        programs,
-                        _lift_scorer(obj),
-                        watch=(obj,),
-                    )
-                )
+            trials += _seeds(
+                episodes,
+                seed,
+                suite="naming",
+                case=f"{obj}/{form}:{said}",
+                scene=scene,
+                programs=_pick_programs(obj, approach, said),
+                scorer=_lift_scorer(obj),
+                watch=(obj,),
+            )
     return trials
 
 
@@ -369,28 +386,16 @@ def side_trials(episodes: int, seed: int) -> list[Trial]:
                     grasp_instruction(spec.name, "side", side), "grasp", spec.name, "side", GRASP_STEPS, side
                 )
             ]
-
-            def score(env: Any, log: EpisodeLog, obj: str = spec.name, want: str = side) -> dict:
-                executed = approach_side(log.close_approach) if log.close_approach is not None else None
-                return {
-                    "commanded": want,
-                    "executed": executed or "none",
-                    "match": executed == want,
-                    "grasped": bool(env.is_grasped(obj)),
-                }
-
-            trials += [
-                Trial(
-                    "sides",
-                    f"{spec.name}/{side}",
-                    "tabletop",
-                    seed + i,
-                    {"dense": program, "original": program},  # as steerability: one way to ask
-                    score,
-                    watch=(spec.name,),
-                )
-                for i in range(episodes)
-            ]
+            trials += _seeds(
+                episodes,
+                seed,
+                suite="sides",
+                case=f"{spec.name}/{side}",
+                scene="tabletop",
+                programs={"dense": program, "original": program},  # as steerability: one way to ask
+                scorer=_match_scorer(spec.name, side, _executed_side),
+                watch=(spec.name,),
+            )
     return trials
 
 
@@ -430,10 +435,16 @@ def move_near_trials(episodes: int, seed: int) -> list[Trial]:
             ],
             "original": [Command(original_task("move_near", obj, bowl), "move_near", obj, bowl, TASK_STEPS)],
         }
-        trials += [
-            Trial("move_near", obj, "tabletop", seed + i, programs, partial(score, obj=obj), watch=(obj,))
-            for i in range(episodes)
-        ]
+        trials += _seeds(
+            episodes,
+            seed,
+            suite="move_near",
+            case=obj,
+            scene="tabletop",
+            programs=programs,
+            scorer=partial(score, obj=obj),
+            watch=(obj,),
+        )
     return trials
 
 

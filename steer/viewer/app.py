@@ -46,6 +46,7 @@ import numpy as np
 from steer.viewer.episode import Episode
 from steer.viewer.errors import ExportError
 from steer.viewer.geometry import GeomSpec, SceneGeometry, arm_kinematics
+from steer_common.files import slug
 
 #: Timeline colors of the STEER primitive labels (others get a stable hashed hue).
 LABEL_COLORS: dict[str, tuple[int, int, int]] = {
@@ -77,11 +78,6 @@ def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     """Reorder quaternions from xyzw (our recordings) to wxyz (viser)."""
     q = np.asarray(q)
     return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
-
-
-def slug(name: str) -> str:
-    """Scene-node-safe object name (``pink cup`` -> ``pink_cup``)."""
-    return "".join(c if c.isalnum() or c in "_-" else "_" for c in name)
 
 
 def capsule_mesh(radius: float, half_length: float, n: int = 16) -> tuple[np.ndarray, np.ndarray]:

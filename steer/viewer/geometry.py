@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from steer.viewer.errors import SceneGeometryError
+from steer_common.files import atomic_write
 
 #: File a recorded rollout carries its scene's geometry in (next to ``manifest.json``), so that viewing it
 #: anywhere needs neither robosuite nor a warm cache, and shows the scene as it was recorded.
@@ -151,7 +152,6 @@ class SceneGeometry:
         ``compress`` (zlib) makes the file ~3x smaller (6.3 MB -> 2.0 MB for ``tabletop``) for ~0.2 s more
         writing and ~0.05 s more reading: used for the copy a rollout carries, not for the local cache.
         """
-        path.parent.mkdir(parents=True, exist_ok=True)
         header = {
             "scene": self.scene,
             "geoms": [asdict(g) for g in self.geoms],
@@ -168,9 +168,8 @@ class SceneGeometry:
         for i, (v, f) in self.meshes.items():
             arrays[f"mesh{i}_v"] = v
             arrays[f"mesh{i}_f"] = f
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
-        (np.savez_compressed if compress else np.savez)(tmp, **arrays)
-        os.replace(tmp, path)
+        savez = np.savez_compressed if compress else np.savez
+        atomic_write(path, lambda tmp: savez(tmp, **arrays), suffix=".npz")  # np.savez adds .npz without it
 
     @classmethod
     def load(cls, path: Path, source: str = "cache") -> SceneGeometry:
@@ -208,6 +207,132 @@ def _mat_to_wxyz(m: np.ndarray) -> np.ndarray:
     return q
 
 
+#: What moves a body: ``(owner, key, reference position, reference rotation)``, the frame its geoms are in.
+_Owner = tuple[str, str, np.ndarray, np.ndarray]
+
+
+def _subtree(model: Any, root: int) -> set[int]:
+    """Body ``root`` and every body below it."""
+    out = {root}
+    for b in range(model.nbody):
+        p = b
+        while p > 0:
+            if p in out:
+                out.add(b)
+                break
+            p = int(model.body_parentid[p])
+    return out
+
+
+def _body_frame(data: Any, b: int) -> tuple[np.ndarray, np.ndarray]:
+    return data.xpos[b].copy(), data.xmat[b].reshape(3, 3).copy()
+
+
+def _body_owners(
+    model: Any, data: Any, rs: Any
+) -> tuple[dict[int, _Owner], np.ndarray, np.ndarray, ArmChain | None]:
+    """Who moves each body of the robosuite env ``rs`` (objects, balls, gripper, fingers, links, static).
+
+    Returns ``(owner per body id, finger_axes, finger_q0, arm chain)``; bodies of no owner are not drawn.
+    """
+    import mujoco
+
+    owner_of_body: dict[int, _Owner] = {}
+    for name, obj in rs.scene_objects.items():
+        root = model.body(obj.root_body).id
+        for b in _subtree(model, root):
+            owner_of_body[b] = ("object", name, *_body_frame(data, root))
+    for i, ball in enumerate(rs.balls):
+        root = model.body(ball.root_body).id
+        for b in _subtree(model, root):
+            owner_of_body[b] = ("ball", str(i), *_body_frame(data, root))
+    gripper = rs.robots[0].gripper["right"]
+    hand = model.body(rs.robots[0].robot_model.eef_name["right"]).id
+    site = model.site(f"{gripper.naming_prefix}grip_site").id
+    eef_ref = (data.site_xpos[site].copy(), data.xmat[hand].reshape(3, 3).copy())
+    finger_joints = [f"{gripper.naming_prefix}finger_joint1", f"{gripper.naming_prefix}finger_joint2"]
+    finger_axes = np.zeros((2, 3))
+    finger_q0 = np.zeros(2)
+    finger_roots: dict[int, int] = {}
+    for i, jn in enumerate(finger_joints):
+        j = model.joint(jn).id
+        fb = int(model.jnt_bodyid[j])
+        finger_roots[fb] = i
+        world_axis = data.xmat[fb].reshape(3, 3) @ model.jnt_axis[j]
+        finger_axes[i] = eef_ref[1].T @ world_axis
+        finger_q0[i] = data.qpos[model.jnt_qposadr[j]]
+    for b in _subtree(model, model.body(gripper.root_body).id):
+        owner_of_body.setdefault(b, ("gripper", "", *eef_ref))
+    for fb, i in finger_roots.items():
+        for b in _subtree(model, fb):
+            owner_of_body[b] = ("finger", str(i), *eef_ref)
+    arm = _arm_chain(model, data, site, hand)
+    if arm is not None:
+        for name in arm.links:
+            b = model.body(name).id
+            owner_of_body.setdefault(b, ("link", name, *_body_frame(data, b)))
+    for b in range(model.nbody):
+        body_name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+        if b not in owner_of_body and body_name.startswith(STATIC_BODY_PREFIXES):
+            owner_of_body[b] = ("static", "", np.zeros(3), np.eye(3))
+    return owner_of_body, finger_axes, finger_q0, arm
+
+
+def _visual_geoms(
+    model: Any, data: Any, owner_of_body: dict[int, _Owner]
+) -> tuple[list[GeomSpec], dict[int, tuple[np.ndarray, np.ndarray]]]:
+    """The drawn geoms (visual group 1, visible, of an owned body) in their owners' frames, and the meshes."""
+    import mujoco
+
+    geoms: list[GeomSpec] = []
+    meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    counts: dict[tuple[str, str], int] = {}
+    for g in range(model.ngeom):
+        kind = GEOM_KINDS.get(int(model.geom_type[g]))
+        owner = owner_of_body.get(int(model.geom_bodyid[g]))
+        if kind is None or owner is None or int(model.geom_group[g]) != 1:
+            continue
+        rgba = model.geom_rgba[g].copy()
+        mat = int(model.geom_matid[g])
+        if mat >= 0:
+            rgba = model.mat_rgba[mat].copy()
+            if np.any(np.asarray(model.mat_texid[mat]) >= 0) and np.allclose(rgba[:3], 1.0):
+                rgba[:3] = TEXTURED_COLOR  # a textured (white-tinted) material: use its typical tone
+        if rgba[3] <= 0.0:
+            continue
+        what, key, ref_p, ref_r = owner
+        pos = ref_r.T @ (data.geom_xpos[g] - ref_p)
+        rot = ref_r.T @ data.geom_xmat[g].reshape(3, 3)
+        mesh = -1
+        if kind == "mesh":
+            mesh = int(model.geom_dataid[g])
+            if mesh not in meshes:
+                va, vn = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+                fa, fn = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+                meshes[mesh] = (
+                    model.mesh_vert[va : va + vn].astype(np.float32),
+                    model.mesh_face[fa : fa + fn].astype(np.int32),
+                )
+        n = counts.get((what, key), 0)
+        counts[(what, key)] = n + 1
+        gname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        safe = "".join(c if c.isalnum() or c in "_-" else "_" for c in gname) or kind
+        geoms.append(
+            GeomSpec(
+                name=f"g{n}_{safe}",
+                owner=what,
+                key=key,
+                kind=kind,
+                size=[float(x) for x in model.geom_size[g]],
+                rgba=[float(x) for x in rgba],
+                pos=[float(x) for x in pos],
+                wxyz=[float(x) for x in _mat_to_wxyz(rot)],
+                mesh=mesh,
+            )
+        )
+    return geoms, meshes
+
+
 def extract_geometry(scene: str, env: Any = None) -> SceneGeometry:
     """Read the visual geoms of scene ``scene`` (slow when it builds robosuite: seconds).
 
@@ -236,117 +361,14 @@ def extract_geometry(scene: str, env: Any = None) -> SceneGeometry:
         model = env.sim.model._model
         data = env.sim.data._data
         mujoco.mj_forward(model, data)
-        rs = env._env
-
-        def body_name(b: int) -> str:
-            return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
-
-        def subtree(root: int) -> set[int]:
-            out = {root}
-            for b in range(model.nbody):
-                p = b
-                while p > 0:
-                    if p in out:
-                        out.add(b)
-                        break
-                    p = int(model.body_parentid[p])
-            return out
-
-        owner_of_body: dict[int, tuple[str, str, np.ndarray, np.ndarray]] = {}
-        for name, obj in rs.scene_objects.items():
-            root = model.body(obj.root_body).id
-            ref = (data.xpos[root].copy(), data.xmat[root].reshape(3, 3).copy())
-            for b in subtree(root):
-                owner_of_body[b] = ("object", name, *ref)
-        for i, ball in enumerate(rs.balls):
-            root = model.body(ball.root_body).id
-            ref = (data.xpos[root].copy(), data.xmat[root].reshape(3, 3).copy())
-            for b in subtree(root):
-                owner_of_body[b] = ("ball", str(i), *ref)
-        gripper = rs.robots[0].gripper["right"]
-        hand = model.body(rs.robots[0].robot_model.eef_name["right"]).id
-        site = model.site(f"{gripper.naming_prefix}grip_site").id
-        eef_ref = (data.site_xpos[site].copy(), data.xmat[hand].reshape(3, 3).copy())
-        finger_joints = [f"{gripper.naming_prefix}finger_joint1", f"{gripper.naming_prefix}finger_joint2"]
-        finger_axes = np.zeros((2, 3))
-        finger_q0 = np.zeros(2)
-        finger_roots: dict[int, int] = {}
-        for i, jn in enumerate(finger_joints):
-            j = model.joint(jn).id
-            fb = int(model.jnt_bodyid[j])
-            finger_roots[fb] = i
-            world_axis = data.xmat[fb].reshape(3, 3) @ model.jnt_axis[j]
-            finger_axes[i] = eef_ref[1].T @ world_axis
-            finger_q0[i] = data.qpos[model.jnt_qposadr[j]]
-        groot = model.body(gripper.root_body).id
-        for b in subtree(groot):
-            owner_of_body.setdefault(b, ("gripper", "", *eef_ref))
-        for fb, i in finger_roots.items():
-            for b in subtree(fb):
-                owner_of_body[b] = ("finger", str(i), *eef_ref)
-        arm = _arm_chain(model, data, site, hand)
-        if arm is not None:
-            for name in arm.links:
-                b = model.body(name).id
-                owner_of_body.setdefault(
-                    b, ("link", name, data.xpos[b].copy(), data.xmat[b].reshape(3, 3).copy())
-                )
-        for b in range(model.nbody):
-            if b not in owner_of_body and body_name(b).startswith(STATIC_BODY_PREFIXES):
-                owner_of_body[b] = ("static", "", np.zeros(3), np.eye(3))
-
-        geoms: list[GeomSpec] = []
-        meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        counts: dict[tuple[str, str], int] = {}
-        for g in range(model.ngeom):
-            kind = GEOM_KINDS.get(int(model.geom_type[g]))
-            owner = owner_of_body.get(int(model.geom_bodyid[g]))
-            if kind is None or owner is None or int(model.geom_group[g]) != 1:
-                continue
-            rgba = model.geom_rgba[g].copy()
-            mat = int(model.geom_matid[g])
-            if mat >= 0:
-                rgba = model.mat_rgba[mat].copy()
-                if np.any(np.asarray(model.mat_texid[mat]) >= 0) and np.allclose(rgba[:3], 1.0):
-                    rgba[:3] = TEXTURED_COLOR  # a textured (white-tinted) material: use its typical tone
-            if rgba[3] <= 0.0:
-                continue
-            what, key, ref_p, ref_r = owner
-            pos = ref_r.T @ (data.geom_xpos[g] - ref_p)
-            rot = ref_r.T @ data.geom_xmat[g].reshape(3, 3)
-            mesh = -1
-            if kind == "mesh":
-                mesh = int(model.geom_dataid[g])
-                if mesh not in meshes:
-                    va, vn = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
-                    fa, fn = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
-                    meshes[mesh] = (
-                        model.mesh_vert[va : va + vn].astype(np.float32),
-                        model.mesh_face[fa : fa + fn].astype(np.int32),
-                    )
-            n = counts.get((what, key), 0)
-            counts[(what, key)] = n + 1
-            gname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
-            safe = "".join(c if c.isalnum() or c in "_-" else "_" for c in gname) or kind
-            geoms.append(
-                GeomSpec(
-                    name=f"g{n}_{safe}",
-                    owner=what,
-                    key=key,
-                    kind=kind,
-                    size=[float(x) for x in model.geom_size[g]],
-                    rgba=[float(x) for x in rgba],
-                    pos=[float(x) for x in pos],
-                    wxyz=[float(x) for x in _mat_to_wxyz(rot)],
-                    mesh=mesh,
-                )
-            )
+        owner_of_body, finger_axes, finger_q0, arm = _body_owners(model, data, env._env)
+        geoms, meshes = _visual_geoms(model, data, owner_of_body)
         return SceneGeometry(
             scene=scene,
             geoms=geoms,
             meshes=meshes,
             object_names=list(env.object_names),
-            n_balls=len(rs.balls),
+            n_balls=len(env._env.balls),
             finger_axes=finger_axes,
             finger_q0=finger_q0,
             arm=arm,

@@ -85,6 +85,26 @@ def test_workspace_and_step_limits(env) -> None:
     assert short.total_steps == 0
 
 
+def test_any_executor_is_a_backend_and_its_refusal_reason_is_the_calls(env) -> None:
+    from steer.evaluation.executors import CommandResult, Executor, OracleExecutor
+
+    class Refuses:
+        name = "refuses"
+
+        def execute(self, env, command, step):
+            step(np.zeros(7))
+            return CommandResult(1, False, f"cannot {command.instruction}")
+
+    s = Session(SessionConfig(), env=env, backend=Refuses())
+    s.reset(0)
+    r = s.grasp("red can", "side")
+    assert (r.steps, r.terminated, r.success) == (1, False, False)
+    assert r.reason == "cannot grasp the red can from the side"
+    reference = make_backend("reference")
+    assert isinstance(reference, OracleExecutor) and isinstance(reference, Executor)
+    assert reference.name == "reference"
+
+
 def test_policy_backend_is_lazy_and_explains_what_is_missing(env, tmp_path, monkeypatch) -> None:
     import steer
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from steer.evaluation import EvalError, build_trials, run_trials
-from steer.evaluation.executors import Command, OracleExecutor
+from steer.evaluation.executors import Command, CommandResult, OracleExecutor
 from steer.evaluation.harness import SETTLE_STEPS, Trial, pouring_program
 from steer.evaluation.report import format_table, summarize
 
@@ -54,7 +54,8 @@ def test_oracle_steerability_measures_the_commanded_approach():
 class _WrongApproachOracle(OracleExecutor):
     """A test double that always grasps top-down, whatever it is told: the harness must score it a mismatch."""
 
-    name = "stubborn"
+    def __init__(self):
+        super().__init__(name="stubborn")
 
     def execute(self, env, command: Command, step):
         if command.primitive == "grasp":
@@ -135,7 +136,7 @@ def test_executed_approach_is_none_without_a_close():
         def execute(self, env, command, step):
             for _ in range(3):
                 step(np.zeros(7) - np.r_[np.zeros(6), 1.0])
-            return 3, False
+            return CommandResult(3, False)
 
     trial = _pick(build_trials("steerability", 1, 0), "red can/top-down")
     row = next(run_trials(Idle(), "dense", trial))
@@ -157,6 +158,15 @@ class _ScriptReplayPolicy:
 
     def done(self, obs, instruction: str) -> bool:
         return True
+
+
+def test_oracle_reports_a_command_its_script_refuses_with_the_reason():
+    """The scripted executor does not raise on a situation its script refuses: the command is unfinished, and
+    the script's message is the reason (the skill API reports it as the call's reason)."""
+    steps = []
+    result = OracleExecutor().execute(None, Command("wave at the pink cup", "wave", "pink cup"), steps.append)
+    assert (result.steps, result.finished, steps) == (0, False, [])
+    assert "unknown primitive 'wave'" in result.reason
 
 
 def test_state_termination_runs_a_primitive_until_its_goal_holds():
@@ -181,9 +191,8 @@ def test_state_termination_runs_a_primitive_until_its_goal_holds():
             termination,
         )
         assert env.is_grasped("red can") == (termination == "state"), termination
-    assert results["head"] == (3, True)  # the (bad) head stops it at the first allowed step
-    steps, finished = results["state"]
-    assert finished and 30 < steps < 450
+    assert results["head"] == CommandResult(3, True)  # the (bad) head stops it at the first allowed step
+    assert results["state"].finished and 30 < results["state"].steps < 450
     with pytest.raises(ValueError, match="valid: head, state"):
         run_policy_call(env, policy, "x", "grasp", "red can", None, 1, step, "vibes")
 
@@ -206,7 +215,7 @@ def test_gripper_hold_keeps_the_object_through_lift():
         env.reset(seed=3)
         grasp = _ScriptReplayPolicy(env, "red can", "top-down")
         args = ("grasp the red can from the top", "grasp", "red can", "top-down", 450, step, "state")
-        assert run_policy_call(env, grasp, *args, gripper=gripper)[1]
+        assert run_policy_call(env, grasp, *args, gripper=gripper).finished
         z0 = env.object_pose("red can")[2]
         run_policy_call(
             env, _LetGoPolicy(), "lift the red can", "lift", "red can", None, 40, step, "head", 3, gripper

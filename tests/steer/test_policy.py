@@ -414,6 +414,7 @@ def test_policy_backend_runs_on_the_real_scene(trained):
     """skills_api's PolicyBackend drives the real TabletopEnv with the trained checkpoint."""
     from sim_scenes.tabletop import TabletopEnv
     from skills_api.backends import PolicyBackend
+    from steer.evaluation.executors import Command
 
     out, _ = trained
     env = TabletopEnv()
@@ -427,14 +428,14 @@ def test_policy_backend_runs_on_the_real_scene(trained):
             obs, *_ = env.step(action)
             return obs
 
-        res = PolicyBackend(out).execute(
-            env, "grasp the red can from the side", "grasp", "red can", "side", 5, step
-        )
+        grasp = Command("grasp the red can from the side", "grasp", "red can", "side", 5)
+        res = PolicyBackend(out).execute(env, grasp, step)
         assert len(steps) == res.steps <= 5
-        assert res.terminated or res.steps == 5
+        assert res.finished or res.steps == 5
         # lift with gripper="hold": every step commands the gripper closed, whatever the network says
         steps.clear()
-        PolicyBackend(out, gripper="hold").execute(env, "lift the red can", "lift", "red can", None, 5, step)
+        lift = Command("lift the red can", "lift", "red can", None, 5)
+        PolicyBackend(out, gripper="hold").execute(env, lift, step)
         assert len(steps) == 5 and all(a[6] == 1.0 for a in steps)
     finally:
         env.close()
