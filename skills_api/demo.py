@@ -18,7 +18,7 @@ from typing import Any
 from skills_api.orchestrate import TaskOutcome, format_call, run_task
 from skills_api.planners import Planner, make_planner
 from skills_api.session import Session
-from steer_common.files import slug
+from steer_common.files import atomic_write_text, slug
 
 #: The demo's tasks, pouring first (the paper's new task for seen objects).
 DEMO_TASKS: tuple[str, ...] = (
@@ -87,6 +87,5 @@ def run_demo(
             result.outcomes.append(outcome)
     result.duration_s = time.perf_counter() - t0
     if result.out:
-        result.out.mkdir(parents=True, exist_ok=True)
-        (result.out / "summary.json").write_text(json.dumps(result.summary(), indent=2))
+        atomic_write_text(result.out / "summary.json", json.dumps(result.summary(), indent=2))
     return result

@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from steer_common.files import atomic_write, atomic_write_text
+
 FORMAT = "steer-rollout"
 VERSION = 1
 
@@ -125,7 +127,7 @@ class Recorder:
         arrays["call_index"] = np.asarray(self._rows.get("call_index", []), dtype=np.int32)
         arrays["program_line"] = np.asarray(self._rows.get("program_line", []), dtype=np.int32)
         arrays["instruction"] = np.asarray(self._rows.get("instruction", []), dtype=np.str_)
-        np.savez_compressed(self.path / "steps.npz", **arrays)
+        atomic_write(self.path / "steps.npz", lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
         manifest = {
             "format": FORMAT,
             "version": VERSION,
@@ -144,7 +146,7 @@ class Recorder:
             "meta": self.meta,
         }
         out = self.path / "manifest.json"
-        out.write_text(json.dumps(manifest, indent=2, default=_json_default))
+        atomic_write_text(out, json.dumps(manifest, indent=2, default=_json_default))
         return out
 
 

@@ -21,6 +21,7 @@ import os
 import sys
 
 from steer.commands import add_backend_arguments
+from steer_common.files import atomic_write_text
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -147,8 +148,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"steer run: {err}", file=sys.stderr)
         return 2
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(outcome.to_dict(), f, indent=2)
+        atomic_write_text(args.json, json.dumps(outcome.to_dict(), indent=2))
     if outcome.run is None:
         print("NOT RUN: the plan was declined")
         return 1

@@ -46,7 +46,7 @@ import numpy as np
 from steer.viewer.episode import Episode
 from steer.viewer.errors import ExportError
 from steer.viewer.geometry import GeomSpec, SceneGeometry, arm_kinematics
-from steer_common.files import slug
+from steer_common.files import atomic_write_bytes, slug
 
 #: Timeline colors of the STEER primitive labels (others get a stable hashed hue).
 LABEL_COLORS: dict[str, tuple[int, int, int]] = {
@@ -654,8 +654,7 @@ class ReplayViewer:
             serializer.insert_sleep(dt)
             data = serializer.serialize()
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_bytes(data)
+            atomic_write_bytes(path, data)
         except OSError as exc:
             raise ExportError(f"cannot write {path}: {exc}") from exc
         if was_playing:
