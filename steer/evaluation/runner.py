@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from steer.evaluation.executors import Executor, OracleExecutor, PolicyExecutor
 from steer.evaluation.harness import EvalError, build_trials, run_trials
 
 
@@ -32,10 +33,8 @@ class MethodSpec:
     gripper: str = "policy"
     pour_side: str | None = None
 
-    def make_executor(self) -> tuple[Any, str]:
+    def make_executor(self) -> tuple[Executor, str]:
         """``(executor, language)`` for this method (loads the checkpoint; imports torch)."""
-        from steer.evaluation.executors import OracleExecutor, PolicyExecutor
-
         if self.source == "oracle":
             return OracleExecutor(), "dense"
         if not (Path(self.source) / "model.safetensors").is_file():
