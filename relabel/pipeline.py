@@ -35,14 +35,13 @@ from typing import Any
 import numpy as np
 
 from relabel import signals
-from relabel.anchors import LabelMap, nearest_anchor
+from relabel.anchors import ANCHOR_KEYS, LabelMap, nearest_anchor
 from relabel.errors import NothingLabeledError, OutputPathError, ProfileError, SourceDatasetError
 from relabel.events import (
     EpisodeLabels,
     EventConfig,
     gripper_state,
     name_grasp_sides,
-    segment_episode,
     segment_episodes,
 )
 from relabel.profiles import Profile, check_profile_fits, load_profile
@@ -120,7 +119,6 @@ class _ShardJob:
     fps: float
     object_name: str | None
     env_objects: tuple[str, ...]
-    vectorized: bool = True  # False: every episode through segment_episode (the reference; tests compare)
     name_sides: bool = False
 
 
@@ -144,149 +142,153 @@ def _place_target(task: str) -> str | None:
     return parsed.obj2 if parsed is not None and parsed.kind == "move_near" else None
 
 
-def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
-    """Label every episode of one data shard (see the module docstring)."""
-    prof = job.profile
-    cols = ["episode_index", "task_index"] + prof.needed_columns()
-    try:
-        data = read_columns(job.path, cols)
-    except DatasetIOError as exc:
-        raise ProfileError(f"profile {prof.name!r} does not fit: {exc}") from exc
-    ep_col = data["episode_index"]
-    n = ep_col.size
-    eps, starts, stops = episode_bounds(ep_col)
+@dataclass
+class ShardSignals:
+    """The per-frame signals of one data shard that events are detected from (global frame arrays)."""
+
+    episodes: np.ndarray  # episode indices, shard order
+    starts: np.ndarray  # their first frames
+    stops: np.ndarray  # one past their last frames
+    task_index: np.ndarray  # per frame
+    bad_orientation: np.ndarray  # per frame: NaN or non-unit/zero-norm orientation
+    closedness: np.ndarray  # per frame, in [0, 1] (NaN where the gripper signal is)
+    state: np.ndarray  # debounced gripper state, 1 closed
+    approach: np.ndarray  # (N, 3) unit approach vectors
+    anchor_idx: np.ndarray  # nearest anchor of each approach vector
+    height: np.ndarray  # end-effector height (NaN as 0)
+
+
+def _orientations(
+    data: dict[str, np.ndarray], prof: Profile, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rotation matrices, bad-orientation mask, height)`` of every frame, by forward kinematics or from the
+    profile's orientation feature (bad frames replaced by the identity before conversion)."""
+    pos_raw = data[prof.position.feature] if prof.position is not None else None
     if prof.fk is not None:
         from relabel.fk import forward_kinematics
 
         mats, fk_pos = forward_kinematics(data[prof.fk.feature], prof.fk)
         bad = ~np.isfinite(mats.reshape(n, 9)).all(axis=1)
-        pos_raw = data[prof.position.feature] if prof.position is not None else None
         height = (
             signals.heights(pos_raw, prof, n)
             if pos_raw is not None
             else fk_pos @ (np.asarray(prof.up_axis) / np.linalg.norm(prof.up_axis))
         )
-    else:
-        assert prof.orientation is not None
-        raw = data[prof.orientation.feature]
-        bad = signals.orientation_problems(raw, prof.orientation)
-        safe = raw.astype(np.float64, copy=True)
-        if bad.any():
-            fill = {"quat_xyzw": [0, 0, 0, 1], "quat_wxyz": [1, 0, 0, 0]}.get(prof.orientation.format)
-            sl = slice(prof.orientation.start, prof.orientation.stop)
-            block = safe[:, sl]
-            block[bad] = fill if fill is not None else 0.0
-            if prof.orientation.format in ("matrix",):
-                block[bad] = np.eye(3).ravel()
-            if prof.orientation.format == "rot6d":
-                block[bad] = [1, 0, 0, 0, 1, 0]
-            safe[:, sl] = block
-        mats = signals.orientation_matrices(safe, prof.orientation)
-        pos_raw = data[prof.position.feature] if prof.position is not None else None
-        height = signals.heights(pos_raw, prof, n)
+        return mats, bad, height
+    assert prof.orientation is not None
+    spec = prof.orientation
+    raw = data[spec.feature]
+    bad = signals.orientation_problems(raw, spec)
+    safe = raw.astype(np.float64, copy=True)
+    if bad.any():
+        identity = {
+            "quat_xyzw": [0, 0, 0, 1],
+            "quat_wxyz": [1, 0, 0, 0],
+            "matrix": np.eye(3).ravel(),
+            "rot6d": [1, 0, 0, 0, 1, 0],
+        }
+        block = safe[:, spec.start : spec.stop]
+        block[bad] = identity.get(spec.format, 0.0)
+        safe[:, spec.start : spec.stop] = block
+    return signals.orientation_matrices(safe, spec), bad, signals.heights(pos_raw, prof, n)
+
+
+def shard_signals(job: _ShardJob) -> ShardSignals:
+    """Read the profile's columns of one shard (pyarrow) and convert them to signals, all frames at once."""
+    prof = job.profile
+    try:
+        data = read_columns(job.path, ["episode_index", "task_index"] + prof.needed_columns())
+    except DatasetIOError as exc:
+        raise ProfileError(f"profile {prof.name!r} does not fit: {exc}") from exc
+    eps, starts, stops = episode_bounds(data["episode_index"])
+    mats, bad, height = _orientations(data, prof, data["episode_index"].size)
     approach = signals.approach_vectors(mats, prof.approach_axis)
     closed = signals.gripper_closedness(data[prof.gripper.feature], prof.gripper)
     min_run = max(1, round(prof.gripper.debounce_s * job.fps))
-    state = gripper_state(
-        closed, starts, stops, prof.gripper.close_threshold, prof.gripper.open_threshold, min_run
+    return ShardSignals(
+        episodes=eps,
+        starts=starts,
+        stops=stops,
+        task_index=data["task_index"],
+        bad_orientation=bad,
+        closedness=closed,
+        state=gripper_state(
+            closed, starts, stops, prof.gripper.close_threshold, prof.gripper.open_threshold, min_run
+        ),
+        approach=approach,
+        anchor_idx=nearest_anchor(approach),
+        height=np.nan_to_num(height),
     )
-    anchor_idx = nearest_anchor(approach)
-    label_map = LabelMap(dict(zip(_keys(), job.names, strict=True)))
-    task_idx = data["task_index"]
-    height = np.nan_to_num(height)
-    n_ep = eps.size
-    # per-episode checks, vectorized: task -> object, bad orientations, gripper NaN throughout
-    ep_tasks = [job.tasks.get(int(t), "") for t in task_idx[starts].tolist()] if n_ep else []
-    parsed: dict[str, tuple[str | None, str | None]] = {}
-    near: dict[str, str | None] = {}  # per task: the place target of "move X near Y"
-    for t in set(ep_tasks):
-        parsed[t] = _object_for(t, job)
-        near[t] = _place_target(t)
-    nbad = np.add.reduceat(bad.astype(np.int64), starts) if n_ep else np.zeros(0, dtype=np.int64)
-    n_nan = np.add.reduceat(np.isnan(closed).astype(np.int64), starts) if n_ep else nbad
+
+
+def _unusable_episodes(
+    job: _ShardJob,
+    sig: ShardSignals,
+    tasks: list[str],
+    objects: dict[str, tuple[str | None, str | None]],
+) -> list[EpisodeLabels | None]:
+    """Per episode: skipped labels when its object is unknown (``objects``: :func:`_object_for` of each
+    task), an orientation is bad or the gripper signal is NaN throughout; None for the episodes to segment."""
+    n_ep = sig.episodes.size
+    starts, stops = sig.starts, sig.stops
+    n_bad = np.add.reduceat(sig.bad_orientation.astype(np.int64), starts) if n_ep else np.zeros(0, np.int64)
+    n_nan = np.add.reduceat(np.isnan(sig.closedness).astype(np.int64), starts) if n_ep else n_bad
     all_nan = n_nan == (stops - starts)
     first_bad = np.zeros(n_ep, dtype=np.int64)
-    if nbad.any():
-        pos = np.flatnonzero(bad)
+    if n_bad.any():
+        pos = np.flatnonzero(sig.bad_orientation)
         first_bad = pos[np.minimum(np.searchsorted(pos, starts), pos.size - 1)] - starts
+    fmt = job.profile.orientation.format if job.profile.orientation else "fk"
     out: list[EpisodeLabels | None] = [None] * n_ep
-    ok = np.zeros(n_ep, dtype=bool)
-    objs: list[str] = [""] * n_ep
     for i in range(n_ep):
-        e, a, b = int(eps[i]), int(starts[i]), int(stops[i])
-        task = ep_tasks[i]
-        obj, why = parsed[task]
+        e, length, task = int(sig.episodes[i]), int(stops[i] - starts[i]), tasks[i]
+        obj, why = objects[task]
+        if why is None and n_bad[i]:
+            why = (
+                f"{int(n_bad[i])} frame(s) with NaN or non-unit/zero-norm orientation (first at frame "
+                f"{int(first_bad[i])}); check the profile's orientation format ({fmt})"
+            )
+        elif why is None and all_nan[i]:
+            why = "gripper signal is NaN throughout"
         if why is not None:
-            out[i] = EpisodeLabels(episode_index=e, length=b - a, task=task, skipped=why)
-        elif nbad[i]:
-            out[i] = EpisodeLabels(
-                episode_index=e,
-                length=b - a,
-                task=task,
-                object=obj,
-                skipped=f"{int(nbad[i])} frame(s) with NaN or non-unit/zero-norm orientation (first at frame "
-                f"{int(first_bad[i])}); check the profile's orientation format "
-                f"({prof.orientation.format if prof.orientation else 'fk'})",
-            )
-        elif all_nan[i]:
-            out[i] = EpisodeLabels(
-                episode_index=e,
-                length=b - a,
-                task=task,
-                object=obj,
-                skipped="gripper signal is NaN throughout",
-            )
-        else:
-            ok[i] = True
-            objs[i] = str(obj)
-    if job.vectorized and ok.any():
-        sel = np.flatnonzero(ok)
-        fast = segment_episodes(
-            episode_index=eps[sel],
-            starts=starts[sel],
-            stops=stops[sel],
-            tasks=[ep_tasks[i] for i in sel.tolist()],
-            objs=[objs[i] for i in sel.tolist()],
-            nears=[near[ep_tasks[i]] for i in sel.tolist()],
-            state=state,
-            approach=approach,
-            anchor_idx=anchor_idx,
-            height=height,
+            out[i] = EpisodeLabels(episode_index=e, length=length, task=task, object=obj, skipped=why)
+    return out
+
+
+def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
+    """Label every episode of one data shard (see the module docstring)."""
+    sig = shard_signals(job)
+    tasks = (
+        [job.tasks.get(int(t), "") for t in sig.task_index[sig.starts].tolist()] if sig.starts.size else []
+    )
+    objects = {t: _object_for(t, job) for t in set(tasks)}
+    near = {t: _place_target(t) for t in objects}  # "move X near Y": the place segments say "near Y"
+    out = _unusable_episodes(job, sig, tasks, objects)
+    sel = [i for i, e in enumerate(out) if e is None]
+    if sel:
+        labels = segment_episodes(
+            episode_index=sig.episodes[sel],
+            starts=sig.starts[sel],
+            stops=sig.stops[sel],
+            tasks=[tasks[i] for i in sel],
+            objs=[str(objects[tasks[i]][0]) for i in sel],
+            nears=[near[tasks[i]] for i in sel],
+            state=sig.state,
+            approach=sig.approach,
+            anchor_idx=sig.anchor_idx,
+            height=sig.height,
             fps=job.fps,
-            label_map=label_map,
+            label_map=LabelMap(dict(zip(ANCHOR_KEYS, job.names, strict=True))),
             cfg=job.events,
         )
-        for i, res in zip(sel.tolist(), fast, strict=True):
-            out[i] = res
-    for i in np.flatnonzero(ok).tolist():
-        if out[i] is not None:
-            continue
-        a, b = int(starts[i]), int(stops[i])
-        out[i] = segment_episode(
-            episode_index=int(eps[i]),
-            task=ep_tasks[i],
-            obj=objs[i],
-            near=near[ep_tasks[i]],
-            state=state[a:b],
-            approach=approach[a:b],
-            anchor_idx=anchor_idx[a:b],
-            height=height[a:b],
-            fps=job.fps,
-            label_map=label_map,
-            cfg=job.events,
-        )
+        for i, e in zip(sel, labels, strict=True):
+            out[i] = e
     labeled = [e for e in out if e is not None]
     if job.name_sides:
         for e in labeled:
             if e.skipped is None:
-                name_grasp_sides(e, prof.left_axis)
+                name_grasp_sides(e, job.profile.left_axis)
     return labeled
-
-
-def _keys() -> tuple[str, ...]:
-    from relabel.anchors import ANCHOR_KEYS
-
-    return ANCHOR_KEYS
 
 
 def _env_objects(layout: DatasetLayout) -> tuple[str, ...]:
@@ -324,8 +326,6 @@ def _label_shards(
             + ". Run `steer relabel SRC --inspect` for a suggested profile, or pass --profile FILE"
         )
     label_map = LabelMap.load(config.label_map) if config.label_map else LabelMap()
-    from relabel.anchors import ANCHOR_KEYS
-
     names = tuple(label_map.mapping[k] for k in ANCHOR_KEYS)
     jobs = [
         _ShardJob(
