@@ -96,8 +96,9 @@ class GripperSpec:
 
     ``reduce``: ``first`` (one index), ``mean`` of the indices, or ``width`` (sum of absolute values: finger
     qpos pairs like robosuite's ``+0.04 / -0.04``). ``close_threshold`` / ``open_threshold`` form a hysteresis:
-    the gripper counts as closed once closedness reaches ``close_threshold`` and as open again only below
-    ``open_threshold``; ``debounce_s`` removes open or closed runs shorter than that (flicker).
+    the gripper counts as closed once closedness reaches ``close_threshold`` and as open again only once it is
+    at or below ``open_threshold``; ``debounce_s`` (``round(debounce_s * fps)`` frames) removes open or closed
+    runs shorter than that which touch neither end of their episode (flicker).
     """
 
     feature: str

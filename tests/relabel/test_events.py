@@ -4,14 +4,62 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from segmentation_oracle import reference_segment_episode
 
 from relabel.anchors import LabelMap, nearest_anchor
-from relabel.events import EventConfig, gripper_state, segment_episode
+from relabel.events import EventConfig, gripper_state, segment_episodes
 from relabel.profiles import BUILTIN_PROFILES
 from relabel.signals import approach_vectors, gripper_closedness, orientation_matrices
 from relabel.synthetic import Cycle, make_episode
 
 PROFILE = BUILTIN_PROFILES["steer-sim"]
+
+
+def segment_one(
+    *,
+    state,
+    height,
+    approach=None,
+    anchor_idx=None,
+    cfg=None,
+    fps=20.0,
+    task="pick pink cup",
+    near=None,
+    label_map=None,
+    episode_index=0,
+):
+    """:func:`segment_episodes` of one episode (approach default: side, (1, 0, 0)), checked against the oracle."""
+    state = np.asarray(state, dtype=np.int8)
+    n = state.size
+    approach = np.tile([1.0, 0.0, 0.0], (n, 1)) if approach is None else np.asarray(approach, dtype=float)
+    anchor_idx = nearest_anchor(approach) if anchor_idx is None else np.asarray(anchor_idx)
+    kwargs = dict(
+        approach=approach,
+        anchor_idx=anchor_idx,
+        height=np.asarray(height, dtype=float),
+        fps=fps,
+        label_map=label_map or LabelMap(),
+        cfg=cfg or EventConfig(),
+    )
+    [ep] = segment_episodes(
+        episode_index=np.array([episode_index]),
+        starts=np.array([0]),
+        stops=np.array([n]),
+        tasks=[task],
+        objs=["pink cup"],
+        nears=[near],
+        state=state,
+        **kwargs,
+    )
+    ref = reference_segment_episode(
+        episode_index=episode_index, task=task, obj="pink cup", near=near, state=state, **kwargs
+    )
+    assert ep.to_dict() == ref.to_dict()
+    return ep
+
+
+def spans(ep):
+    return [(s.label, s.start, s.end) for s in ep.segments]
 
 
 def label(cycles, flicker=False, seed=0, near=None):
@@ -23,18 +71,12 @@ def label(cycles, flicker=False, seed=0, near=None):
     approach = approach_vectors(
         orientation_matrices(arrays["state"], PROFILE.orientation), PROFILE.approach_axis
     )
-    ep = segment_episode(
-        episode_index=0,
+    ep = segment_one(
         task=gt["task"],
-        obj="pink cup",
         near=near,
         state=state,
         approach=approach,
-        anchor_idx=nearest_anchor(approach),
         height=arrays["state"][:, 2].astype(float),
-        fps=20,
-        label_map=LabelMap(),
-        cfg=EventConfig(),
     )
     return ep, gt
 
@@ -98,31 +140,18 @@ def test_hysteresis_and_debounce_vectorized_across_episodes():
 
 def test_length_one_and_no_grasp_are_skipped_with_reasons():
     ep, _ = label([Cycle("pick", "side")])
-    one = segment_episode(
-        episode_index=1,
-        task="pick pink cup",
-        obj="pink cup",
-        state=np.zeros(1, dtype=np.int8),
-        approach=np.zeros((1, 3)),
-        anchor_idx=np.zeros(1, dtype=int),
-        height=np.zeros(1),
-        fps=20,
-        label_map=LabelMap(),
-        cfg=EventConfig(),
+    one = segment_one(
+        state=np.zeros(1), approach=np.zeros((1, 3)), anchor_idx=np.zeros(1, dtype=int), height=[0.0]
     )
     assert "1 frame" in one.skipped
-    none = segment_episode(
-        episode_index=2,
-        task="pick pink cup",
-        obj="pink cup",
-        state=np.zeros(30, dtype=np.int8),
+    none = segment_one(
+        state=np.zeros(30),
         approach=np.zeros((30, 3)),
         anchor_idx=np.zeros(30, dtype=int),
         height=np.zeros(30),
-        fps=20,
-        label_map=LabelMap(),
-        cfg=EventConfig(),
     )
+    closed = segment_one(state=np.ones(30), height=np.zeros(30))
+    assert "closed from the first frame" in closed.skipped and "closed from" not in none.skipped
     assert none.skipped.startswith("no grasp")
     assert ep.skipped is None
 
@@ -131,19 +160,13 @@ def test_unnamed_approach_skips_with_label_map_hint():
     arrays, gt = make_episode([Cycle("pick", "top-down")])
     n = arrays["state"].shape[0]
     up = np.tile([0.0, 0.0, 1.0], (n, 1))  # gripper pointing up: "from-below"
-    ep = segment_episode(
-        episode_index=0,
+    ep = segment_one(
         task=gt["task"],
-        obj="pink cup",
         state=gripper_state(
             gripper_closedness(arrays["action"], PROFILE.gripper), np.array([0]), np.array([n]), 0.75, 0.3, 3
         ),
         approach=up,
-        anchor_idx=nearest_anchor(up),
         height=arrays["state"][:, 2].astype(float),
-        fps=20,
-        label_map=LabelMap(),
-        cfg=EventConfig(),
     )
     assert ep.skipped and "from-below" in ep.skipped and "--label-map" in ep.skipped
     renamed = LabelMap({"0,0,1": "top-down"})

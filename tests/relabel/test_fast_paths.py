@@ -1,58 +1,63 @@
-"""The fast paths equal the reference code: vectorized segmentation, per-episode stats, validation, row groups."""
+"""The fast paths equal the reference code: segmentation (the oracle in segmentation_oracle.py), per-episode
+stats, validation, row groups."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from segmentation_oracle import reference_reorientations, reference_segment_episodes
 
+import relabel.pipeline as pipeline
 from relabel import RelabelConfig
 from relabel.errors import RelabelError
 from relabel.language import persistent_rows, validate_rows
 from relabel.pipeline import _label_shards, _stats, episode_row_groups, label_shard, segment_stats
 
 
+def _shard_jobs(src, monkeypatch, config=None):
+    """The label jobs of ``src``'s shards and their labels (as ``_label_shards`` makes and runs them)."""
+    jobs = []
+    monkeypatch.setattr(pipeline, "label_shard", lambda job: jobs.append(job) or label_shard(job))
+    _, _, shards = _label_shards(src, config or RelabelConfig())
+    monkeypatch.undo()
+    return jobs, shards
+
+
+def _oracle_labels(job, monkeypatch):
+    """``label_shard(job)`` with every episode segmented by the per-episode reference."""
+    monkeypatch.setattr(pipeline, "segment_episodes", reference_segment_episodes)
+    try:
+        return label_shard(job)
+    finally:
+        monkeypatch.undo()
+
+
 @pytest.mark.parametrize("fixture", ["sim_dataset", "nan_dataset"])
-def test_vectorized_segmentation_equals_per_episode_reference(fixture, request):
+def test_segmentation_equals_per_episode_reference(fixture, request, monkeypatch):
     ds = request.getfixturevalue(fixture)
     src = ds[0] if isinstance(ds, tuple) else ds
-    _, _, shards = _label_shards(src, RelabelConfig())
-    from relabel.pipeline import _ShardJob  # noqa: F401  (the job type label_shard takes)
-
-    jobs = []
-    import relabel.pipeline as pipeline
-
-    orig = pipeline.label_shard
-    pipeline.label_shard = lambda job: jobs.append(job) or orig(job)
-    try:
-        _label_shards(src, RelabelConfig())
-    finally:
-        pipeline.label_shard = orig
-    for job, fast in zip(jobs, shards, strict=True):
-        ref = label_shard(dataclasses.replace(job, vectorized=False))
-        assert [e.to_dict() for e in fast] == [e.to_dict() for e in ref]
+    jobs, shards = _shard_jobs(src, monkeypatch)
+    for job, labels in zip(jobs, shards, strict=True):
+        assert [e.to_dict() for e in labels] == [e.to_dict() for e in _oracle_labels(job, monkeypatch)]
 
 
-def test_vectorized_segmentation_on_flicker_and_multi_grasp(tmp_path):
+def test_segmentation_equals_reference_on_flicker_and_multi_grasp(tmp_path, monkeypatch):
     from relabel.synthetic import write_dataset
 
     root = tmp_path / "flicker"
     write_dataset(root, n_episodes=8, seed=5, flicker=True)
-    jobs = []
-    import relabel.pipeline as pipeline
-
-    orig = pipeline.label_shard
-    pipeline.label_shard = lambda job: jobs.append(job) or orig(job)
-    try:
-        _, _, shards = _label_shards(root, RelabelConfig())
-    finally:
-        pipeline.label_shard = orig
-    for job, fast in zip(jobs, shards, strict=True):
-        assert [e.to_dict() for e in fast] == [
-            e.to_dict() for e in label_shard(dataclasses.replace(job, vectorized=False))
-        ]
+    jobs, shards = _shard_jobs(root, monkeypatch)
+    for job, labels in zip(jobs, shards, strict=True):
+        assert [e.to_dict() for e in labels] == [e.to_dict() for e in _oracle_labels(job, monkeypatch)]
+    # a label map without a phrase for top-down grasps: those episodes are skipped, with the cycles before
+    unnamed = tmp_path / "map.json"
+    unnamed.write_text('{"anchors": {"0,0,-1": "straight-down"}}')
+    jobs, shards = _shard_jobs(root, monkeypatch, RelabelConfig(label_map=unnamed))
+    skipped = [e for s in shards for e in s if e.skipped and "straight-down" in e.skipped]
+    assert any(len(e.grasps) == 2 and e.release_frames and not e.segments for e in skipped)
+    for job, labels in zip(jobs, shards, strict=True):
+        assert [e.to_dict() for e in labels] == [e.to_dict() for e in _oracle_labels(job, monkeypatch)]
 
 
 def test_segment_stats_equal_numpy():
@@ -115,9 +120,9 @@ def test_review_writes_non_blank_grasp_thumbnails(sim_dataset, tmp_path):
 
 
 def test_batched_reorientations_equal_per_window():
-    """detect_reorientations_many == detect_reorientations on noisy multi-mode held windows (random turns)."""
+    """detect_reorientations of many windows == the per-window reference, on noisy multi-mode windows."""
     from relabel.anchors import LabelMap, nearest_anchor
-    from relabel.events import EventConfig, detect_reorientations, detect_reorientations_many
+    from relabel.events import EventConfig, detect_reorientations
 
     rng = np.random.default_rng(3)
     modes = np.array([[0, 0, -1.0], [1, 0, 0], [0.7071, 0, -0.7071], [0, 1, 0], [0, 0.7071, -0.7071]])
@@ -134,10 +139,9 @@ def test_batched_reorientations_equal_per_window():
     approach = np.concatenate(chunks)
     codes = LabelMap().codes[nearest_anchor(approach)]
     cfg = EventConfig()
-    got = detect_reorientations_many(approach, codes, np.array(wa), np.array(wb), 20.0, cfg)
+    got = detect_reorientations(approach, codes, np.array(wa), np.array(wb), 20.0, cfg)
     want = [
-        detect_reorientations(approach[a:b], None, 20.0, cfg, codes=codes[a:b])
-        for a, b in zip(wa, wb, strict=True)
+        reference_reorientations(approach[a:b], codes[a:b], 20.0, cfg) for a, b in zip(wa, wb, strict=True)
     ]
     assert got == want
     assert sum(map(len, want)) > 10  # the case is not trivial
