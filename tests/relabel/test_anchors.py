@@ -53,3 +53,32 @@ def test_label_map_file_overrides_and_clusters(tmp_path):
         LabelMap.load(bad)
     with pytest.raises(LabelMapError, match="does not exist"):
         LabelMap.load(tmp_path / "missing.json")
+
+
+def _direction(elevation_deg: float, azimuth_deg: float = 0.0) -> np.ndarray:
+    e, a = np.radians(elevation_deg), np.radians(azimuth_deg)
+    return np.array([[np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), -np.sin(e)]])
+
+
+@pytest.mark.parametrize(
+    ("elevation", "azimuth", "name"),
+    [
+        # along an axis: side | diagonal at 22.5 degrees below the horizon, diagonal | top-down at 67.5
+        (22.4, 0.0, "side"),
+        (22.6, 0.0, "diagonal"),
+        (67.4, 0.0, "diagonal"),
+        (67.6, 0.0, "top-down"),
+        (22.4, 90.0, "side"),
+        (22.6, -90.0, "diagonal"),
+        # between axes, the corner anchors (1, 1, 0) and (1, 1, -1): boundaries at 17.63 and 62.63 degrees
+        (17.5, 45.0, "side"),
+        (17.8, 45.0, "diagonal"),
+        (62.5, 45.0, "diagonal"),
+        (62.8, 45.0, "top-down"),
+        # above the horizon: side | from-below at 22.5 degrees up
+        (-22.4, 0.0, "side"),
+        (-22.6, 0.0, "from-below"),
+    ],
+)
+def test_approach_names_change_at_the_bisectors_between_anchors(elevation, azimuth, name):
+    assert LabelMap().label(_direction(elevation, azimuth))[0] == name
