@@ -22,11 +22,13 @@ its episode's language rows (the bench prints that floor as (c)).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import tempfile
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -656,10 +658,6 @@ def _frame_tasks(
     return ids, offsets, seen
 
 
-def _segments_line(e: EpisodeLabels) -> str:
-    return json.dumps(e.to_dict())
-
-
 def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = None) -> RelabelResult:
     """Relabel ``src`` into the NEW dataset ``out`` (see the module docstring).
 
@@ -684,20 +682,9 @@ def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = Non
             pool.shutdown()
 
 
-def _relabel(src: Path, out: Path, config: RelabelConfig, layout: DatasetLayout, pool: Any) -> RelabelResult:
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    layout, profile, shards = _label_shards(src, config, layout, pool)
-    episodes = sorted((e for shard in shards for e in shard), key=lambda e: e.episode_index)
-    timings["label"] = time.perf_counter() - t0
-    labeled = [e for e in episodes if e.skipped is None]
-    if not labeled:
-        reasons = sorted({e.skipped or "" for e in episodes})
-        raise NothingLabeledError(
-            f"no episode of {src} could be labeled ({len(episodes)} skipped): " + " | ".join(reasons[:5])
-        )
-    t1 = time.perf_counter()
-    # global task table: every dense instruction plus the original tasks of skipped episodes
+def _task_table(episodes: list[EpisodeLabels]) -> list[str]:
+    """Every dense instruction plus the original task where a frame keeps it (skipped episodes, frames
+    before the first segment), sorted: the new ``meta/tasks.parquet``."""
     all_tasks: set[str] = set()
     for e in episodes:
         if e.skipped is None:
@@ -706,115 +693,167 @@ def _relabel(src: Path, out: Path, config: RelabelConfig, layout: DatasetLayout,
                 all_tasks.add(e.task)
         else:
             all_tasks.add(e.task)
-    task_list = sorted(all_tasks)
-    task_id = {t: i for i, t in enumerate(task_list)}
-    ids, ep_off, seen_tasks = _frame_tasks(episodes, task_id)
-    position = {e.episode_index: i for i, e in enumerate(episodes)}
-    timings["tasks"] = time.perf_counter() - t1
+    return sorted(all_tasks)
 
-    # language rows through lerobot's staging + validator
-    from relabel.language import persistent_rows, validate_rows
 
-    t1 = time.perf_counter()
-    fps = layout.fps
-    rows_by_ep: dict[int, list[dict[str, Any]]] = {}
-    ts_cache: dict[int, np.ndarray] = {}
+def _language_rows(
+    labeled: list[EpisodeLabels], fps: float
+) -> tuple[dict[int, list[dict[str, Any]]], dict[int, np.ndarray]]:
+    """The ``language_persistent`` rows of every labeled episode and the frame timestamps per length."""
+    from relabel.language import persistent_rows
+
+    rows: dict[int, list[dict[str, Any]]] = {}
+    timestamps: dict[int, np.ndarray] = {}
     for e in labeled:
-        ts = ts_cache.get(e.length)
+        ts = timestamps.get(e.length)
         if ts is None:
-            ts = ts_cache[e.length] = (np.arange(e.length, dtype=np.float32) / np.float32(fps)).astype(
-                np.float32
+            ts = (np.arange(e.length, dtype=np.float32) / np.float32(fps)).astype(np.float32)
+            timestamps[e.length] = ts
+        rows[e.episode_index] = persistent_rows(e, ts)
+    return rows, timestamps
+
+
+def _copy_unchanged(layout: DatasetLayout, dst: Path, link: bool) -> None:
+    """Hard-link (or copy) every source file the relabeling does not rewrite (videos, images, ...)."""
+    rewritten = {"meta/info.json", "meta/tasks.parquet", "meta/stats.json"}
+    for path in layout.root.rglob("*"):
+        if not path.is_file():
+            continue
+        rel = path.relative_to(layout.root).as_posix()
+        if rel in rewritten or rel.startswith(("data/", "meta/episodes/", STEER_DIR + "/")):
+            continue
+        _link_or_copy(path, dst / rel, link)
+
+
+def _write_jobs(
+    layout: DatasetLayout,
+    shards: list[list[EpisodeLabels]],
+    dst: Path,
+    ids: np.ndarray,
+    ep_off: np.ndarray,
+    position: dict[int, int],
+    rows: dict[int, list[dict[str, Any]]],
+) -> list[_WriteJob]:
+    """One :class:`_WriteJob` per source shard: its frames' new task indices and its episodes' rows."""
+    jobs = []
+    for p, shard in zip(layout.data_files, shards, strict=True):
+        rel = p.relative_to(layout.root)
+        (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+        pos = np.array([position[e.episode_index] for e in shard], dtype=np.int64)
+        if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
+            frame_ids = ids[ep_off[pos[0]] : ep_off[pos[-1] + 1]]
+        else:
+            frame_ids = np.concatenate([ids[ep_off[i] : ep_off[i + 1]] for i in pos] or [ids[:0]])
+        jobs.append(
+            _WriteJob(
+                str(p),
+                str(dst / rel),
+                np.array([e.episode_index for e in shard], dtype=np.int64),
+                np.array([e.length for e in shard], dtype=np.int64),
+                frame_ids,
+                {e.episode_index: rows[e.episode_index] for e in shard if e.skipped is None},
             )
-        rows_by_ep[e.episode_index] = persistent_rows(e, ts)
+        )
+    return jobs
+
+
+def _write_segments(
+    steer_dir: Path,
+    src: Path,
+    profile: Profile,
+    config: RelabelConfig,
+    episodes: list[EpisodeLabels],
+    warnings: list[str],
+) -> None:
+    """``steer/segments.jsonl`` (one episode's labels per line) and ``steer/summary.json``."""
+    steer_dir.mkdir(parents=True, exist_ok=True)
+    with open(steer_dir / SEGMENTS_FILE, "w") as f:
+        f.writelines(json.dumps(e.to_dict()) + "\n" for e in episodes)
+    summary = {
+        "source": str(src.resolve()),
+        "profile": profile.to_dict(),
+        "events": config.events.__dict__,
+        "episodes": len(episodes),
+        "labeled": sum(e.skipped is None for e in episodes),
+        "skipped": {str(e.episode_index): e.skipped for e in episodes if e.skipped},
+        "validator_warnings": warnings[:20],
+    }
+    (steer_dir / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
+
+
+@contextlib.contextmanager
+def _staged_directory(out: Path) -> Iterator[Path]:
+    """A new temporary sibling of ``out`` to build it in: moved into place (replacing ``out``) when the block
+    ends, removed when it raises, so ``out`` is never seen half-written. The files inside are written
+    plainly; the directory rename is the atomic step (``steer_common.files.atomic_write`` is for files)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
-        staging = tmp / STEER_DIR / "staging"
-        warnings, _ = validate_rows(
-            staging,
-            rows_by_ep,
-            [(e.episode_index, e.task, ts_cache[e.length]) for e in labeled],
-            layout.video_keys,
-        )
-        timings["language_rows"] = time.perf_counter() - t1
-        t2 = time.perf_counter()
-        # copy everything that does not change
-        skip_rel = {"meta/info.json", "meta/tasks.parquet", "meta/stats.json"}
-        for path in layout.root.rglob("*"):
-            if not path.is_file():
-                continue
-            rel = path.relative_to(layout.root).as_posix()
-            if rel in skip_rel or rel.startswith(("data/", "meta/episodes/", STEER_DIR + "/")):
-                continue
-            _link_or_copy(path, tmp / rel, config.link_files)
-        timings["copy_files"] = time.perf_counter() - t2
-        t3 = time.perf_counter()
-        jobs = []
-        for p, shard in zip(layout.data_files, shards, strict=True):
-            rel = p.relative_to(layout.root)
-            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-            pos = np.array([position[e.episode_index] for e in shard], dtype=np.int64)
-            lengths = np.array([e.length for e in shard], dtype=np.int64)
-            if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
-                frame_ids = ids[ep_off[pos[0]] : ep_off[pos[-1] + 1]]
-            else:
-                frame_ids = np.concatenate([ids[ep_off[i] : ep_off[i + 1]] for i in pos] or [ids[:0]])
-            jobs.append(
-                _WriteJob(
-                    str(p),
-                    str(tmp / rel),
-                    np.array([e.episode_index for e in shard], dtype=np.int64),
-                    lengths,
-                    frame_ids,
-                    {e.episode_index: rows_by_ep[e.episode_index] for e in shard if e.skipped is None},
-                )
-            )
-        _run_jobs(write_shard, jobs, config.workers, pool)
-        timings["write_data"] = time.perf_counter() - t3
-        t4 = time.perf_counter()
-        _write_meta(tmp, layout, task_list, ids, ep_off, seen_tasks, position)
-        timings["write_meta"] = time.perf_counter() - t4
-        # segments file + report
-        t5 = time.perf_counter()
-        steer_dir = tmp / STEER_DIR
-        steer_dir.mkdir(parents=True, exist_ok=True)
-        shutil.rmtree(staging, ignore_errors=True)
-        seg_path = steer_dir / SEGMENTS_FILE
-        with open(seg_path, "w") as f:
-            f.writelines(_segments_line(e) + "\n" for e in episodes)
-        summary = {
-            "source": str(src.resolve()),
-            "profile": profile.to_dict(),
-            "events": config.events.__dict__,
-            "episodes": len(episodes),
-            "labeled": len(labeled),
-            "skipped": {str(e.episode_index): e.skipped for e in episodes if e.skipped},
-            "validator_warnings": warnings[:20],
-        }
-        (steer_dir / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
-        timings["segments"] = time.perf_counter() - t5
-        report_path = None
-        if config.report:
-            t5 = time.perf_counter()
-            from relabel.report import write_report
-
-            report_path = write_report(steer_dir, episodes, title=f"STEER relabel of {src.name}")
-            timings["report"] = time.perf_counter() - t5
+        yield tmp
         if out.exists():
             shutil.rmtree(out)
         os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _relabel(src: Path, out: Path, config: RelabelConfig, layout: DatasetLayout, pool: Any) -> RelabelResult:
+    timings: dict[str, float] = {}
+
+    def timed(name: str, since: float) -> float:
+        now = time.perf_counter()
+        timings[name] = now - since
+        return now
+
+    t0 = t = time.perf_counter()
+    layout, profile, shards = _label_shards(src, config, layout, pool)
+    episodes = sorted((e for shard in shards for e in shard), key=lambda e: e.episode_index)
+    t = timed("label", t)
+    labeled = [e for e in episodes if e.skipped is None]
+    if not labeled:
+        reasons = sorted({e.skipped or "" for e in episodes})
+        raise NothingLabeledError(
+            f"no episode of {src} could be labeled ({len(episodes)} skipped): " + " | ".join(reasons[:5])
+        )
+    task_list = _task_table(episodes)
+    ids, ep_off, seen_tasks = _frame_tasks(episodes, {task: i for i, task in enumerate(task_list)})
+    position = {e.episode_index: i for i, e in enumerate(episodes)}
+    t = timed("tasks", t)
+    # language rows through lerobot's staging + validator
+    from relabel.language import validate_rows
+
+    rows, timestamps = _language_rows(labeled, layout.fps)
+    report_path = None
+    with _staged_directory(out) as tmp:
+        staging = tmp / STEER_DIR / "staging"
+        recordings = [(e.episode_index, e.task, timestamps[e.length]) for e in labeled]
+        warnings, _ = validate_rows(staging, rows, recordings, layout.video_keys)
+        t = timed("language_rows", t)
+        _copy_unchanged(layout, tmp, config.link_files)
+        t = timed("copy_files", t)
+        _run_jobs(
+            write_shard, _write_jobs(layout, shards, tmp, ids, ep_off, position, rows), config.workers, pool
+        )
+        t = timed("write_data", t)
+        _write_meta(tmp, layout, task_list, ids, ep_off, seen_tasks, position)
+        t = timed("write_meta", t)
+        shutil.rmtree(staging, ignore_errors=True)
+        _write_segments(tmp / STEER_DIR, src, profile, config, episodes, warnings)
+        t = timed("segments", t)
+        if config.report:
+            from relabel.report import write_report
+
+            report_path = write_report(tmp / STEER_DIR, episodes, title=f"STEER relabel of {src.name}")
+            timed("report", t)
     timings["total"] = time.perf_counter() - t0
-    total_frames = sum(e.length for e in episodes)
     return RelabelResult(
         episodes=episodes,
         output=out,
         segments_path=out / STEER_DIR / SEGMENTS_FILE,
         report_path=(out / STEER_DIR / report_path.name) if report_path else None,
         timings=timings,
-        total_frames=total_frames,
+        total_frames=sum(e.length for e in episodes),
         validator_warnings=warnings,
     )
 
