@@ -24,6 +24,7 @@ import numpy as np
 
 from relabel.anchors import ANCHOR_KEYS, DEFAULT_ANCHOR_NAMES, nearest_anchor
 from relabel.events import EpisodeLabels
+from steer_common.files import atomic_write, atomic_write_text
 
 
 def spherical_kmeans(x: np.ndarray, k: int, iters: int = 50, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -78,9 +79,8 @@ def review(
         idx = np.sort(rng.choice(len(grasps), sample, replace=False))
         grasps = [grasps[i] for i in idx]
     if not grasps:
-        path = out / "label_map.json"
-        path.write_text(json.dumps({"version": 1, "clusters": [], "anchors": DEFAULT_ANCHOR_NAMES}, indent=2))
-        return path
+        empty = {"version": 1, "clusters": [], "anchors": DEFAULT_ANCHOR_NAMES}
+        return atomic_write_text(out / "label_map.json", json.dumps(empty, indent=2))
     x = np.asarray([g.vector for _, g in grasps], dtype=np.float64)
     x /= np.linalg.norm(x, axis=1, keepdims=True)
     cents, assign = spherical_kmeans(x, k, seed=seed)
@@ -121,22 +121,15 @@ def review(
     ax.set_zlim(-1, 1)
     ax.legend(fontsize=6, loc="upper left")
     ax.set_title("grasp approach clusters (edit names in label_map.json)")
-    fig.savefig(out / "clusters.png", dpi=90, bbox_inches="tight")
+    atomic_write(
+        out / "clusters.png", lambda p: fig.savefig(p, format="png", dpi=90, bbox_inches="tight"), ".png"
+    )
     plt.close(fig)
     thumbs, problems = _thumbnails(out, clusters, dataset)
     _write_html(out, clusters, thumbs, problems)
-    path = out / "label_map.json"
-    path.write_text(
-        json.dumps(
-            {
-                "version": 1,
-                "note": "edit each cluster's 'name' (top-down, side, diagonal, ...) and pass this file with --label-map",
-                "clusters": clusters,
-            },
-            indent=2,
-        )
-    )
-    return path
+    note = "edit each cluster's 'name' (top-down, side, diagonal, ...) and pass this file with --label-map"
+    label_map = {"version": 1, "note": note, "clusters": clusters}
+    return atomic_write_text(out / "label_map.json", json.dumps(label_map, indent=2))
 
 
 def _thumbnails(
@@ -173,7 +166,8 @@ def _thumbnails(
             grid[y : y + r.shape[0], : r.shape[1]] = r
             y += r.shape[0] + 4
         name = f"thumbs/cluster_{cl['id']:02d}.png"
-        Image.fromarray(grid).save(out / name)
+        image = Image.fromarray(grid)
+        atomic_write(out / name, lambda p, image=image: image.save(p, format="PNG"), ".png")
         files[cl["id"]] = name
     return files, problems
 
@@ -202,6 +196,4 @@ table{{border-collapse:collapse}} .row{{display:flex;gap:2em;align-items:flex-st
 {rows}</table></div>
 {f"<h2>Notes</h2><ul>{notes}</ul>" if notes else ""}
 </body></html>"""
-    path = out / "review.html"
-    path.write_text(body)
-    return path
+    return atomic_write_text(out / "review.html", body)

@@ -538,6 +538,12 @@ _QUANTILES = np.array([0.01, 0.10, 0.50, 0.90, 0.99])
 
 
 def _stats(values: np.ndarray) -> dict[str, list[float]]:
+    """``meta/stats.json`` statistics of the new ``task_index`` column, with exact quantiles (``np.quantile``).
+
+    Not lerobot's ``compute_stats.get_feature_stats``: its quantiles come from a 5000-bin histogram, so on
+    integer task indices they are off by up to ~2e-3 (q50 2.0017 for 2.0, q01 -1e-10 for 0.0 on a 2102-frame
+    dataset) and its std differs in the last bit.
+    """
     v = values.astype(np.float64)
     qs = np.quantile(v, _QUANTILES) if v.size else np.zeros(5)
     return {

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from relabel.events import EpisodeLabels
+from steer_common.files import atomic_write_bytes, atomic_write_text
 
 LABEL_COLORS = {"grasp": "#1f77b4", "lift": "#2ca02c", "reorient": "#ff7f0e", "place": "#9467bd"}
 APPROACH_COLORS = {"top-down": "#d62728", "side": "#1f77b4", "diagonal": "#2ca02c"}
@@ -137,7 +138,7 @@ def write_report(
     images["timelines"] = _png(fig)
 
     for name, data in images.items():
-        (out_dir / f"report_{name}.png").write_bytes(base64.b64decode(data))
+        atomic_write_bytes(out_dir / f"report_{name}.png", base64.b64decode(data))
 
     rows = "".join(
         f"<tr><td>{e.episode_index}</td><td>{html.escape(e.task)}</td><td>{html.escape(e.skipped or '')}</td></tr>"
@@ -160,6 +161,4 @@ table{{border-collapse:collapse}}</style></head><body>
 <table><tr><th>episode</th><th>task</th><th>reason</th></tr>{rows}</table>
 <h2>Warnings</h2><table><tr><th>episode</th><th>warning</th></tr>{warn_rows}</table>
 </body></html>"""
-    path = out_dir / "report.html"
-    path.write_text(body)
-    return path
+    return atomic_write_text(out_dir / "report.html", body)

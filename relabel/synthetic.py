@@ -14,7 +14,8 @@ open 4, retreat 10; ``pick`` holds 10 frames after the lift and ends held.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,8 @@ import numpy as np
 from relabel import templates
 from steer_common import rotations as rot
 from steer_common import sim_layout as layout
+
+__all__ = ["Cycle", "default_episode_mix", "make_episode", "sim_features", "write_dataset"]
 
 APPROACH_THETA = {"side": 0.0, "diagonal": 45.0, "top-down": 90.0}  # degrees below the horizon
 A, C, L, R, M, D, O, E, H = 25, 6, 16, 24, 16, 14, 4, 10, 10  # noqa: E741  (phase lengths, see the docstring)
@@ -45,72 +48,120 @@ def _matrix(theta_deg: np.ndarray, yaw: float) -> np.ndarray:
     return rz @ m
 
 
-def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
-    """Vectorized rotation matrix -> xyzw quaternion (valid away from 180-degree rotations is not assumed)."""
-    m = np.asarray(m, dtype=np.float64)
-    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    q = np.empty(m.shape[:-2] + (4,))
-    # choose the largest of w, x, y, z per matrix
-    cand = np.stack([tr, m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]], axis=-1)
-    k = np.argmax(cand, axis=-1)
-    for case in range(4):
-        sel = k == case
-        if not sel.any():
-            continue
-        r = m[sel]
-        if case == 0:
-            s = np.sqrt(1.0 + tr[sel]) * 2
-            q[sel] = np.stack(
-                [
-                    (r[:, 2, 1] - r[:, 1, 2]) / s,
-                    (r[:, 0, 2] - r[:, 2, 0]) / s,
-                    (r[:, 1, 0] - r[:, 0, 1]) / s,
-                    s / 4,
-                ],
-                axis=-1,
-            )
-        elif case == 1:
-            s = np.sqrt(1.0 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2]) * 2
-            q[sel] = np.stack(
-                [
-                    s / 4,
-                    (r[:, 0, 1] + r[:, 1, 0]) / s,
-                    (r[:, 0, 2] + r[:, 2, 0]) / s,
-                    (r[:, 2, 1] - r[:, 1, 2]) / s,
-                ],
-                axis=-1,
-            )
-        elif case == 2:
-            s = np.sqrt(1.0 - r[:, 0, 0] + r[:, 1, 1] - r[:, 2, 2]) * 2
-            q[sel] = np.stack(
-                [
-                    (r[:, 0, 1] + r[:, 1, 0]) / s,
-                    s / 4,
-                    (r[:, 1, 2] + r[:, 2, 1]) / s,
-                    (r[:, 0, 2] - r[:, 2, 0]) / s,
-                ],
-                axis=-1,
-            )
-        else:
-            s = np.sqrt(1.0 - r[:, 0, 0] - r[:, 1, 1] + r[:, 2, 2]) * 2
-            q[sel] = np.stack(
-                [
-                    (r[:, 0, 2] + r[:, 2, 0]) / s,
-                    (r[:, 1, 2] + r[:, 2, 1]) / s,
-                    s / 4,
-                    (r[:, 1, 0] - r[:, 0, 1]) / s,
-                ],
-                axis=-1,
-            )
-    return q * np.where(q[..., 3:4] < 0, -1.0, 1.0)
-
-
 @dataclass
 class Cycle:
     """One grasp-release cycle of a synthetic episode."""
 
     kind: str  # pick | knock_over | place_upright | move_near
     approach: str = "side"
+
+
+Z_TABLE, Z_UP = 0.85, 0.95  # end-effector heights at the object and lifted
+
+
+@dataclass
+class _Track:
+    """The per-frame targets of an episode being built, phase by phase, and its ground-truth events."""
+
+    theta: list[float] = field(default_factory=list)  # approach angle below the horizon, degrees
+    z: list[float] = field(default_factory=list)
+    grip: list[float] = field(default_factory=list)  # the gripper action, -1 open / +1 close
+    width: list[float] = field(default_factory=list)  # finger opening
+    held: list[bool] = field(default_factory=list)
+    segments: list[dict[str, Any]] = field(default_factory=list)
+    grasps: list[int] = field(default_factory=list)
+    releases: list[int] = field(default_factory=list)
+
+    def add(
+        self,
+        n: int,
+        theta: float | Callable[[int], float],
+        z: float | Callable[[int], float],
+        grip: float,
+        width: float | Callable[[int], float],
+        held: bool,
+    ) -> None:
+        """Append ``n`` frames; a callable value is called with the frame's index ``j`` in the phase."""
+        for j in range(n):
+            self.theta.append(theta(j) if callable(theta) else theta)
+            self.z.append(z(j) if callable(z) else z)
+            self.grip.append(grip)
+            self.width.append(width(j) if callable(width) else width)
+            self.held.append(held)
+
+    def segment(self, label: str, start: int, instruction: str, **extra: Any) -> None:
+        """Record the ground-truth segment ``[start, now)``."""
+        self.segments.append(
+            {"label": label, "start": start, "end": len(self.theta), "instruction": instruction, **extra}
+        )
+
+
+def _add_cycle(
+    track: _Track, cyc: Cycle, last: bool, seg_start: int, obj: str, place_near: str | None
+) -> int:
+    """Append one cycle's frames (see the module docstring's recipe) and ground truth; returns where the next
+    cycle's grasp segment starts."""
+    if cyc.kind == "knock_over":
+        th0, th1 = APPROACH_THETA["side"], APPROACH_THETA["top-down"]
+    elif cyc.kind == "place_upright":
+        th0, th1 = APPROACH_THETA["top-down"], APPROACH_THETA["side"]
+    else:
+        th0 = th1 = APPROACH_THETA[cyc.approach]
+    name = {90.0: "top-down", 45.0: "diagonal", 0.0: "side"}[th0]
+    z_start = track.z[-1] if track.z else Z_UP
+    track.add(A, th0, lambda j: z_start + (Z_TABLE - z_start) * (j + 1) / A, -1.0, 0.08, False)  # approach
+    track.grasps.append(len(track.theta))
+    track.add(C, th0, Z_TABLE, 1.0, lambda j: 0.08 - 0.03 * (j + 1) / C, True)  # close
+    track.segment("grasp", seg_start, templates.grasp_instruction(obj, name), approach=name)
+    t = len(track.theta)
+    track.add(L, th0, lambda j: Z_TABLE + (Z_UP - Z_TABLE) * (j + 1) / L, 1.0, 0.05, True)
+    track.segment("lift", t, templates.lift_instruction(obj))
+    t = len(track.theta)
+    if cyc.kind == "pick":
+        track.add(H, th0, Z_UP, 1.0, 0.05, True)  # hold, still the lift
+        track.segments[-1]["end"] = len(track.theta)
+        return len(track.theta)
+    if th0 != th1:
+        track.add(
+            R, lambda j: th0 + (th1 - th0) * (0.5 - 0.5 * np.cos(np.pi * (j + 1) / R)), Z_UP, 1.0, 0.05, True
+        )
+        direction = "horizontal" if th1 > th0 else "vertical"
+        track.segment("reorient", t, templates.reorient_instruction(obj, direction), direction=direction)
+        t = len(track.theta)
+    if cyc.kind == "move_near":
+        track.add(M, th1, Z_UP, 1.0, 0.05, True)  # transport
+    track.add(D, th1, lambda j: Z_UP + (Z_TABLE - Z_UP) * (j + 1) / D, 1.0, 0.05, True)  # lower
+    track.releases.append(len(track.theta))
+    track.add(O, th1, Z_TABLE, -1.0, lambda j: 0.05 + 0.03 * (j + 1) / O, False)  # open
+    if last:
+        track.add(E, th1, lambda j: Z_TABLE + (Z_UP - Z_TABLE) * (j + 1) / E, -1.0, 0.08, False)  # retreat
+    track.segment("place", t, templates.place_instruction(obj, place_near))
+    return len(track.theta)
+
+
+def _arrays(
+    track: _Track, yaw: float, rng: np.random.Generator, flicker: bool
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The episode's ``state``, ``env`` and ``action`` arrays (with sensor noise) and its wrist rotations."""
+    T = len(track.theta)
+    mats = _matrix(np.asarray(track.theta) + rng.normal(0, 0.3, T), yaw)
+    quat = rot.matrix_to_quat(mats)
+    pos = np.stack(
+        [0.1 * np.cos(yaw) * np.ones(T), 0.1 * np.sin(yaw) * np.ones(T), np.asarray(track.z)], axis=-1
+    ) + rng.normal(0, 0.0005, (T, 3))
+    w = np.asarray(track.width)
+    state = np.concatenate([pos, quat, w[:, None] / 2, -w[:, None] / 2], axis=1)
+    g = np.asarray(track.grip)
+    if flicker:
+        g[A // 2] = 1.0
+    action = np.zeros((T, 7))
+    action[1:, :3] = np.diff(pos, axis=0)
+    action[:, 6] = g
+    env = np.zeros((T, 7))
+    env[:, :3] = np.where(np.asarray(track.held)[:, None], pos - [0, 0, 0.02], [0.1, 0.0, 0.83])
+    env[:, 6] = 1.0
+    arrays = {"state": state, "env": env, "action": action}
+    return {k: v.astype(np.float32) for k, v in arrays.items()}, mats
 
 
 def make_episode(
@@ -126,176 +177,37 @@ def make_episode(
 
     ``knock_over`` reorients side -> top-down ("to be horizontal"), ``place_upright`` top-down -> side ("to be
     vertical"); their ``approach`` is implied. ``flicker`` adds a 1-frame close blip during the first approach.
+    ``yaw``: the heading of the approaches about world z (radians); None draws one in ``[-0.3, 0.3]``.
     """
     rng = rng or np.random.default_rng(0)
-    if cycles[0].kind == "move_near" and obj2 is None:
+    kind = cycles[0].kind
+    if kind == "move_near" and obj2 is None:
         obj2 = "blue bowl"
     # the relabeler names the target in every place of a "move X near Y" episode (the task is cycle 0's)
-    place_near = obj2 if cycles[0].kind == "move_near" else None
+    place_near = obj2 if kind == "move_near" else None
     yaw = float(rng.uniform(-0.3, 0.3)) if yaw is None else yaw
-    theta: list[float] = []
-    z: list[float] = []
-    grip: list[float] = []
-    width: list[float] = []
-    held: list[bool] = []
-    segments: list[dict[str, Any]] = []
-    grasps: list[int] = []
-    releases: list[int] = []
-    t = 0
-    z_table, z_up = 0.85, 0.95
+    track = _Track()
     seg_start = 0
-    first_approach = None
     for ci, cyc in enumerate(cycles):
-        last = ci + 1 == len(cycles)
-        if cyc.kind == "knock_over":
-            th0, th1 = APPROACH_THETA["side"], APPROACH_THETA["top-down"]
-        elif cyc.kind == "place_upright":
-            th0, th1 = APPROACH_THETA["top-down"], APPROACH_THETA["side"]
-        else:
-            th0 = th1 = APPROACH_THETA[cyc.approach]
-        name = {90.0: "top-down", 45.0: "diagonal", 0.0: "side"}[th0]
-        first_approach = first_approach or name
-        z_start = z[-1] if z else z_up
-        # approach: descend to the table
-        for j in range(A):
-            theta.append(th0)
-            z.append(z_start + (z_table - z_start) * (j + 1) / A)
-            grip.append(-1.0)
-            width.append(0.08)
-            held.append(False)
-        grasps.append(len(theta))
-        for j in range(C):
-            theta.append(th0)
-            z.append(z_table)
-            grip.append(1.0)
-            width.append(0.08 - 0.03 * (j + 1) / C)
-            held.append(True)
-        t = len(theta)
-        segments.append(
-            {
-                "label": "grasp",
-                "start": seg_start,
-                "end": t,
-                "instruction": templates.grasp_instruction(obj, name),
-                "approach": name,
-            }
-        )
-        for j in range(L):
-            theta.append(th0)
-            z.append(z_table + (z_up - z_table) * (j + 1) / L)
-            grip.append(1.0)
-            width.append(0.05)
-            held.append(True)
-        segments.append(
-            {"label": "lift", "start": t, "end": len(theta), "instruction": templates.lift_instruction(obj)}
-        )
-        t = len(theta)
-        if cyc.kind == "pick":
-            for _ in range(H):
-                theta.append(th0)
-                z.append(z_up)
-                grip.append(1.0)
-                width.append(0.05)
-                held.append(True)
-            segments[-1]["end"] = len(theta)
-            seg_start = len(theta)
-            continue
-        if th0 != th1:
-            for j in range(R):
-                s = 0.5 - 0.5 * np.cos(np.pi * (j + 1) / R)
-                theta.append(th0 + (th1 - th0) * s)
-                z.append(z_up)
-                grip.append(1.0)
-                width.append(0.05)
-                held.append(True)
-            direction = "horizontal" if th1 > th0 else "vertical"
-            segments.append(
-                {
-                    "label": "reorient",
-                    "start": t,
-                    "end": len(theta),
-                    "instruction": templates.reorient_instruction(obj, direction),
-                    "direction": direction,
-                }
-            )
-            t = len(theta)
-        if cyc.kind == "move_near":
-            for _ in range(M):
-                theta.append(th1)
-                z.append(z_up)
-                grip.append(1.0)
-                width.append(0.05)
-                held.append(True)
-        for j in range(D):
-            theta.append(th1)
-            z.append(z_up + (z_table - z_up) * (j + 1) / D)
-            grip.append(1.0)
-            width.append(0.05)
-            held.append(True)
-        releases.append(len(theta))
-        for j in range(O):
-            theta.append(th1)
-            z.append(z_table)
-            grip.append(-1.0)
-            width.append(0.05 + 0.03 * (j + 1) / O)
-            held.append(False)
-        place_end = len(theta) if not last else None
-        if last:
-            for j in range(E):
-                theta.append(th1)
-                z.append(z_table + (z_up - z_table) * (j + 1) / E)
-                grip.append(-1.0)
-                width.append(0.08)
-                held.append(False)
-        end = len(theta) if last else place_end
-        segments.append(
-            {
-                "label": "place",
-                "start": t,
-                "end": end,
-                "instruction": templates.place_instruction(obj, place_near),
-            }
-        )
-        seg_start = end
-    T = len(theta)
-    if segments and segments[-1]["end"] != T:
-        segments[-1]["end"] = T
-    th = np.asarray(theta) + rng.normal(0, 0.3, T)
-    mats = _matrix(th, yaw)
-    quat = _quat_from_matrix(mats)
-    pos = np.stack(
-        [0.1 * np.cos(yaw) * np.ones(T), 0.1 * np.sin(yaw) * np.ones(T), np.asarray(z)], axis=-1
-    ) + rng.normal(0, 0.0005, (T, 3))
-    w = np.asarray(width)
-    state = np.concatenate([pos, quat, w[:, None] / 2, -w[:, None] / 2], axis=1)
-    g = np.asarray(grip)
-    if flicker:
-        g[A // 2] = 1.0
-    action = np.zeros((T, 7))
-    action[1:, :3] = np.diff(pos, axis=0)
-    action[:, 6] = g
-    env = np.zeros((T, 7))
-    env[:, :3] = np.where(np.asarray(held)[:, None], pos - [0, 0, 0.02], [0.1, 0.0, 0.83])
-    env[:, 6] = 1.0
-    kind = cycles[0].kind
-    task = templates.original_task(kind, obj, obj2 if kind == "move_near" else None)
-    approach_vec = mats[grasps[0]] @ np.array([0.0, 0.0, 1.0])
+        seg_start = _add_cycle(track, cyc, ci + 1 == len(cycles), seg_start, obj, place_near)
+    T = len(track.theta)
+    if track.segments and track.segments[-1]["end"] != T:
+        track.segments[-1]["end"] = T
+    arrays, mats = _arrays(track, yaw, rng, flicker)
+    approach_vec = mats[track.grasps[0]] @ np.array([0.0, 0.0, 1.0])
+    first = cycles[0]
+    first_approach = {"knock_over": "side", "place_upright": "top-down"}.get(first.kind, first.approach)
     gt = {
-        "task": task,
+        "task": templates.original_task(kind, obj, obj2 if kind == "move_near" else None),
         "kind": kind,
         "object": obj,
         "object2": obj2 if kind == "move_near" else None,
         "approach": first_approach,
         "approach_vector": [round(float(v), 5) for v in approach_vec],
         "length": T,
-        "segments": segments,
-        "grasp_frames": grasps,
-        "release_frames": releases,
-    }
-    arrays = {
-        "state": state.astype(np.float32),
-        "env": env.astype(np.float32),
-        "action": action.astype(np.float32),
+        "segments": track.segments,
+        "grasp_frames": track.grasps,
+        "release_frames": track.releases,
     }
     return arrays, gt
 
@@ -377,6 +289,3 @@ def write_dataset(
         for t in truths:
             f.write(json.dumps(t) + "\n")
     return truths
-
-
-__all__ = ["Cycle", "default_episode_mix", "make_episode", "rot", "sim_features", "write_dataset"]
