@@ -416,6 +416,7 @@ class _Cycles:
 
 
 def _find_cycles(state: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> _Cycles:
+    """The grasp-release cycles of the episodes ``[starts[i], stops[i])`` from the debounced gripper state."""
     grasps, releases = transitions(state, starts)
 
     def inside(f: np.ndarray) -> np.ndarray:  # frames of the given episodes only
@@ -457,11 +458,10 @@ def _grasp_segment_ends(height: np.ndarray, cy: _Cycles, settle: int, lift_start
 
 
 def _rose_when_held_to_end(
-    height: np.ndarray, cy: _Cycles, grasp_end: np.ndarray, min_lift_m: float
+    height: np.ndarray, cy: _Cycles, grasp_end: np.ndarray, held: np.ndarray, min_lift_m: float
 ) -> np.ndarray:
-    """Per cycle held to the episode end after its grasp segment: did the arm rise by ``min_lift_m``?
-    (True for the other cycles.)"""
-    held = ~cy.released & (grasp_end < cy.episode_stop)
+    """Per cycle ``held`` to the episode end after its grasp segment: did the arm rise by ``min_lift_m``
+    after it? (True for the other cycles.)"""
     rose = np.ones(cy.grasp.size, dtype=bool)
     if held.any():
         peak = _window_max(height, grasp_end[held], cy.episode_stop[held])
@@ -640,16 +640,16 @@ def _episode_cycles(
     peak = _lift_peaks(height, cy, grasp_end, cfg.min_lift_m)
     release_settle = max(1, round(cfg.release_settle_s * fps))
     place_end = np.where(cy.is_last, cy.episode_stop, np.minimum(cy.hold_end + release_settle, cy.next_grasp))
-    anchor = anchor_idx[cy.grasp]
+    held = ~cy.released & (grasp_end < cy.episode_stop)
     names = [str(n) for n in label_map.names]
     columns = (
         cy.grasp - episode_start,
-        anchor,
+        anchor_idx[cy.grasp],
         cy.released,
         cy.hold_end - episode_start,
         grasp_end - episode_start,
-        ~cy.released & (grasp_end < cy.episode_stop),
-        _rose_when_held_to_end(height, cy, grasp_end, cfg.min_lift_m),
+        held,
+        _rose_when_held_to_end(height, cy, grasp_end, held, cfg.min_lift_m),
         np.where(peak >= 0, peak - episode_start, -1),
         place_end - episode_start,
     )
@@ -711,7 +711,7 @@ def segment_episodes(
         ep = EpisodeLabels(episode_index=int(episode_index[i]), length=b - a, task=tasks[i], object=objs[i])
         near = nears[i] if nears is not None else None
         own = cycles[first[i] : first[i] + count[i]]
-        out.append(_label_episode(ep, own, bool(state[a] == 1) if b > a else False, height[a:b], near, cfg))
+        out.append(_label_episode(ep, own, b > a and bool(state[a] == 1), height[a:b], near, cfg))
     return out
 
 

@@ -109,11 +109,7 @@ def reference_segment_episode(
     label_map: LabelMap,
     cfg: EventConfig,
 ) -> EpisodeLabels:
-    """Segment one episode; all arrays are that episode's frames. Sets ``skipped`` instead of raising.
-
-    ``near`` names the object a "move X near Y" episode carries ``obj`` to: its place segments become
-    "place X near Y".
-    """
+    """Segment one episode (all arrays are its frames; ``near``: the place target); ``skipped`` on failure."""
     length = int(state.size)
     out = EpisodeLabels(episode_index=episode_index, length=length, task=task, object=obj)
     if length < 2:
