@@ -34,7 +34,8 @@ def spherical_kmeans(x: np.ndarray, k: int, iters: int = 50, seed: int = 0) -> t
     # k-means++ style seeding on cosine distance
     cents = [x[rng.integers(len(x))]]
     for _ in range(1, k):
-        d = 1.0 - np.max(x @ np.asarray(cents).T, axis=1)
+        # a vector's cosine with itself can round to just above 1: its distance is 0, not -2e-16
+        d = np.maximum(0.0, 1.0 - np.max(x @ np.asarray(cents).T, axis=1))
         p = d / d.sum() if d.sum() > 0 else None
         cents.append(x[rng.choice(len(x), p=p)])
     c = np.asarray(cents)
