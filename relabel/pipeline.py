@@ -22,11 +22,13 @@ its episode's language rows (the bench prints that floor as (c)).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import tempfile
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,14 +37,13 @@ from typing import Any
 import numpy as np
 
 from relabel import signals
-from relabel.anchors import LabelMap, nearest_anchor
+from relabel.anchors import ANCHOR_KEYS, LabelMap, nearest_anchor
 from relabel.errors import NothingLabeledError, OutputPathError, ProfileError, SourceDatasetError
 from relabel.events import (
     EpisodeLabels,
     EventConfig,
     gripper_state,
     name_grasp_sides,
-    segment_episode,
     segment_episodes,
 )
 from relabel.profiles import Profile, check_profile_fits, load_profile
@@ -120,7 +121,6 @@ class _ShardJob:
     fps: float
     object_name: str | None
     env_objects: tuple[str, ...]
-    vectorized: bool = True  # False: every episode through segment_episode (the reference; tests compare)
     name_sides: bool = False
 
 
@@ -144,149 +144,153 @@ def _place_target(task: str) -> str | None:
     return parsed.obj2 if parsed is not None and parsed.kind == "move_near" else None
 
 
-def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
-    """Label every episode of one data shard (see the module docstring)."""
-    prof = job.profile
-    cols = ["episode_index", "task_index"] + prof.needed_columns()
-    try:
-        data = read_columns(job.path, cols)
-    except DatasetIOError as exc:
-        raise ProfileError(f"profile {prof.name!r} does not fit: {exc}") from exc
-    ep_col = data["episode_index"]
-    n = ep_col.size
-    eps, starts, stops = episode_bounds(ep_col)
+@dataclass
+class ShardSignals:
+    """The per-frame signals of one data shard that events are detected from (global frame arrays)."""
+
+    episodes: np.ndarray  # episode indices, shard order
+    starts: np.ndarray  # their first frames
+    stops: np.ndarray  # one past their last frames
+    task_index: np.ndarray  # per frame
+    bad_orientation: np.ndarray  # per frame: NaN or non-unit/zero-norm orientation
+    closedness: np.ndarray  # per frame, in [0, 1] (NaN where the gripper signal is)
+    state: np.ndarray  # debounced gripper state, 1 closed
+    approach: np.ndarray  # (N, 3) unit approach vectors
+    anchor_idx: np.ndarray  # nearest anchor of each approach vector
+    height: np.ndarray  # end-effector height (NaN as 0)
+
+
+def _orientations(
+    data: dict[str, np.ndarray], prof: Profile, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(rotation matrices, bad-orientation mask, height)`` of every frame, by forward kinematics or from the
+    profile's orientation feature (bad frames replaced by the identity before conversion)."""
+    pos_raw = data[prof.position.feature] if prof.position is not None else None
     if prof.fk is not None:
         from relabel.fk import forward_kinematics
 
         mats, fk_pos = forward_kinematics(data[prof.fk.feature], prof.fk)
         bad = ~np.isfinite(mats.reshape(n, 9)).all(axis=1)
-        pos_raw = data[prof.position.feature] if prof.position is not None else None
         height = (
             signals.heights(pos_raw, prof, n)
             if pos_raw is not None
             else fk_pos @ (np.asarray(prof.up_axis) / np.linalg.norm(prof.up_axis))
         )
-    else:
-        assert prof.orientation is not None
-        raw = data[prof.orientation.feature]
-        bad = signals.orientation_problems(raw, prof.orientation)
-        safe = raw.astype(np.float64, copy=True)
-        if bad.any():
-            fill = {"quat_xyzw": [0, 0, 0, 1], "quat_wxyz": [1, 0, 0, 0]}.get(prof.orientation.format)
-            sl = slice(prof.orientation.start, prof.orientation.stop)
-            block = safe[:, sl]
-            block[bad] = fill if fill is not None else 0.0
-            if prof.orientation.format in ("matrix",):
-                block[bad] = np.eye(3).ravel()
-            if prof.orientation.format == "rot6d":
-                block[bad] = [1, 0, 0, 0, 1, 0]
-            safe[:, sl] = block
-        mats = signals.orientation_matrices(safe, prof.orientation)
-        pos_raw = data[prof.position.feature] if prof.position is not None else None
-        height = signals.heights(pos_raw, prof, n)
+        return mats, bad, height
+    assert prof.orientation is not None
+    spec = prof.orientation
+    raw = data[spec.feature]
+    bad = signals.orientation_problems(raw, spec)
+    safe = raw.astype(np.float64, copy=True)
+    if bad.any():
+        identity = {
+            "quat_xyzw": [0, 0, 0, 1],
+            "quat_wxyz": [1, 0, 0, 0],
+            "matrix": np.eye(3).ravel(),
+            "rot6d": [1, 0, 0, 0, 1, 0],
+        }
+        block = safe[:, spec.start : spec.stop]
+        block[bad] = identity.get(spec.format, 0.0)
+        safe[:, spec.start : spec.stop] = block
+    return signals.orientation_matrices(safe, spec), bad, signals.heights(pos_raw, prof, n)
+
+
+def shard_signals(job: _ShardJob) -> ShardSignals:
+    """Read the profile's columns of one shard (pyarrow) and convert them to signals, all frames at once."""
+    prof = job.profile
+    try:
+        data = read_columns(job.path, ["episode_index", "task_index"] + prof.needed_columns())
+    except DatasetIOError as exc:
+        raise ProfileError(f"profile {prof.name!r} does not fit: {exc}") from exc
+    eps, starts, stops = episode_bounds(data["episode_index"])
+    mats, bad, height = _orientations(data, prof, data["episode_index"].size)
     approach = signals.approach_vectors(mats, prof.approach_axis)
     closed = signals.gripper_closedness(data[prof.gripper.feature], prof.gripper)
     min_run = max(1, round(prof.gripper.debounce_s * job.fps))
-    state = gripper_state(
-        closed, starts, stops, prof.gripper.close_threshold, prof.gripper.open_threshold, min_run
+    return ShardSignals(
+        episodes=eps,
+        starts=starts,
+        stops=stops,
+        task_index=data["task_index"],
+        bad_orientation=bad,
+        closedness=closed,
+        state=gripper_state(
+            closed, starts, stops, prof.gripper.close_threshold, prof.gripper.open_threshold, min_run
+        ),
+        approach=approach,
+        anchor_idx=nearest_anchor(approach),
+        height=np.nan_to_num(height),
     )
-    anchor_idx = nearest_anchor(approach)
-    label_map = LabelMap(dict(zip(_keys(), job.names, strict=True)))
-    task_idx = data["task_index"]
-    height = np.nan_to_num(height)
-    n_ep = eps.size
-    # per-episode checks, vectorized: task -> object, bad orientations, gripper NaN throughout
-    ep_tasks = [job.tasks.get(int(t), "") for t in task_idx[starts].tolist()] if n_ep else []
-    parsed: dict[str, tuple[str | None, str | None]] = {}
-    near: dict[str, str | None] = {}  # per task: the place target of "move X near Y"
-    for t in set(ep_tasks):
-        parsed[t] = _object_for(t, job)
-        near[t] = _place_target(t)
-    nbad = np.add.reduceat(bad.astype(np.int64), starts) if n_ep else np.zeros(0, dtype=np.int64)
-    n_nan = np.add.reduceat(np.isnan(closed).astype(np.int64), starts) if n_ep else nbad
+
+
+def _unusable_episodes(
+    job: _ShardJob,
+    sig: ShardSignals,
+    tasks: list[str],
+    objects: dict[str, tuple[str | None, str | None]],
+) -> list[EpisodeLabels | None]:
+    """Per episode: skipped labels when its object is unknown (``objects``: :func:`_object_for` of each
+    task), an orientation is bad or the gripper signal is NaN throughout; None for the episodes to segment."""
+    n_ep = sig.episodes.size
+    starts, stops = sig.starts, sig.stops
+    n_bad = np.add.reduceat(sig.bad_orientation.astype(np.int64), starts) if n_ep else np.zeros(0, np.int64)
+    n_nan = np.add.reduceat(np.isnan(sig.closedness).astype(np.int64), starts) if n_ep else n_bad
     all_nan = n_nan == (stops - starts)
     first_bad = np.zeros(n_ep, dtype=np.int64)
-    if nbad.any():
-        pos = np.flatnonzero(bad)
+    if n_bad.any():
+        pos = np.flatnonzero(sig.bad_orientation)
         first_bad = pos[np.minimum(np.searchsorted(pos, starts), pos.size - 1)] - starts
+    fmt = job.profile.orientation.format if job.profile.orientation else "fk"
     out: list[EpisodeLabels | None] = [None] * n_ep
-    ok = np.zeros(n_ep, dtype=bool)
-    objs: list[str] = [""] * n_ep
     for i in range(n_ep):
-        e, a, b = int(eps[i]), int(starts[i]), int(stops[i])
-        task = ep_tasks[i]
-        obj, why = parsed[task]
+        e, length, task = int(sig.episodes[i]), int(stops[i] - starts[i]), tasks[i]
+        obj, why = objects[task]
+        if why is None and n_bad[i]:
+            why = (
+                f"{int(n_bad[i])} frame(s) with NaN or non-unit/zero-norm orientation (first at frame "
+                f"{int(first_bad[i])}); check the profile's orientation format ({fmt})"
+            )
+        elif why is None and all_nan[i]:
+            why = "gripper signal is NaN throughout"
         if why is not None:
-            out[i] = EpisodeLabels(episode_index=e, length=b - a, task=task, skipped=why)
-        elif nbad[i]:
-            out[i] = EpisodeLabels(
-                episode_index=e,
-                length=b - a,
-                task=task,
-                object=obj,
-                skipped=f"{int(nbad[i])} frame(s) with NaN or non-unit/zero-norm orientation (first at frame "
-                f"{int(first_bad[i])}); check the profile's orientation format "
-                f"({prof.orientation.format if prof.orientation else 'fk'})",
-            )
-        elif all_nan[i]:
-            out[i] = EpisodeLabels(
-                episode_index=e,
-                length=b - a,
-                task=task,
-                object=obj,
-                skipped="gripper signal is NaN throughout",
-            )
-        else:
-            ok[i] = True
-            objs[i] = str(obj)
-    if job.vectorized and ok.any():
-        sel = np.flatnonzero(ok)
-        fast = segment_episodes(
-            episode_index=eps[sel],
-            starts=starts[sel],
-            stops=stops[sel],
-            tasks=[ep_tasks[i] for i in sel.tolist()],
-            objs=[objs[i] for i in sel.tolist()],
-            nears=[near[ep_tasks[i]] for i in sel.tolist()],
-            state=state,
-            approach=approach,
-            anchor_idx=anchor_idx,
-            height=height,
+            out[i] = EpisodeLabels(episode_index=e, length=length, task=task, object=obj, skipped=why)
+    return out
+
+
+def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
+    """Label every episode of one data shard (see the module docstring)."""
+    sig = shard_signals(job)
+    tasks = (
+        [job.tasks.get(int(t), "") for t in sig.task_index[sig.starts].tolist()] if sig.starts.size else []
+    )
+    objects = {t: _object_for(t, job) for t in set(tasks)}
+    near = {t: _place_target(t) for t in objects}  # "move X near Y": the place segments say "near Y"
+    out = _unusable_episodes(job, sig, tasks, objects)
+    sel = [i for i, e in enumerate(out) if e is None]
+    if sel:
+        labels = segment_episodes(
+            episode_index=sig.episodes[sel],
+            starts=sig.starts[sel],
+            stops=sig.stops[sel],
+            tasks=[tasks[i] for i in sel],
+            objs=[str(objects[tasks[i]][0]) for i in sel],
+            nears=[near[tasks[i]] for i in sel],
+            state=sig.state,
+            approach=sig.approach,
+            anchor_idx=sig.anchor_idx,
+            height=sig.height,
             fps=job.fps,
-            label_map=label_map,
+            label_map=LabelMap(dict(zip(ANCHOR_KEYS, job.names, strict=True))),
             cfg=job.events,
         )
-        for i, res in zip(sel.tolist(), fast, strict=True):
-            out[i] = res
-    for i in np.flatnonzero(ok).tolist():
-        if out[i] is not None:
-            continue
-        a, b = int(starts[i]), int(stops[i])
-        out[i] = segment_episode(
-            episode_index=int(eps[i]),
-            task=ep_tasks[i],
-            obj=objs[i],
-            near=near[ep_tasks[i]],
-            state=state[a:b],
-            approach=approach[a:b],
-            anchor_idx=anchor_idx[a:b],
-            height=height[a:b],
-            fps=job.fps,
-            label_map=label_map,
-            cfg=job.events,
-        )
+        for i, e in zip(sel, labels, strict=True):
+            out[i] = e
     labeled = [e for e in out if e is not None]
     if job.name_sides:
         for e in labeled:
             if e.skipped is None:
-                name_grasp_sides(e, prof.left_axis)
+                name_grasp_sides(e, job.profile.left_axis)
     return labeled
-
-
-def _keys() -> tuple[str, ...]:
-    from relabel.anchors import ANCHOR_KEYS
-
-    return ANCHOR_KEYS
 
 
 def _env_objects(layout: DatasetLayout) -> tuple[str, ...]:
@@ -324,8 +328,6 @@ def _label_shards(
             + ". Run `steer relabel SRC --inspect` for a suggested profile, or pass --profile FILE"
         )
     label_map = LabelMap.load(config.label_map) if config.label_map else LabelMap()
-    from relabel.anchors import ANCHOR_KEYS
-
     names = tuple(label_map.mapping[k] for k in ANCHOR_KEYS)
     jobs = [
         _ShardJob(
@@ -536,6 +538,12 @@ _QUANTILES = np.array([0.01, 0.10, 0.50, 0.90, 0.99])
 
 
 def _stats(values: np.ndarray) -> dict[str, list[float]]:
+    """``meta/stats.json`` statistics of the new ``task_index`` column, with exact quantiles (``np.quantile``).
+
+    Not lerobot's ``compute_stats.get_feature_stats``: its quantiles come from a 5000-bin histogram, so on
+    integer task indices they are off by up to ~2e-3 (q50 2.0017 for 2.0, q01 -1e-10 for 0.0 on a 2102-frame
+    dataset) and its std differs in the last bit.
+    """
     v = values.astype(np.float64)
     qs = np.quantile(v, _QUANTILES) if v.size else np.zeros(5)
     return {
@@ -656,10 +664,6 @@ def _frame_tasks(
     return ids, offsets, seen
 
 
-def _segments_line(e: EpisodeLabels) -> str:
-    return json.dumps(e.to_dict())
-
-
 def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = None) -> RelabelResult:
     """Relabel ``src`` into the NEW dataset ``out`` (see the module docstring).
 
@@ -684,20 +688,9 @@ def relabel(src: str | Path, out: str | Path, config: RelabelConfig | None = Non
             pool.shutdown()
 
 
-def _relabel(src: Path, out: Path, config: RelabelConfig, layout: DatasetLayout, pool: Any) -> RelabelResult:
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    layout, profile, shards = _label_shards(src, config, layout, pool)
-    episodes = sorted((e for shard in shards for e in shard), key=lambda e: e.episode_index)
-    timings["label"] = time.perf_counter() - t0
-    labeled = [e for e in episodes if e.skipped is None]
-    if not labeled:
-        reasons = sorted({e.skipped or "" for e in episodes})
-        raise NothingLabeledError(
-            f"no episode of {src} could be labeled ({len(episodes)} skipped): " + " | ".join(reasons[:5])
-        )
-    t1 = time.perf_counter()
-    # global task table: every dense instruction plus the original tasks of skipped episodes
+def _task_table(episodes: list[EpisodeLabels]) -> list[str]:
+    """Every dense instruction plus the original task where a frame keeps it (skipped episodes, frames
+    before the first segment), sorted: the new ``meta/tasks.parquet``."""
     all_tasks: set[str] = set()
     for e in episodes:
         if e.skipped is None:
@@ -706,115 +699,167 @@ def _relabel(src: Path, out: Path, config: RelabelConfig, layout: DatasetLayout,
                 all_tasks.add(e.task)
         else:
             all_tasks.add(e.task)
-    task_list = sorted(all_tasks)
-    task_id = {t: i for i, t in enumerate(task_list)}
-    ids, ep_off, seen_tasks = _frame_tasks(episodes, task_id)
-    position = {e.episode_index: i for i, e in enumerate(episodes)}
-    timings["tasks"] = time.perf_counter() - t1
+    return sorted(all_tasks)
 
-    # language rows through lerobot's staging + validator
-    from relabel.language import persistent_rows, validate_rows
 
-    t1 = time.perf_counter()
-    fps = layout.fps
-    rows_by_ep: dict[int, list[dict[str, Any]]] = {}
-    ts_cache: dict[int, np.ndarray] = {}
+def _language_rows(
+    labeled: list[EpisodeLabels], fps: float
+) -> tuple[dict[int, list[dict[str, Any]]], dict[int, np.ndarray]]:
+    """The ``language_persistent`` rows of every labeled episode and the frame timestamps per length."""
+    from relabel.language import persistent_rows
+
+    rows: dict[int, list[dict[str, Any]]] = {}
+    timestamps: dict[int, np.ndarray] = {}
     for e in labeled:
-        ts = ts_cache.get(e.length)
+        ts = timestamps.get(e.length)
         if ts is None:
-            ts = ts_cache[e.length] = (np.arange(e.length, dtype=np.float32) / np.float32(fps)).astype(
-                np.float32
+            ts = (np.arange(e.length, dtype=np.float32) / np.float32(fps)).astype(np.float32)
+            timestamps[e.length] = ts
+        rows[e.episode_index] = persistent_rows(e, ts)
+    return rows, timestamps
+
+
+def _copy_unchanged(layout: DatasetLayout, dst: Path, link: bool) -> None:
+    """Hard-link (or copy) every source file the relabeling does not rewrite (videos, images, ...)."""
+    rewritten = {"meta/info.json", "meta/tasks.parquet", "meta/stats.json"}
+    for path in layout.root.rglob("*"):
+        if not path.is_file():
+            continue
+        rel = path.relative_to(layout.root).as_posix()
+        if rel in rewritten or rel.startswith(("data/", "meta/episodes/", STEER_DIR + "/")):
+            continue
+        _link_or_copy(path, dst / rel, link)
+
+
+def _write_jobs(
+    layout: DatasetLayout,
+    shards: list[list[EpisodeLabels]],
+    dst: Path,
+    ids: np.ndarray,
+    ep_off: np.ndarray,
+    position: dict[int, int],
+    rows: dict[int, list[dict[str, Any]]],
+) -> list[_WriteJob]:
+    """One :class:`_WriteJob` per source shard: its frames' new task indices and its episodes' rows."""
+    jobs = []
+    for p, shard in zip(layout.data_files, shards, strict=True):
+        rel = p.relative_to(layout.root)
+        (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+        pos = np.array([position[e.episode_index] for e in shard], dtype=np.int64)
+        if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
+            frame_ids = ids[ep_off[pos[0]] : ep_off[pos[-1] + 1]]
+        else:
+            frame_ids = np.concatenate([ids[ep_off[i] : ep_off[i + 1]] for i in pos] or [ids[:0]])
+        jobs.append(
+            _WriteJob(
+                str(p),
+                str(dst / rel),
+                np.array([e.episode_index for e in shard], dtype=np.int64),
+                np.array([e.length for e in shard], dtype=np.int64),
+                frame_ids,
+                {e.episode_index: rows[e.episode_index] for e in shard if e.skipped is None},
             )
-        rows_by_ep[e.episode_index] = persistent_rows(e, ts)
+        )
+    return jobs
+
+
+def _write_segments(
+    steer_dir: Path,
+    src: Path,
+    profile: Profile,
+    config: RelabelConfig,
+    episodes: list[EpisodeLabels],
+    warnings: list[str],
+) -> None:
+    """``steer/segments.jsonl`` (one episode's labels per line) and ``steer/summary.json``."""
+    steer_dir.mkdir(parents=True, exist_ok=True)
+    with open(steer_dir / SEGMENTS_FILE, "w") as f:
+        f.writelines(json.dumps(e.to_dict()) + "\n" for e in episodes)
+    summary = {
+        "source": str(src.resolve()),
+        "profile": profile.to_dict(),
+        "events": config.events.__dict__,
+        "episodes": len(episodes),
+        "labeled": sum(e.skipped is None for e in episodes),
+        "skipped": {str(e.episode_index): e.skipped for e in episodes if e.skipped},
+        "validator_warnings": warnings[:20],
+    }
+    (steer_dir / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
+
+
+@contextlib.contextmanager
+def _staged_directory(out: Path) -> Iterator[Path]:
+    """A new temporary sibling of ``out`` to build it in: moved into place (replacing ``out``) when the block
+    ends, removed when it raises, so ``out`` is never seen half-written. The files inside are written
+    plainly; the directory rename is the atomic step (``steer_common.files.atomic_write`` is for files)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
-        staging = tmp / STEER_DIR / "staging"
-        warnings, _ = validate_rows(
-            staging,
-            rows_by_ep,
-            [(e.episode_index, e.task, ts_cache[e.length]) for e in labeled],
-            layout.video_keys,
-        )
-        timings["language_rows"] = time.perf_counter() - t1
-        t2 = time.perf_counter()
-        # copy everything that does not change
-        skip_rel = {"meta/info.json", "meta/tasks.parquet", "meta/stats.json"}
-        for path in layout.root.rglob("*"):
-            if not path.is_file():
-                continue
-            rel = path.relative_to(layout.root).as_posix()
-            if rel in skip_rel or rel.startswith(("data/", "meta/episodes/", STEER_DIR + "/")):
-                continue
-            _link_or_copy(path, tmp / rel, config.link_files)
-        timings["copy_files"] = time.perf_counter() - t2
-        t3 = time.perf_counter()
-        jobs = []
-        for p, shard in zip(layout.data_files, shards, strict=True):
-            rel = p.relative_to(layout.root)
-            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
-            pos = np.array([position[e.episode_index] for e in shard], dtype=np.int64)
-            lengths = np.array([e.length for e in shard], dtype=np.int64)
-            if pos.size and np.array_equal(pos, np.arange(pos[0], pos[0] + pos.size)):
-                frame_ids = ids[ep_off[pos[0]] : ep_off[pos[-1] + 1]]
-            else:
-                frame_ids = np.concatenate([ids[ep_off[i] : ep_off[i + 1]] for i in pos] or [ids[:0]])
-            jobs.append(
-                _WriteJob(
-                    str(p),
-                    str(tmp / rel),
-                    np.array([e.episode_index for e in shard], dtype=np.int64),
-                    lengths,
-                    frame_ids,
-                    {e.episode_index: rows_by_ep[e.episode_index] for e in shard if e.skipped is None},
-                )
-            )
-        _run_jobs(write_shard, jobs, config.workers, pool)
-        timings["write_data"] = time.perf_counter() - t3
-        t4 = time.perf_counter()
-        _write_meta(tmp, layout, task_list, ids, ep_off, seen_tasks, position)
-        timings["write_meta"] = time.perf_counter() - t4
-        # segments file + report
-        t5 = time.perf_counter()
-        steer_dir = tmp / STEER_DIR
-        steer_dir.mkdir(parents=True, exist_ok=True)
-        shutil.rmtree(staging, ignore_errors=True)
-        seg_path = steer_dir / SEGMENTS_FILE
-        with open(seg_path, "w") as f:
-            f.writelines(_segments_line(e) + "\n" for e in episodes)
-        summary = {
-            "source": str(src.resolve()),
-            "profile": profile.to_dict(),
-            "events": config.events.__dict__,
-            "episodes": len(episodes),
-            "labeled": len(labeled),
-            "skipped": {str(e.episode_index): e.skipped for e in episodes if e.skipped},
-            "validator_warnings": warnings[:20],
-        }
-        (steer_dir / SUMMARY_FILE).write_text(json.dumps(summary, indent=2))
-        timings["segments"] = time.perf_counter() - t5
-        report_path = None
-        if config.report:
-            t5 = time.perf_counter()
-            from relabel.report import write_report
-
-            report_path = write_report(steer_dir, episodes, title=f"STEER relabel of {src.name}")
-            timings["report"] = time.perf_counter() - t5
+        yield tmp
         if out.exists():
             shutil.rmtree(out)
         os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _relabel(src: Path, out: Path, config: RelabelConfig, layout: DatasetLayout, pool: Any) -> RelabelResult:
+    timings: dict[str, float] = {}
+
+    def timed(name: str, since: float) -> float:
+        now = time.perf_counter()
+        timings[name] = now - since
+        return now
+
+    t0 = t = time.perf_counter()
+    layout, profile, shards = _label_shards(src, config, layout, pool)
+    episodes = sorted((e for shard in shards for e in shard), key=lambda e: e.episode_index)
+    t = timed("label", t)
+    labeled = [e for e in episodes if e.skipped is None]
+    if not labeled:
+        reasons = sorted({e.skipped or "" for e in episodes})
+        raise NothingLabeledError(
+            f"no episode of {src} could be labeled ({len(episodes)} skipped): " + " | ".join(reasons[:5])
+        )
+    task_list = _task_table(episodes)
+    ids, ep_off, seen_tasks = _frame_tasks(episodes, {task: i for i, task in enumerate(task_list)})
+    position = {e.episode_index: i for i, e in enumerate(episodes)}
+    t = timed("tasks", t)
+    # language rows through lerobot's staging + validator
+    from relabel.language import validate_rows
+
+    rows, timestamps = _language_rows(labeled, layout.fps)
+    report_path = None
+    with _staged_directory(out) as tmp:
+        staging = tmp / STEER_DIR / "staging"
+        recordings = [(e.episode_index, e.task, timestamps[e.length]) for e in labeled]
+        warnings, _ = validate_rows(staging, rows, recordings, layout.video_keys)
+        t = timed("language_rows", t)
+        _copy_unchanged(layout, tmp, config.link_files)
+        t = timed("copy_files", t)
+        _run_jobs(
+            write_shard, _write_jobs(layout, shards, tmp, ids, ep_off, position, rows), config.workers, pool
+        )
+        t = timed("write_data", t)
+        _write_meta(tmp, layout, task_list, ids, ep_off, seen_tasks, position)
+        t = timed("write_meta", t)
+        shutil.rmtree(staging, ignore_errors=True)
+        _write_segments(tmp / STEER_DIR, src, profile, config, episodes, warnings)
+        t = timed("segments", t)
+        if config.report:
+            from relabel.report import write_report
+
+            report_path = write_report(tmp / STEER_DIR, episodes, title=f"STEER relabel of {src.name}")
+            timed("report", t)
     timings["total"] = time.perf_counter() - t0
-    total_frames = sum(e.length for e in episodes)
     return RelabelResult(
         episodes=episodes,
         output=out,
         segments_path=out / STEER_DIR / SEGMENTS_FILE,
         report_path=(out / STEER_DIR / report_path.name) if report_path else None,
         timings=timings,
-        total_frames=total_frames,
+        total_frames=sum(e.length for e in episodes),
         validator_warnings=warnings,
     )
 
