@@ -23,6 +23,7 @@ Example::
 from __future__ import annotations
 
 import ast
+import builtins
 import operator
 import sys
 import time
@@ -383,6 +384,113 @@ class _StopProgram(Exception):
     pass
 
 
+@dataclass
+class _Runtime:
+    """One run's budget counters and the guarded helpers the rewritten program calls.
+
+    The clock starts when the runtime is made, so build it just before the program runs.
+    """
+
+    limits: SandboxLimits
+    result_types: tuple[type, ...]
+    attributes: frozenset[str]
+    line_hook: Callable[[int | None], None] | None = None
+    stop_on_failure: bool = True
+    on_result: Callable[[Any], None] | None = None
+    run: ProgramRun = field(default_factory=ProgramRun)
+    t0: float = field(default_factory=lambda: time.monotonic())
+    used: dict[str, int] = field(default_factory=lambda: {"calls": 0, "iterations": 0})
+
+    def check_time(self) -> None:
+        if time.monotonic() - self.t0 > self.limits.max_seconds:
+            raise ProgramBudgetExceeded(f"time budget of {self.limits.max_seconds:g} s used up")
+
+    def spend(self, budget: str, limit: int, message: str) -> None:
+        """Count one unit of ``budget`` (refused past ``limit``, ``message`` formatted with it), then the time."""
+        self.used[budget] += 1
+        if self.used[budget] > limit:
+            raise ProgramBudgetExceeded(message.format(limit))
+        self.check_time()
+
+    def tick(self) -> None:
+        self.spend("iterations", self.limits.max_iterations, "loop budget of {} iterations used up")
+
+    def refuse_long(self) -> None:
+        raise ProgramBudgetExceeded(f"a string or list longer than {self.limits.max_len} refused")
+
+    def check_size(self, value: Any) -> Any:
+        if isinstance(value, int) and abs(value) > self.limits.max_int:
+            raise ProgramBudgetExceeded(f"arithmetic result larger than {self.limits.max_int} refused")
+        if isinstance(value, str | list | tuple) and len(value) > self.limits.max_len:
+            self.refuse_long()
+        return value
+
+    def binop(self, op: str, a: Any, b: Any) -> Any:
+        fn = _BINOPS[getattr(ast, op)]
+        if op == "Mult":
+            # Checked before multiplying: 'ab' * 10**11 would otherwise be built before check_size saw it.
+            seq, times = (a, b) if isinstance(a, str | list | tuple) else (b, a)
+            if (
+                isinstance(seq, str | list | tuple)
+                and isinstance(times, int)
+                and len(seq) * times > self.limits.max_len
+            ):
+                self.refuse_long()
+        numbers = isinstance(a, int | float) and isinstance(b, int | float)
+        if numbers and max(abs(a), abs(b)) > self.limits.max_int:
+            raise ProgramBudgetExceeded(f"arithmetic on numbers larger than {self.limits.max_int} refused")
+        return self.check_size(fn(a, b))
+
+    def getattr_(self, obj: Any, name: str) -> Any:
+        if not isinstance(obj, self.result_types) or name not in self.attributes or not hasattr(obj, name):
+            raise SkillsApiError(
+                f"attribute .{name} is only readable on API results, not on {type(obj).__name__}"
+            )
+        return getattr(obj, name)
+
+    def range_(self, *args: int) -> range:
+        r = range(*args)
+        if len(r) > self.limits.max_len:
+            raise ProgramBudgetExceeded(f"range of {len(r)} items refused (limit {self.limits.max_len})")
+        return r
+
+    def print_(self, *args: Any) -> None:
+        text = " ".join(str(a) for a in args)
+        self.run.output.append(text[: self.limits.max_len])
+
+    def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        """``fn`` under the call budget, tagged with the calling program line, its results recorded."""
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            self.spend("calls", self.limits.max_calls, "call budget of {} API calls used up")
+            if self.line_hook is not None:
+                self.line_hook(sys._getframe(1).f_lineno)
+            result = fn(*args, **kwargs)
+            if hasattr(result, "success"):
+                self.run.calls.append(result)
+                if self.on_result is not None:
+                    self.on_result(result)
+                if self.stop_on_failure and not result.success:
+                    raise _StopProgram(
+                        f"line {sys._getframe(1).f_lineno}: {name}() failed"
+                        + (f" ({result.reason})" if getattr(result, "reason", None) else "")
+                        + "; program stopped"
+                    )
+            return result
+
+        call.__name__ = name
+        return call
+
+    def namespace(self, api: Mapping[str, Callable[..., Any]]) -> dict[str, Any]:
+        """The program's globals: the allowed builtins (range and print guarded), the wrapped API, the guards."""
+        allowed = {name: getattr(builtins, name) for name in SAFE_BUILTIN_NAMES}
+        allowed.update({"range": self.range_, "print": self.print_})
+        namespace: dict[str, Any] = {"__builtins__": allowed, "__name__": "program"}
+        namespace.update({n: self.wrap(n, f) for n, f in api.items()})
+        namespace.update({"_sb_binop": self.binop, "_sb_getattr": self.getattr_, "_sb_tick": self.tick})
+        return namespace
+
+
 def run_program(
     source: str,
     api: Mapping[str, Callable[..., Any]],
@@ -408,118 +516,24 @@ def run_program(
     from skills_api.session import RESULT_ATTRIBUTES, RESULT_TYPES
 
     limits = limits or SandboxLimits()
-    result_types = RESULT_TYPES if result_types is None else result_types
     tree = validate(source, tuple(api), RESULT_ATTRIBUTES, limits)
-    tree = ast.fix_missing_locations(_Guard().visit(tree))
-    code = compile(tree, FILENAME, "exec")
-    run = ProgramRun()
-    t0 = time.monotonic()
-    state = {"calls": 0, "iterations": 0}
-
-    def check_time() -> None:
-        if time.monotonic() - t0 > limits.max_seconds:
-            raise ProgramBudgetExceeded(f"time budget of {limits.max_seconds:g} s used up")
-
-    def tick() -> None:
-        state["iterations"] += 1
-        if state["iterations"] > limits.max_iterations:
-            raise ProgramBudgetExceeded(f"loop budget of {limits.max_iterations} iterations used up")
-        check_time()
-
-    def check_size(value: Any) -> Any:
-        if isinstance(value, int) and abs(value) > limits.max_int:
-            raise ProgramBudgetExceeded(f"arithmetic result larger than {limits.max_int} refused")
-        if isinstance(value, str | list | tuple) and len(value) > limits.max_len:
-            raise ProgramBudgetExceeded(f"a string or list longer than {limits.max_len} refused")
-        return value
-
-    def binop(op: str, a: Any, b: Any) -> Any:
-        fn = _BINOPS[getattr(ast, op)]
-        if op == "Mult":
-            seq, times = (a, b) if isinstance(a, str | list | tuple) else (b, a)
-            if (
-                isinstance(seq, str | list | tuple)
-                and isinstance(times, int)
-                and len(seq) * times > limits.max_len
-            ):
-                raise ProgramBudgetExceeded(f"a string or list longer than {limits.max_len} refused")
-        numbers = isinstance(a, int | float) and isinstance(b, int | float)
-        if numbers and max(abs(a), abs(b)) > limits.max_int:
-            raise ProgramBudgetExceeded(f"arithmetic on numbers larger than {limits.max_int} refused")
-        return check_size(fn(a, b))
-
-    def getattr_(obj: Any, name: str) -> Any:
-        if not isinstance(obj, result_types) or name not in RESULT_ATTRIBUTES or not hasattr(obj, name):
-            raise SkillsApiError(
-                f"attribute .{name} is only readable on API results, not on {type(obj).__name__}"
-            )
-        return getattr(obj, name)
-
-    def safe_range(*args: int) -> range:
-        r = range(*args)
-        if len(r) > limits.max_len:
-            raise ProgramBudgetExceeded(f"range of {len(r)} items refused (limit {limits.max_len})")
-        return r
-
-    def safe_print(*args: Any) -> None:
-        text = " ".join(str(a) for a in args)
-        run.output.append(text[: limits.max_len])
-
-    def wrap(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        def call(*args: Any, **kwargs: Any) -> Any:
-            state["calls"] += 1
-            if state["calls"] > limits.max_calls:
-                raise ProgramBudgetExceeded(f"call budget of {limits.max_calls} API calls used up")
-            check_time()
-            if line_hook is not None:
-                line_hook(sys._getframe(1).f_lineno)
-            result = fn(*args, **kwargs)
-            if hasattr(result, "success"):
-                run.calls.append(result)
-                if on_result is not None:
-                    on_result(result)
-                if stop_on_failure and not result.success:
-                    raise _StopProgram(
-                        f"line {sys._getframe(1).f_lineno}: {name}() failed"
-                        + (f" ({result.reason})" if getattr(result, "reason", None) else "")
-                        + "; program stopped"
-                    )
-            return result
-
-        call.__name__ = name
-        return call
-
-    builtins = {
-        "range": safe_range,
-        "len": len,
-        "min": min,
-        "max": max,
-        "abs": abs,
-        "round": round,
-        "print": safe_print,
-        "str": str,
-        "int": int,
-        "float": float,
-        "bool": bool,
-    }
-    namespace: dict[str, Any] = {"__builtins__": builtins, "__name__": "program"}
-    namespace.update({n: wrap(n, f) for n, f in api.items()})
-    namespace.update({"_sb_binop": binop, "_sb_getattr": getattr_, "_sb_tick": tick})
+    code = compile(ast.fix_missing_locations(_Guard().visit(tree)), FILENAME, "exec")
+    result_types = RESULT_TYPES if result_types is None else result_types
+    rt = _Runtime(limits, result_types, RESULT_ATTRIBUTES, line_hook, stop_on_failure, on_result)
+    run = rt.run
     try:
-        exec(code, namespace)  # the tree was validated and guarded above
+        exec(code, rt.namespace(api))  # the tree was validated and guarded above
         run.completed = True
     except _StopProgram as stop:
         run.error = str(stop)
     except ProgramBudgetExceeded as err:
         run.error = f"line {_program_line(err)}: budget exceeded: {err}"
-    except SkillsApiError as err:
-        run.error = f"line {_program_line(err)}: {type(err).__name__}: {err}"
-    except Exception as err:  # a Python error in the program's own code
+    except Exception as err:  # an API error, or a Python error in the program's own code
         run.error = f"line {_program_line(err)}: {type(err).__name__}: {err}"
     finally:
         if line_hook is not None:
             line_hook(None)
-    run.duration_s = round(time.monotonic() - t0, 4)
+    run.duration_s = round(time.monotonic() - rt.t0, 4)
     return run
 
 

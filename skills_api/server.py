@@ -29,9 +29,9 @@ import time
 from collections.abc import AsyncIterator, Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import Depends, FastAPI, Header, Request
+from fastapi import APIRouter, Depends, FastAPI, Header, Request
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, Field
 
@@ -325,6 +325,231 @@ def _call_model(result: Any) -> CallResultModel:
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
 
 
+class _HTTPError(Exception):
+    def __init__(self, status: int, error: str, detail: str):
+        self.status, self.error, self.detail = status, error, detail
+        super().__init__(detail)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Routes: module-level handlers; the app's state (``service``, ``token``, ``planner_kwargs``) reaches them
+# through the request, so one set of routes serves every app that create_app builds.
+
+
+def robot_service(request: Request) -> RobotService:
+    """The :class:`RobotService` of the app serving ``request``."""
+    return request.app.state.service
+
+
+ServiceDep = Annotated[RobotService, Depends(robot_service)]
+
+
+def check_token(request: Request, authorization: str | None = Header(None)) -> None:
+    """Refuse (401) a request without ``Authorization: Bearer <token>`` when the app has a token."""
+    token = request.app.state.token
+    if token is None:
+        return
+    expected = f"Bearer {token}"
+    if authorization is None or not secrets.compare_digest(authorization.encode(), expected.encode()):
+        raise _HTTPError(401, "Unauthorized", "missing or wrong token: send 'Authorization: Bearer <token>'")
+
+
+async def _skills_error(request: Request, err: SkillsApiError) -> JSONResponse:
+    code = 409 if isinstance(err, SessionBusy) else 503 if isinstance(err, BackendUnavailable) else 400
+    problems = err.problems if isinstance(err, ProgramRejected) else None
+    return JSONResponse(
+        ErrorModel(error=type(err).__name__, detail=str(err), problems=problems).model_dump(), code
+    )
+
+
+async def _http_error(request: Request, err: _HTTPError) -> JSONResponse:
+    return JSONResponse(ErrorModel(error=err.error, detail=err.detail).model_dump(), err.status)
+
+
+@contextlib.asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    yield
+    app.state.service.close()
+
+
+public_routes = APIRouter()
+robot_routes = APIRouter(dependencies=[Depends(check_token)])
+
+
+@public_routes.get("/health")
+def health() -> dict[str, bool]:
+    return {"ok": True}
+
+
+@robot_routes.get("/status")
+def status(service: ServiceDep) -> StatusModel:
+    """Whether a command runs, which, and progress so far (never blocks)."""
+    return service.status()
+
+
+@robot_routes.get("/scene")
+def scene(service: ServiceDep) -> SceneModel:
+    """Objects with poses and state, the seed, steps used and the backend."""
+    return service.run("scene", _scene)
+
+
+@robot_routes.get("/scene/image", response_class=Response)
+def image(service: ServiceDep, camera: str = "agentview", size: int = 256) -> Response:
+    """PNG image of the scene."""
+    if not 16 <= size <= 1024:
+        raise _HTTPError(422, "InvalidSize", f"size must be between 16 and 1024, got {size}")
+    png = service.run("image", lambda s: s.image_png(camera, size))
+    return Response(png, media_type="image/png")
+
+
+@robot_routes.post("/reset")
+def reset(req: ResetRequest, service: ServiceDep) -> SceneModel:
+    """Reset the scene from ``seed`` (optionally with objects lying) and the step budget."""
+
+    def fn(s: Session) -> SceneModel:
+        s.reset(req.seed, {"lying": req.lying} if req.lying else None)
+        return _scene(s)
+
+    return service.run("reset", fn)
+
+
+def _primitive_doc(name: str) -> str:
+    # Passed to the decorator: FastAPI reads an endpoint's description when it registers it.
+    return (getattr(Session, name).__doc__ or "") + " Answers the call's typed result."
+
+
+@robot_routes.post("/grasp", description=_primitive_doc("grasp"))
+def grasp(req: GraspRequest, service: ServiceDep) -> CallResultModel:
+    return _call_model(
+        service.run(f"grasp {req.object}", lambda s: s.grasp(req.object, req.approach, req.side))
+    )
+
+
+@robot_routes.post("/lift", description=_primitive_doc("lift"))
+def lift(req: ObjectRequest, service: ServiceDep) -> CallResultModel:
+    return _call_model(service.run(f"lift {req.object}", lambda s: s.lift(req.object)))
+
+
+@robot_routes.post("/reorient", description=_primitive_doc("reorient"))
+def reorient(req: ReorientRequest, service: ServiceDep) -> CallResultModel:
+    return _call_model(service.run(f"reorient {req.object}", lambda s: s.reorient(req.object, req.to)))
+
+
+@robot_routes.post("/place", description=_primitive_doc("place"))
+def place(req: PlaceRequest, service: ServiceDep) -> CallResultModel:
+    return _call_model(service.run(f"place {req.object}", lambda s: s.place(req.object, req.near)))
+
+
+@robot_routes.post("/validate")
+def validate_program(req: ProgramRequest) -> ValidateResponse:
+    """Check a program with the sandbox without running it."""
+    from skills_api.sandbox import validate
+
+    try:
+        validate(req.source)
+    except ProgramRejected as err:
+        return ValidateResponse(ok=False, problems=err.problems)
+    return ValidateResponse(ok=True, problems=[])
+
+
+@robot_routes.post("/program")
+def program(req: ProgramRequest, service: ServiceDep) -> ProgramResponse:
+    """Run a program through the sandbox on the current scene (400 with the refusals if refused)."""
+    from skills_api.sandbox import run_in_session, validate
+    from skills_api.tasks import parse_task
+
+    validate(req.source)
+
+    def fn(s: Session) -> ProgramResponse:
+        run = run_in_session(s, req.source, stop_on_failure=req.stop_on_failure)
+        success = run.all_succeeded
+        if req.task:
+            kinds = {n: s.env.specs[n].kind for n in s.env.object_names}
+            with contextlib.suppress(SkillsApiError):
+                success = bool(parse_task(req.task, kinds).success(s.env))
+        return ProgramResponse(
+            completed=run.completed,
+            error=run.error,
+            calls=[_call_model(c) for c in run.calls],
+            output=run.output,
+            success=success,
+            duration_s=run.duration_s,
+        )
+
+    return service.run("program", fn)
+
+
+@robot_routes.post("/task")
+def task(req: TaskRequest, request: Request, service: ServiceDep) -> TaskResponse:
+    """Plan a task with the ``stub`` or ``openai`` planner on a fresh scene, then run it."""
+    from skills_api.orchestrate import run_task
+    from skills_api.planners import make_planner
+
+    if req.planner not in ("stub", "openai"):
+        raise _HTTPError(
+            422, "InvalidPlanner", f"planner must be 'stub' or 'openai' over HTTP, got {req.planner!r}"
+        )
+    planner = make_planner(req.planner, **request.app.state.planner_kwargs)
+
+    def fn(s: Session) -> TaskResponse:
+        record = service.record_dir / f"task-{int(time.time() * 1000)}" if req.record else None
+        o = run_task(s, req.task, planner, seed=req.seed, record=record)
+        return TaskResponse(
+            task=o.task,
+            planner=o.planner,
+            program=o.program,
+            success=o.success,
+            completed=bool(o.run and o.run.completed),
+            error=o.run.error if o.run else None,
+            calls=[_call_model(c) for c in (o.run.calls if o.run else [])],
+            steps=o.steps,
+            duration_s=round(o.duration_s, 3),
+            record=o.record,
+        )
+
+    return service.run(f"task {req.task}", fn)
+
+
+@robot_routes.post("/recording/start")
+def recording_start(req: RecordingStart, service: ServiceDep) -> RecordingResponse:
+    """Record the following calls into ``<record_dir>/<name>``."""
+    if not _SAFE_NAME.match(req.name) or req.name in (".", ".."):
+        raise _HTTPError(
+            422, "InvalidName", f"recording name {req.name!r} must match [A-Za-z0-9_.-]{{1,100}}"
+        )
+    path = service.record_dir / req.name
+    service.run("recording/start", lambda s: s.start_recording(path, task=req.task, planner="http"))
+    return RecordingResponse(recording=True)
+
+
+@robot_routes.post("/recording/stop")
+def recording_stop(req: RecordingStop, service: ServiceDep) -> RecordingResponse:
+    """Write the rollout being recorded; answers its manifest path."""
+    path = service.run("recording/stop", lambda s: s.stop_recording(success=req.success))
+    return RecordingResponse(recording=False, manifest=str(path) if path else None)
+
+
+_WALK_DOC = (LocomotionSkill.walk_forward.__doc__ or "").split("\n\n")[0] + (
+    " Answers the walk's typed result (400 for a bad suite, distance or step limit)."
+)
+
+
+@robot_routes.post("/locomotion/walk_forward", description=_WALK_DOC)
+def walk_forward(req: WalkRequest, service: ServiceDep) -> WalkResultModel:
+    result = service.walk_forward(req.suite, req.meters, req.seed, req.max_steps)
+    return WalkResultModel.model_validate(result.to_dict())
+
+
+@robot_routes.get("/locomotion/values")
+def locomotion_values(service: ServiceDep, suite: str = "friction", seed: int = 0) -> LocomotionValuesModel:
+    """Each behavior's value at the start of a walk from ``seed``: a feasibility signal (all low: the
+    quadruped is unlikely to make progress)."""
+    values = service.exclusive(
+        f"locomotion values ({suite})", lambda: service.locomotion(suite).values(seed=seed)
+    )
+    return LocomotionValuesModel(suite=suite, seed=seed, values=values)
+
+
 def create_app(
     session_factory: Callable[[], Session] | Session | None = None,
     token: str | None = None,
@@ -347,208 +572,22 @@ def create_app(
         factory: Callable[[], Session] = lambda: existing  # noqa: E731
     else:
         factory = session_factory or Session
-    service = RobotService(factory, record_dir, locomotion_factory)
-    planner_kwargs = planner_kwargs or {}
-
-    def check_token(authorization: str | None = Header(None)) -> None:
-        if token is None:
-            return
-        expected = f"Bearer {token}"
-        if authorization is None or not secrets.compare_digest(authorization.encode(), expected.encode()):
-            raise _HTTPError(
-                401, "Unauthorized", "missing or wrong token: send 'Authorization: Bearer <token>'"
-            )
-
-    @contextlib.asynccontextmanager
-    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
-        yield
-        service.close()
-
     app = FastAPI(
-        lifespan=lifespan,
+        lifespan=_lifespan,
         title="steer skill API",
         version="1",
         description="Steer a robot through language-steerable skills: grasp, lift, reorient, place; and a "
         "quadruped: walk_forward.",
         responses={400: {"model": ErrorModel}, 401: {"model": ErrorModel}, 409: {"model": ErrorModel}},
     )
-    app.state.service = service
-    auth = [Depends(check_token)]
-
-    @app.exception_handler(SkillsApiError)
-    async def _skills_error(request: Request, err: SkillsApiError) -> JSONResponse:
-        code = 409 if isinstance(err, SessionBusy) else 503 if isinstance(err, BackendUnavailable) else 400
-        problems = err.problems if isinstance(err, ProgramRejected) else None
-        return JSONResponse(
-            ErrorModel(error=type(err).__name__, detail=str(err), problems=problems).model_dump(), code
-        )
-
-    @app.exception_handler(_HTTPError)
-    async def _http_error(request: Request, err: _HTTPError) -> JSONResponse:
-        return JSONResponse(ErrorModel(error=err.error, detail=err.detail).model_dump(), err.status)
-
-    @app.get("/health")
-    def health() -> dict[str, bool]:
-        return {"ok": True}
-
-    @app.get("/status", dependencies=auth)
-    def status() -> StatusModel:
-        """Whether a command runs, which, and progress so far (never blocks)."""
-        return service.status()
-
-    @app.get("/scene", dependencies=auth)
-    def scene() -> SceneModel:
-        """Objects with poses and state, the seed, steps used and the backend."""
-        return service.run("scene", _scene)
-
-    @app.get("/scene/image", dependencies=auth, response_class=Response)
-    def image(camera: str = "agentview", size: int = 256) -> Response:
-        """PNG image of the scene."""
-        if not 16 <= size <= 1024:
-            raise _HTTPError(422, "InvalidSize", f"size must be between 16 and 1024, got {size}")
-        png = service.run("image", lambda s: s.image_png(camera, size))
-        return Response(png, media_type="image/png")
-
-    @app.post("/reset", dependencies=auth)
-    def reset(req: ResetRequest) -> SceneModel:
-        """Reset the scene from ``seed`` (optionally with objects lying) and the step budget."""
-
-        def fn(s: Session) -> SceneModel:
-            s.reset(req.seed, {"lying": req.lying} if req.lying else None)
-            return _scene(s)
-
-        return service.run("reset", fn)
-
-    def primitive_doc(name: str) -> str:
-        # Passed to the decorator: FastAPI reads an endpoint's description when it registers it.
-        return (getattr(Session, name).__doc__ or "") + " Answers the call's typed result."
-
-    @app.post("/grasp", dependencies=auth, description=primitive_doc("grasp"))
-    def grasp(req: GraspRequest) -> CallResultModel:
-        return _call_model(
-            service.run(f"grasp {req.object}", lambda s: s.grasp(req.object, req.approach, req.side))
-        )
-
-    @app.post("/lift", dependencies=auth, description=primitive_doc("lift"))
-    def lift(req: ObjectRequest) -> CallResultModel:
-        return _call_model(service.run(f"lift {req.object}", lambda s: s.lift(req.object)))
-
-    @app.post("/reorient", dependencies=auth, description=primitive_doc("reorient"))
-    def reorient(req: ReorientRequest) -> CallResultModel:
-        return _call_model(service.run(f"reorient {req.object}", lambda s: s.reorient(req.object, req.to)))
-
-    @app.post("/place", dependencies=auth, description=primitive_doc("place"))
-    def place(req: PlaceRequest) -> CallResultModel:
-        return _call_model(service.run(f"place {req.object}", lambda s: s.place(req.object, req.near)))
-
-    @app.post("/validate", dependencies=auth)
-    def validate_program(req: ProgramRequest) -> ValidateResponse:
-        """Check a program with the sandbox without running it."""
-        from skills_api.sandbox import validate
-
-        try:
-            validate(req.source)
-        except ProgramRejected as err:
-            return ValidateResponse(ok=False, problems=err.problems)
-        return ValidateResponse(ok=True, problems=[])
-
-    @app.post("/program", dependencies=auth)
-    def program(req: ProgramRequest) -> ProgramResponse:
-        """Run a program through the sandbox on the current scene (400 with the refusals if refused)."""
-        from skills_api.sandbox import run_in_session, validate
-        from skills_api.tasks import parse_task
-
-        validate(req.source)
-
-        def fn(s: Session) -> ProgramResponse:
-            run = run_in_session(s, req.source, stop_on_failure=req.stop_on_failure)
-            success = run.all_succeeded
-            if req.task:
-                kinds = {n: s.env.specs[n].kind for n in s.env.object_names}
-                with contextlib.suppress(SkillsApiError):
-                    success = bool(parse_task(req.task, kinds).success(s.env))
-            return ProgramResponse(
-                completed=run.completed,
-                error=run.error,
-                calls=[_call_model(c) for c in run.calls],
-                output=run.output,
-                success=success,
-                duration_s=run.duration_s,
-            )
-
-        return service.run("program", fn)
-
-    @app.post("/task", dependencies=auth)
-    def task(req: TaskRequest) -> TaskResponse:
-        """Plan a task with the ``stub`` or ``openai`` planner on a fresh scene, then run it."""
-        from skills_api.orchestrate import run_task
-        from skills_api.planners import make_planner
-
-        if req.planner not in ("stub", "openai"):
-            raise _HTTPError(
-                422, "InvalidPlanner", f"planner must be 'stub' or 'openai' over HTTP, got {req.planner!r}"
-            )
-        planner = make_planner(req.planner, **planner_kwargs)
-
-        def fn(s: Session) -> TaskResponse:
-            record = service.record_dir / f"task-{int(time.time() * 1000)}" if req.record else None
-            o = run_task(s, req.task, planner, seed=req.seed, record=record)
-            return TaskResponse(
-                task=o.task,
-                planner=o.planner,
-                program=o.program,
-                success=o.success,
-                completed=bool(o.run and o.run.completed),
-                error=o.run.error if o.run else None,
-                calls=[_call_model(c) for c in (o.run.calls if o.run else [])],
-                steps=o.steps,
-                duration_s=round(o.duration_s, 3),
-                record=o.record,
-            )
-
-        return service.run(f"task {req.task}", fn)
-
-    @app.post("/recording/start", dependencies=auth)
-    def recording_start(req: RecordingStart) -> RecordingResponse:
-        """Record the following calls into ``<record_dir>/<name>``."""
-        if not _SAFE_NAME.match(req.name) or req.name in (".", ".."):
-            raise _HTTPError(
-                422, "InvalidName", f"recording name {req.name!r} must match [A-Za-z0-9_.-]{{1,100}}"
-            )
-        path = service.record_dir / req.name
-        service.run("recording/start", lambda s: s.start_recording(path, task=req.task, planner="http"))
-        return RecordingResponse(recording=True)
-
-    @app.post("/recording/stop", dependencies=auth)
-    def recording_stop(req: RecordingStop) -> RecordingResponse:
-        """Write the rollout being recorded; answers its manifest path."""
-        path = service.run("recording/stop", lambda s: s.stop_recording(success=req.success))
-        return RecordingResponse(recording=False, manifest=str(path) if path else None)
-
-    walk_doc = (LocomotionSkill.walk_forward.__doc__ or "").split("\n\n")[0]
-    walk_doc += " Answers the walk's typed result (400 for a bad suite, distance or step limit)."
-
-    @app.post("/locomotion/walk_forward", dependencies=auth, description=walk_doc)
-    def walk_forward(req: WalkRequest) -> WalkResultModel:
-        result = service.walk_forward(req.suite, req.meters, req.seed, req.max_steps)
-        return WalkResultModel.model_validate(result.to_dict())
-
-    @app.get("/locomotion/values", dependencies=auth)
-    def locomotion_values(suite: str = "friction", seed: int = 0) -> LocomotionValuesModel:
-        """Each behavior's value at the start of a walk from ``seed``: a feasibility signal (all low: the
-        quadruped is unlikely to make progress)."""
-        values = service.exclusive(
-            f"locomotion values ({suite})", lambda: service.locomotion(suite).values(seed=seed)
-        )
-        return LocomotionValuesModel(suite=suite, seed=seed, values=values)
-
+    app.state.service = RobotService(factory, record_dir, locomotion_factory)
+    app.state.token = token
+    app.state.planner_kwargs = planner_kwargs or {}
+    app.add_exception_handler(SkillsApiError, _skills_error)
+    app.add_exception_handler(_HTTPError, _http_error)
+    app.include_router(public_routes)
+    app.include_router(robot_routes)
     return app
-
-
-class _HTTPError(Exception):
-    def __init__(self, status: int, error: str, detail: str):
-        self.status, self.error, self.detail = status, error, detail
-        super().__init__(detail)
 
 
 def check_bind(host: str, token: str | None) -> None:
