@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -160,21 +161,15 @@ class ProgramStore:
         """Stored programs as examples, newest first (unreadable lines are skipped)."""
         if not self.path.exists():
             return []
-        out: list[Example] = []
-        seen: set[str] = set()
+        return _distinct_programs(self._rows_newest_first(), limit)
+
+    def _rows_newest_first(self) -> Iterator[Example]:
         for line in reversed(self.path.read_text().splitlines()):
             try:
                 row = json.loads(line)
-                ex = Example(str(row["task"]), str(row["program"]), f"store:{self.path.name}")
+                yield Example(str(row["task"]), str(row["program"]), f"store:{self.path.name}")
             except (ValueError, KeyError, TypeError):
                 continue
-            if ex.program in seen:
-                continue
-            seen.add(ex.program)
-            out.append(ex)
-            if limit is not None and len(out) >= limit:
-                break
-        return out
 
     def __len__(self) -> int:
         return len(self.examples())
@@ -184,13 +179,19 @@ def select_examples(
     builtin: list[Example], store: ProgramStore | None = None, k: int = 6, store_k: int = 3
 ) -> list[Example]:
     """Up to ``k`` examples: up to ``store_k`` stored successes first, then built-ins, without duplicates."""
-    chosen: list[Example] = []
+    return _distinct_programs([*(store.examples(store_k) if store else []), *builtin], k)
+
+
+def _distinct_programs(examples: Iterable[Example], limit: int | None) -> list[Example]:
+    """The examples in order, skipping repeated programs, stopping once ``limit`` are kept (checked after
+    each one kept, so a limit below 1 still keeps the first)."""
+    kept: list[Example] = []
     seen: set[str] = set()
-    for ex in [*(store.examples(store_k) if store else []), *builtin]:
+    for ex in examples:
         if ex.program in seen:
             continue
         seen.add(ex.program)
-        chosen.append(ex)
-        if len(chosen) >= k:
+        kept.append(ex)
+        if limit is not None and len(kept) >= limit:
             break
-    return chosen
+    return kept
