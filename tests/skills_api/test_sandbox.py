@@ -10,6 +10,9 @@ import pytest
 from skills_api import ProgramRejected, SandboxLimits, run_in_session, run_program, sandbox, validate
 from skills_api.session import RESULT_ATTRIBUTES, SceneObject
 
+# A sandbox whose loop or time guard broke would spin forever: fail in a minute, not at the suite's timeout.
+pytestmark = pytest.mark.timeout(60)
+
 POUR = """grasp("pink cup", "side")
 lift("pink cup")
 reorient("pink cup", "horizontal")
@@ -146,6 +149,7 @@ RULES: list[tuple[str, list[str]]] = [
     ("x = eval", ["line 1: 'eval' is not allowed (no running code from strings in programs)"]),
     ("print(type)", ["line 1: 'type' is not allowed (no introspection in programs)"]),
     ("x = y", [f"line 1: unknown name 'y': {_UNKNOWN}"]),
+    ("x = y + y", [f"line 1: unknown name 'y': {_UNKNOWN}"]),  # the same refusal once
     ("print(x)\nx = 1", []),  # a name assigned anywhere counts as known (it fails at run time if unset)
     # calls
     (
@@ -534,3 +538,15 @@ def test_default_print_keeps_10000_characters_a_line() -> None:
     run, _ = _run_default("x = 'a' * 10000\nprint(x)\nprint(x, x)")
     assert run.completed, run.error
     assert run.output == ["a" * 10_000, "a" * 10_000]
+
+
+@pytest.mark.parametrize(("value", "kind"), [("'abc'", "str"), ("[1]", "list"), ("(1,)", "tuple")])
+def test_result_fields_are_readable_only_on_results(value: str, kind: str) -> None:
+    """``index`` is a CallResult field, so validation lets ``.index`` through; at run time only results have it."""
+    run, _ = _run_default(f"x = {value}\ny = x.index")
+    assert (
+        run.error
+        == f"line 2: SkillsApiError: attribute .index is only readable on API results, not on {kind}"
+    )
+    run, _ = _run_default("o = objects()[0]\nprint(o.name, o.kind, o.upright)")
+    assert run.output == ["pink cup cup True"]
