@@ -9,7 +9,7 @@ import httpx
 import pytest
 
 from skills_api import Session, SessionConfig, SkillsApiError
-from skills_api.server import BackgroundServer, check_bind, create_app
+from skills_api.server import BackgroundServer, check_bind, create_app, serve
 
 TOKEN = "test-token"
 SERVICE: dict = {}  # the server's RobotService, so a test can hold the robot lock deterministically
@@ -31,11 +31,132 @@ def server(tmp_path_factory):
     env.close()
 
 
-def test_bind_rules() -> None:
-    check_bind("127.0.0.1", None)
-    with pytest.raises(SkillsApiError, match="--token"):
-        check_bind("0.0.0.0", None)
-    check_bind("0.0.0.0", "secret")
+UNAUTHORIZED = {
+    "error": "Unauthorized",
+    "detail": "missing or wrong token: send 'Authorization: Bearer <token>'",
+    "problems": None,
+}
+IDLE_STATUS = {
+    "busy": False,
+    "command": None,
+    "busy_for_s": None,
+    "calls": 0,
+    "total_steps": 0,
+    "recording": False,
+    "last_error": None,
+    "walks": 0,
+    "walk_steps": 0,
+}
+PUBLIC_PATHS = ("/health", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc")
+
+
+def _no_session() -> Session:
+    raise AssertionError("the tabletop session was built: a request got past the token check")
+
+
+@pytest.fixture(scope="module")
+def bare_url():
+    """A token-protected app over real HTTP whose session must never be built (no simulation needed)."""
+    with BackgroundServer(create_app(_no_session, token=TOKEN)) as url:
+        yield url
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "localhost", "::1"])
+def test_loopback_binds_without_a_token(host: str) -> None:
+    check_bind(host, None)
+    check_bind(host, "")
+
+
+# Only these three names count as loopback: anything else (all interfaces, a LAN address, another 127.x
+# address, a hostname) needs a token.
+@pytest.mark.parametrize("host", ["0.0.0.0", "", "::", "192.168.1.10", "127.0.0.2", "example.org"])
+def test_other_binds_need_a_token(host: str) -> None:
+    for token in (None, ""):
+        with pytest.raises(SkillsApiError) as info:
+            check_bind(host, token)
+        assert str(info.value) == (
+            f"binding {host!r} exposes the robot to the network; pass --token TOKEN (or set STEER_TOKEN), "
+            "or bind 127.0.0.1"
+        )
+    check_bind(host, "secret")
+
+
+def test_servers_bind_loopback_by_default_and_check_the_bind_first(monkeypatch) -> None:
+    import uvicorn
+
+    runs: list[dict] = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: runs.append(kw))
+    app = create_app(_no_session)
+    with pytest.raises(SkillsApiError, match="exposes the robot"):
+        serve(app, host="0.0.0.0")
+    with pytest.raises(SkillsApiError, match="exposes the robot"):
+        BackgroundServer(app, host="0.0.0.0")
+    assert runs == []
+    serve(app)
+    serve(app, host="0.0.0.0", port=9000, token="secret")
+    assert runs == [
+        {"host": "127.0.0.1", "port": 8765, "log_level": "info"},
+        {"host": "0.0.0.0", "port": 9000, "log_level": "info"},
+    ]
+    assert BackgroundServer(app).config.host == "127.0.0.1"
+
+
+def test_every_endpoint_but_health_and_the_docs_needs_the_token(bare_url: str) -> None:
+    paths = httpx.get(f"{bare_url}/openapi.json").json()["paths"]
+    gets = {"/health", "/status", "/scene", "/scene/image", "/locomotion/values"}
+    posts = {"/reset", "/grasp", "/lift", "/reorient", "/place", "/validate", "/program", "/task"}
+    posts |= {"/recording/start", "/recording/stop", "/locomotion/walk_forward"}
+    assert {(p, m) for p, ms in paths.items() for m in ms} == {(p, "get") for p in gets} | {
+        (p, "post") for p in posts
+    }
+    for path, methods in paths.items():
+        for method in methods:
+            r = httpx.request(method, f"{bare_url}{path}", json={})
+            if path == "/health":
+                assert (r.status_code, r.json()) == (200, {"ok": True})
+            else:  # refused before the body is validated and before the session is built
+                assert (r.status_code, r.json()) == (401, UNAUTHORIZED), (method, path)
+    for path in PUBLIC_PATHS:
+        assert httpx.get(f"{bare_url}{path}").status_code == 200, path
+
+
+@pytest.mark.parametrize(
+    ("headers", "params", "status"),
+    [
+        ({"Authorization": f"Bearer {TOKEN}"}, {}, 200),
+        ({}, {}, 401),
+        ({"Authorization": ""}, {}, 401),
+        ({"Authorization": "Bearer"}, {}, 401),
+        ({"Authorization": "Bearer wrong"}, {}, 401),
+        ({"Authorization": f"Bearer {TOKEN[:-1]}"}, {}, 401),  # a prefix of the token
+        ({"Authorization": f"Bearer {TOKEN}x"}, {}, 401),  # the token and more
+        ({"Authorization": f"Bearer {TOKEN.upper()}"}, {}, 401),
+        ({"Authorization": TOKEN}, {}, 401),  # no scheme
+        ({"Authorization": f"bearer {TOKEN}"}, {}, 401),  # the scheme is compared exactly
+        ({"Authorization": f"Bearer  {TOKEN}"}, {}, 401),
+        ({"Authorization": f"Basic {TOKEN}"}, {}, 401),
+        ({"X-Token": TOKEN}, {}, 401),  # the right token in the wrong header
+        ({"Token": f"Bearer {TOKEN}"}, {}, 401),
+        ({"Cookie": f"Authorization=Bearer {TOKEN}"}, {}, 401),
+        ({}, {"token": TOKEN, "authorization": f"Bearer {TOKEN}"}, 401),  # or in the query
+    ],
+)
+def test_token_check_boundaries(bare_url: str, headers: dict, params: dict, status: int) -> None:
+    r = httpx.get(f"{bare_url}/status", headers=headers, params=params)
+    assert (r.status_code, r.json()) == (status, IDLE_STATUS if status == 200 else UNAUTHORIZED)
+    r = httpx.post(f"{bare_url}/validate", headers=headers, params=params, json={"source": "import os"})
+    expected = {
+        "ok": False,
+        "problems": ["line 1: imports are not allowed: the API functions are already available"],
+    }
+    assert (r.status_code, r.json()) == (status, expected if status == 200 else UNAUTHORIZED)
+
+
+def test_without_a_token_nothing_is_asked() -> None:
+    with BackgroundServer(create_app(_no_session)) as url:
+        for headers in ({}, {"Authorization": "Bearer anything"}):
+            r = httpx.get(f"{url}/status", headers=headers)
+            assert (r.status_code, r.json()) == (200, IDLE_STATUS)
 
 
 def test_openapi_schema_and_auth(server: httpx.Client) -> None:
@@ -57,10 +178,11 @@ def test_openapi_schema_and_auth(server: httpx.Client) -> None:
     assert "approach" in schema["paths"]["/grasp"]["post"]["description"]
     assert "typed result" in schema["paths"]["/place"]["post"]["description"]
     assert server.get("/health").json() == {"ok": True}
+    assert server.base_url.host == "127.0.0.1"
     anon = httpx.get(f"{server.base_url}/scene")
-    assert anon.status_code == 401 and "Bearer" in anon.json()["detail"]
+    assert (anon.status_code, anon.json()) == (401, UNAUTHORIZED)
     wrong = httpx.get(f"{server.base_url}/scene", headers={"Authorization": "Bearer nope"})
-    assert wrong.status_code == 401
+    assert (wrong.status_code, wrong.json()) == (401, UNAUTHORIZED)
 
 
 def test_scene_reset_and_errors(server: httpx.Client) -> None:
