@@ -47,3 +47,18 @@ def test_messages() -> None:
     assert msgs[0] == {"role": "system", "content": "SYS"}
     assert msgs[1]["content"][0]["text"] == "Task: pour\n\nObjects in the scene:\n- 'pink cup'"
     assert build_messages("SYS", "pour")[1]["content"] == "Task: pour"
+
+
+def test_store_and_selection_keep_the_newest_of_each_program(tmp_path) -> None:
+    from planner_prompts import Example
+
+    store = ProgramStore(tmp_path / "s.jsonl")
+    for task, program in (("t1", "lift('a')"), ("t2", "lift('b')"), ("t3", "lift('a')")):
+        store.add(task, program)
+    assert [(e.task, e.program) for e in store.examples()] == [("t3", "lift('a')\n"), ("t2", "lift('b')\n")]
+    assert [e.task for e in store.examples(1)] == ["t3"]
+    builtin = [Example("b", "lift('b')\n", "builtin"), Example("c", "lift('c')\n", "builtin")]
+    assert [e.task for e in select_examples(builtin, store, k=3, store_k=1)] == ["t3", "b", "c"]
+    assert [e.task for e in select_examples(builtin, store, k=3, store_k=2)] == ["t3", "t2", "c"]
+    assert [e.task for e in select_examples(builtin, store, k=2, store_k=2)] == ["t3", "t2"]
+    assert [e.task for e in select_examples(builtin, None, k=6)] == ["b", "c"]
