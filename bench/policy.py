@@ -90,7 +90,7 @@ def bench_inference(policy_dir: Path, calls: int) -> None:
     from steer.policies.steer_policy.features import observation_arrays, token_features
 
     state, objects, names = observation_arrays(obs)
-    robot_np, objects_np = token_features(state, objects, policy.config.midline_y, policy.config.bearing_from)
+    robot_np, objects_np = token_features(state, objects, policy.config.midline_y)
     robot, objs = torch.from_numpy(robot_np), torch.from_numpy(objects_np)
     names_t = torch.from_numpy(policy.embedder.embed(names))
     instr_t = torch.from_numpy(policy.embedder.embed([instruction]))
@@ -130,16 +130,12 @@ def bench_training(dataset: Path, steps: int) -> float:
     import torch
 
     from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyConfig
+    from steer.policies.steer_policy.data import action_range, load_training_data
     from steer.policies.steer_policy.embeddings import TextEmbedder
+    from steer.policies.steer_policy.losses import TrainingTensors, compute_loss
     from steer.policies.steer_policy.modeling_steer_policy import SteerPolicyModel
     from steer.policies.steer_policy.threads import layer_norm_backward_threads, torch_threads
-    from steer.policies.steer_policy.training import (
-        TrainConfig,
-        _Tensors,
-        action_range,
-        compute_loss,
-        load_training_data,
-    )
+    from steer.policies.steer_policy.train_config import TrainConfig
     from steer_common.memory import keep_freed_memory
 
     cfg = TrainConfig(dataset=dataset, out=Path(tempfile.mkdtemp()))
@@ -147,7 +143,7 @@ def bench_training(dataset: Path, steps: int) -> float:
     low, high = action_range(data.actions)
     pcfg = SteerPolicyConfig.from_dict(cfg.policy.to_dict() | {"action_low": low, "action_high": high})
     emb = TextEmbedder()
-    t = _Tensors(data, pcfg, emb.embed(data.vocabulary))
+    t = TrainingTensors(data, pcfg, emb.embed(data.vocabulary))
     names = torch.from_numpy(emb.embed(data.object_names))
     model = SteerPolicyModel(pcfg)
     model.set_normalization(data.robot, data.objects)

@@ -213,3 +213,70 @@ def training_name_forms(name: str, kind: str | None = None) -> list[str]:
     prefix, noun, synonym = _name_parts(name, kind)
     forms = [noun, f"{prefix}{synonym}", *(f"{adj} {name}" for adj in TRAIN_ADJECTIVES), f"{prefix}object"]
     return [f for f in dict.fromkeys(forms) if f != name]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Reading an instruction back: the inverse of primitive_instruction.
+
+
+@dataclass(frozen=True)
+class ParsedInstruction:
+    """What an instruction says, by :func:`parse_instruction`.
+
+    Attributes:
+        primitive: ``grasp``, ``lift``, ``reorient`` or ``place``; None for a text in no primitive's template
+            (a coarse task such as "pick pink cup", a paraphrase that broke the template, an object name).
+        obj: the object acted on: the first of the given object names the text mentions, the longest where
+            names overlap; None when it mentions none. For any text, templated or not.
+        near: the destination of "place the pink cup near the blue bowl" (the first object name after
+            " near "), else None.
+        approach: a grasp's approach (:data:`APPROACH_PHRASES`), else None.
+        side: the side a side grasp names (:data:`SIDE_PHRASES`), else None.
+        target: a reorientation's target (:data:`REORIENT_TARGETS`), else None.
+    """
+
+    primitive: str | None = None
+    obj: str | None = None
+    near: str | None = None
+    approach: str | None = None
+    side: str | None = None
+    target: str | None = None
+
+
+_GRASP_ENDINGS: dict[str, tuple[str, str | None]] = {
+    **{phrase: (approach, None) for approach, phrase in APPROACH_PHRASES.items()},
+    **{phrase: ("side", side) for side, phrase in SIDE_PHRASES.items()},
+}
+_PRIMITIVE_PATTERNS: dict[str, re.Pattern[str]] = {
+    "grasp": re.compile(
+        r"^grasp the .+ (?P<ending>" + "|".join(re.escape(e) for e in _GRASP_ENDINGS) + r")$"
+    ),
+    "lift": re.compile(r"^lift the .+$"),
+    "reorient": re.compile(r"^reorient the .+ to be (?P<target>" + "|".join(REORIENT_TARGETS) + r")$"),
+    "place": re.compile(r"^place the .+?(?: near (?P<near>.+))?$"),
+}
+
+
+def parse_instruction(text: str, object_names: list[str]) -> ParsedInstruction:
+    """Read the primitive, its objects and its argument back out of an instruction built by
+    :func:`primitive_instruction` ("grasp the pink cup from the left side" -> grasp, "pink cup", approach
+    "side", side "left"). Objects are found among ``object_names`` by whole words ("pink cup" is not in
+    "pink cups"), so a paraphrased or made-up name in the text is no object.
+    """
+
+    def first_named(part: str) -> str | None:
+        found = [
+            (m.start(), -len(n), n) for n in object_names if (m := re.search(rf"\b{re.escape(n)}\b", part))
+        ]
+        return min(found)[2] if found else None
+
+    obj = first_named(text)
+    for primitive, pattern in _PRIMITIVE_PATTERNS.items():
+        m = pattern.match(text)
+        if m is None:
+            continue
+        fields = m.groupdict()
+        approach, side = _GRASP_ENDINGS[fields["ending"]] if primitive == "grasp" else (None, None)
+        near = first_named(fields["near"]) if fields.get("near") else None
+        return ParsedInstruction(primitive, obj, near, approach, side, fields.get("target"))
+    return ParsedInstruction(obj=obj)

@@ -7,27 +7,26 @@
 # 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, one after the other, each
-# with the weights of a one-thread run on two threads (`--threads 2 --reduce-threads 1`; the checkpoints
-# shipped in session 19, trained side by side on one thread each: steer_s19, rt1_s19), 4. collect 1160 more
-# (240 picks of the pink cup and the red can, the demonstrator coming from the lower neighbour's side where
-# both sides are blocked, `--lower-blockers`, seed 11; 480 of the 8 default tasks, seed 11; 200 stand-ups of
-# the cup and the can, three in four lying with the top towards the midline, seed 13; 240 side picks of the
-# cup and the can with --lower-blockers, seed 21), relabel them naming each side grasp's side
-# (`--name-sides`), and continue both checkpoints for 4000 steps (`--init`) on them and stage 1's bowl and
-# block picks, each demonstrated close extended back over the frames already at the closing pose
-# (`--close-radius 0.012`), the named side given its own direction in the instruction embedding (`--side-code
-# 1.0`; session 31: steer_s31, rt1_s31), 5. collect 320 more of the 8 default tasks (seed 31) and continue
-# both for 3000 steps on stage 2's data, these and the bowl and block picks, with the object names made to
-# matter (`--name-swap 0.5 --pointer-loss 1.0 --name-match 10`): the shipped steer and rt1_baseline (session
-# 36), 6. evaluate those on every suite (steerability also on the seeds from 2000 and 3000 and the held-out
-# seeds from 6000 and 8000, pouring also on the seeds from 4000 and the held-out ones from 5000, 7000, 9000,
-# 10000, 11000, 12000 and 13000; the pour's grasp names the side with room for STEER, `steer eval --pour-side
-# auto`; the scripted oracle beside them on pouring and steerability from 3000; the named sides followed,
-# `--suite sides`; objects carried near the bowl, `--suite move_near`). Commands end on the state-based
-# success detector (steer eval's default --termination state). Each collection and training is skipped when
-# its output exists, so an interrupted run continues (`steer train --resume` picks up the last checkpoint).
-# Copy the checkpoints (without train_state.pt) into steer/assets/policies/ to ship them. About 3.8 h on 2
-# cores, 2.7 h of it collecting.
+# with the weights of a one-thread run on two threads (steer_s19, rt1_s19), 4. collect 1160 more (240 picks of
+# the pink cup and the red can, the demonstrator coming from the lower neighbour's side where both sides are
+# blocked, `--lower-blockers`, seed 11; 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and the
+# can, three in four lying with the top towards the midline, seed 13; 240 side picks of the cup and the can
+# with --lower-blockers, seed 21), relabel them naming each side grasp's side (`--name-sides`), and continue
+# both checkpoints for 4000 steps (`--init`) on them and stage 1's bowl and block picks, each demonstrated
+# close extended back over the frames already at the closing pose (close_radius 0.012), the named side given
+# its own direction in the instruction embedding (side_code 1.0; steer_s31, rt1_s31), 5. collect 320 more of
+# the 8 default tasks (seed 31) and continue both for 3000 steps on stage 2's data, these and the bowl and
+# block picks, with the object names made to matter (name_swap, pointer_loss, name_match): the shipped steer
+# and rt1_baseline, 6. evaluate those on every suite (steerability also on the seeds from 2000 and 3000 and
+# the held-out seeds from 6000 and 8000, pouring also on the seeds from 4000 and the held-out ones from 5000,
+# 7000, 9000, 10000, 11000, 12000 and 13000; the pour's grasp names the side with room for STEER, `steer eval
+# --pour-side auto`; the scripted oracle beside them on pouring and steerability from 3000; the named sides
+# followed, `--suite sides`; objects carried near the bowl, `--suite move_near`). Commands end on the
+# state-based success detector (steer eval's default --termination state). The options of each training stage
+# are in recipes/{steer,rt1}_stage{1,2,3}.yaml; this script gives them their data. Each collection and
+# training is skipped when its output exists, so an interrupted run continues (`steer train --resume` picks up
+# the last checkpoint). Copy the checkpoints (without train_state.pt) into steer/assets/policies/ to ship
+# them. About 3.8 h on 2 cores, 2.7 h of it collecting.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK=${1:-data/default_policies}
@@ -49,20 +48,19 @@ collect sim7 7 --episodes 480 --press-prob 0.5
 collect sim_picks 9 --episodes 120 --press-prob 0.5 --tasks "pick blue bowl" "pick green block"
 DATA=("$WORK/sim3_steer" "$WORK/sim5_steer" "$WORK/sim7_steer" "$WORK/sim_picks_steer")
 
-train() {  # train OUT LABELS [steer train options...]
-  local out=$1 labels=$2 resume=()
+train() {  # train OUT RECIPE [steer train options...]
+  local out=$1 recipe=$2 resume=()
   shift 2
   [ -f "$WORK/$out/train_state.pt" ] && resume=(--resume)
-  "$STEER" train --dataset "${DATA[@]}" --out "$WORK/$out" --labels "$labels" --balance 0.5 \
-    --seed 2 --threads 2 "${REDUCE[@]}" --eval-every 1000 --no-progress "${resume[@]}" "$@"
-}  # validating every 1000 steps, not 250, changes no weight and saves about 40 s of the three stages
+  "$STEER" train --config "recipes/$recipe.yaml" --dataset "${DATA[@]}" --out "$WORK/$out" --no-progress \
+    "${resume[@]}" "$@"
+}
 # Stages 1 and 2 were trained on one torch thread each, the two checkpoints side by side. LayerNorm's
-# backward is the one kernel whose sums depend on the thread count: run on one thread (--reduce-threads 1),
-# it gives two-thread runs the one-thread weights bit for bit (session 42), and each run, one after the
-# other, gets both cores.
-REDUCE=(--reduce-threads 1)
-train steer_s19 dense --steps 10000 > "$WORK/train_steer_s19.log" 2>&1
-train rt1_s19 original --steps 10000 > "$WORK/train_rt1_s19.log" 2>&1
+# backward is the one kernel whose sums depend on the thread count: run on one thread (reduce_threads 1),
+# it gives two-thread runs the one-thread weights bit for bit, and each run, one after the other, gets both
+# cores.
+train steer_s19 steer_stage1 > "$WORK/train_steer_s19.log" 2>&1
+train rt1_s19 rt1_stage1 > "$WORK/train_rt1_s19.log" 2>&1
 tail -n 4 "$WORK/train_steer_s19.log" "$WORK/train_rt1_s19.log"
 
 # stage 2 (session 31): each side grasp's side named in its instruction (relabel --name-sides), where
@@ -79,29 +77,25 @@ collect side_lb 21 --name-sides --episodes 240 --press-prob 0.5 --approach side 
 DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/upright13_steer" "$WORK/side_lb_steer"
   "$WORK/side_lb_steer" "$WORK/sim_picks_steer")
 # 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say
-# 14,000); the named side given a direction of its own in the instruction embedding (--side-code)
-# both checkpoints close their gripper at p(close) > 0.6 (--close-threshold, inference only; session 32)
-train steer_s31 dense --init "$WORK/steer_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 --side-code 1.0 \
-  --close-threshold 0.6 > "$WORK/train_steer_s31.log" 2>&1
-train rt1_s31 original --init "$WORK/rt1_s19" --lr 3e-4 --steps 4000 --close-radius 0.012 \
-  --close-threshold 0.6 > "$WORK/train_rt1_s31.log" 2>&1
+# 14,000); the named side given a direction of its own in the instruction embedding (side_code); both
+# checkpoints close their gripper at p(close) > 0.6 (close_threshold, inference only)
+train steer_s31 steer_stage2 --init "$WORK/steer_s19" > "$WORK/train_steer_s31.log" 2>&1
+train rt1_s31 rt1_stage2 --init "$WORK/rt1_s19" > "$WORK/train_rt1_s31.log" 2>&1
 tail -n 4 "$WORK/train_steer_s31.log" "$WORK/train_rt1_s31.log"
 
 # stage 3 (sessions 33-36): the object's name made to matter, so that a new object is grasped by its own name.
 # 320 more of the 8 default tasks (seed 31); then 3000 steps on from stage 2 on stage 2's data, these, and
 # stage 1's bowl and block picks twice (their relabel is the same with --name-sides: top-down grasps name no
-# side), half the samples' objects renamed to made-up names in instruction and tokens alike (--name-swap 0.5),
-# a cross-entropy term teaching the target pointer which object the instruction aims at (--pointer-loss 1.0:
+# side), half the samples' objects renamed to made-up names in instruction and tokens alike (name_swap 0.5),
+# a cross-entropy term teaching the target pointer which object the instruction aims at (pointer_loss 1.0:
 # the object acted on, or the destination of "place X near Y"), and the sentence encoder's instruction-to-name
-# similarity added to that pointer (--name-match 10). Two torch threads with their own LayerNorm sums (no
-# --reduce-threads), one run after the other: the shipped weights were trained so.
+# similarity added to that pointer (name_match 10). Two torch threads with their own LayerNorm sums
+# (reduce_threads 0), one run after the other: the shipped weights were trained so.
 collect sim31 31 --name-sides --episodes 320 --press-prob 0.5
 DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/sim31_steer" "$WORK/upright13_steer"
   "$WORK/side_lb_steer" "$WORK/side_lb_steer" "$WORK/sim_picks_steer" "$WORK/sim_picks_steer")
-REDUCE=()
-NAMES=(--lr 2e-4 --steps 3000 --close-radius 0.012 --name-swap 0.5 --pointer-loss 1.0 --name-match 10)
-train steer dense --init "$WORK/steer_s31" "${NAMES[@]}" > "$WORK/train_steer.log" 2>&1
-train rt1_baseline original --init "$WORK/rt1_s31" "${NAMES[@]}" > "$WORK/train_rt1.log" 2>&1
+train steer steer_stage3 --init "$WORK/steer_s31" > "$WORK/train_steer.log" 2>&1
+train rt1_baseline rt1_stage3 --init "$WORK/rt1_s31" > "$WORK/train_rt1.log" 2>&1
 tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
 
 evaluate() {  # evaluate SUITE EPISODES SEED JSON [steer eval options...]: both checkpoints, side by side

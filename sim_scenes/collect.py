@@ -46,8 +46,6 @@ class CollectConfig:
         keep_failures: keep failed demonstrations instead of retrying.
         overwrite: replace an existing dataset at ``out``.
         repo_id: the LeRobot repo id written into the metadata.
-        rollin: a :class:`sim_scenes.demonstrators.RollIn` (picklable: it travels to the workers) to start
-            primitives with a learner, DAgger-style; None (default): the scripted expert alone.
         press_prob: chance that a place pushes the object onto the table before letting go, labeled "open"
             (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): never.
         lying_inward: chance that a place-upright task's object lies with its top towards the robot's
@@ -74,7 +72,6 @@ class CollectConfig:
     keep_failures: bool = False
     overwrite: bool = False
     repo_id: str = "local/steer_sim"
-    rollin: Any = None
     press_prob: float = 0.0
     lying_inward: float = 0.0
     approach: str | None = None
@@ -115,7 +112,7 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 # Worker side: one environment per process.
 
 _ENV = None
-# run_demo keywords: rollin, press_prob, lying_inward, approach, other_side, lower_blockers
+# run_demo keywords: press_prob, lying_inward, approach, other_side, lower_blockers
 _DEMO_OPTIONS: dict[str, Any] = {}
 
 
@@ -175,7 +172,6 @@ def _record_episode(job: tuple[int, str, int, bool]) -> dict[str, Any]:
 
 def _demo_options(cfg: CollectConfig) -> dict[str, Any]:
     return {
-        "rollin": cfg.rollin,
         "press_prob": cfg.press_prob,
         "lying_inward": cfg.lying_inward,
         "approach": cfg.approach,

@@ -2,8 +2,7 @@
 
 ``run_demo`` executes one task with a sampled grasp strategy and operator style and returns the recorded
 frames plus a :class:`GroundTruth` (approach, the frames each primitive began and ended, grasp and release
-frames). The coarse task string hides all of that; recovering it is the relabeler's job. With a
-:class:`RollIn`, a learner starts each primitive (unrecorded) and the script takes over: DAgger-style data.
+frames). The coarse task string hides all of that; recovering it is the relabeler's job.
 
 Tasks and how they are done:
 - ``pick <obj>``: grasp (top-down, side or diagonal), lift. Ends holding it lifted.
@@ -17,7 +16,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -132,7 +131,6 @@ class GroundTruth:
     segments: list[Segment] = field(default_factory=list)
     grasp_frames: list[int] = field(default_factory=list)
     release_frames: list[int] = field(default_factory=list)
-    rollin_steps: list[int] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         row = {
@@ -148,8 +146,6 @@ class GroundTruth:
             "grasp_frames": self.grasp_frames,
             "release_frames": self.release_frames,
         }
-        if self.rollin_steps:  # unrecorded learner steps before each primitive (RollIn)
-            row["rollin_steps"] = self.rollin_steps
         return row
 
 
@@ -210,31 +206,28 @@ def near_spot(env: TabletopEnv, obj: str, other: str, rng: np.random.Generator) 
 
 
 def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.random.Generator):
-    """The primitive sequence for ``task``: a list of ``(label, extra, generator factory)``.
-
-    The grasp's factory takes ``take_over=True`` after a learner's roll-in (see :func:`scripted.grasp`).
-    """
+    """The primitive sequence for ``task``: a list of ``(label, extra, generator factory)``."""
     o = task.obj
     if task.kind == "pick":
         return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.1, 0.15)))),
         ]
     if task.kind == "knock_over":
         return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
             ("reorient", {"direction": "horizontal"}, lambda: scripted.reorient(env, o, "horizontal", style)),
             ("place", {}, lambda: scripted.place(env, o, style)),
         ]
     if task.kind == "place_upright":
         return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
             ("reorient", {"direction": "vertical"}, lambda: scripted.reorient(env, o, "vertical", style)),
             ("place", {}, lambda: scripted.place(env, o, style)),
         ]
     if task.kind == "move_near":
         return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
             ("place", {}, lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng))),
         ]
@@ -283,54 +276,6 @@ def primitive_actions(
         )
 
 
-class Learner(Protocol):
-    """What drives a roll-in: ``act`` gets the observation and the structured primitive call."""
-
-    def reset(self) -> None: ...
-
-    def act(self, obs: dict, primitive: str, obj: str, arg: str | None) -> np.ndarray: ...
-
-
-@dataclass
-class RollIn:
-    """On-policy starts for the demonstrations (DAgger-style, the expert taking over).
-
-    Before a primitive's script runs, with probability ``prob`` a learner (e.g. the policy trained on earlier
-    demonstrations) drives that primitive for 1 to ``max_steps`` steps (``grasp``: ``max_grasp_steps``),
-    unrecorded; the script then starts from wherever the learner left the scene, and only the script's frames
-    are recorded. The data then show the expert's way back from the states the learner drifts into, which
-    demonstrations from the expert's own states never do. A roll-in stops early when the learner's gripper
-    command changes (closing during a grasp, opening while holding): the script decides those.
-
-    Attributes:
-        learner: a :class:`Learner` (``steer.policies.steer_policy.rollin.PolicyLearner`` for a
-            trained checkpoint).
-        prob: chance that one primitive gets a roll-in.
-        max_steps, max_grasp_steps: longest roll-in (uniform from 1).
-    """
-
-    learner: Learner
-    prob: float = 0.5
-    max_steps: int = 60
-    max_grasp_steps: int = 150
-
-
-def _roll_in(env: TabletopEnv, rollin: RollIn, primitive: str, obj: str, arg: str | None, rng) -> int:
-    """Let the learner drive ``primitive`` for a random number of steps (none with probability 1 - prob)."""
-    if rng.random() >= rollin.prob:
-        return 0
-    cap = rollin.max_grasp_steps if primitive == "grasp" else rollin.max_steps
-    steps = int(rng.integers(1, cap + 1))
-    closed = primitive != "grasp"  # the gripper state the script expects to keep until it decides
-    rollin.learner.reset()
-    for n in range(steps):
-        action = np.asarray(rollin.learner.act(env.last_obs, primitive, obj, arg), dtype=np.float64)
-        if (action[6] > 0) != closed:
-            return n
-        env.step(action)
-    return steps
-
-
 def run_demo(
     env: TabletopEnv,
     task: Task,
@@ -339,7 +284,6 @@ def run_demo(
     style: Style | None = None,
     record: bool = True,
     max_steps: int = 900,
-    rollin: RollIn | None = None,
     press_prob: float = 0.0,
     lying_inward: float = 0.0,
     other_side: float = 0.0,
@@ -351,8 +295,6 @@ def run_demo(
         approach: force a grasp strategy instead of sampling one.
         style: force an operator style instead of sampling one (``Style()`` is noise-free).
         record: keep per-frame observations (False saves memory when only success matters).
-        rollin: let a learner start the primitives first (:class:`RollIn`); its steps are not recorded and
-            the ground truth lists them per segment (``rollin_steps``). None: the expert alone.
         press_prob: chance that a place pushes the held object onto the table before letting go
             (:func:`sim_scenes.scripted.press`, labeled "open"), drawn from its own stream: everything before
             a pressed place is the demonstration without presses. 0: never.
@@ -398,18 +340,9 @@ def run_demo(
     )
     observations, actions = [], []
     aborted = False
-    rollin_rng = np.random.default_rng([seed, 11])  # its own stream: without a roll-in, demos are unchanged
     for label, extra, factory in plan(task, env, approach, style, rng):
         start = len(actions)
-        if rollin is not None:
-            arg = {"grasp": approach, "reorient": extra.get("direction"), "place": task.obj2}.get(label)
-            truth.rollin_steps.append(_roll_in(env, rollin, label, task.obj, arg, rollin_rng))
-            obs = env.last_obs
-            if label != "grasp" and not env.is_grasped(task.obj):
-                aborted = True  # the learner dropped it: a failed attempt
-                break
-        taken_over = label == "grasp" and bool(truth.rollin_steps) and truth.rollin_steps[-1] > 0
-        gen: Iterator[np.ndarray] = factory(take_over=True) if taken_over else factory()
+        gen: Iterator[np.ndarray] = factory()
         try:
             for action in gen:
                 if record:

@@ -57,8 +57,6 @@ class Style:
             the object needs to clear the table, so reorientations are shown from several heights.
         press_prob: chance that a place overshoots the release point and pushes the held object down onto
             the table for a few steps before the gripper opens (see :func:`press`). Off in :meth:`sample`.
-        close_label: label the final grasp approach "close" from within a centimetre of the grasp pose on
-            (see :func:`close_enough`). Off in :meth:`sample`.
         side: the side (``"left"``/``"right"``) every side and diagonal grasp of this demonstration comes
             from, overriding the script's own choice (:func:`approach_vector`); None: the script chooses.
         lower_blockers: where a neighbour stands in both sides' corridors, come from the side whose tallest
@@ -79,7 +77,6 @@ class Style:
     correction_prob: float = 0.0
     raise_extra: float = 0.0
     press_prob: float = 0.0
-    close_label: bool = False
     side: str | None = None
     lower_blockers: bool = False
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
@@ -92,9 +89,7 @@ class Style:
         """A random operator: speed 0.5-1.0, noise 0.02-0.08 drifting (0.8), corrections in 50% of approaches
         and reorientations, reorientations up to 10 cm higher than needed.
 
-        ``press_prob`` and ``close_label`` stay off: a training run on demonstrations with both (half the
-        places pressed, close labels) poured 15% against 45% without them, on the same seeds (the model
-        card of the shipped policy has the numbers); one run each, so not conclusive either way.
+        ``press_prob`` stays off: the collector sets it (``steer collect --press-prob``).
         """
         return cls(
             speed=float(rng.uniform(0.5, 1.0)),
@@ -496,14 +491,7 @@ def _final_approach(
     else:
         toward = approach_label(point, rot, pre)
         yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
-    closing = False
-    for action in move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5)):
-        # once near enough, the label stays "close" (the noisy hand leaving the region for a step would
-        # otherwise flicker the label open and closed: extra grasp events the relabeler rightly debounces)
-        closing = closing or (style.close_label and close_enough(env.last_obs, point, rot))
-        if closing:
-            style.last_label = np.array([0, 0, 0, 0, 0, 0, 1.0])  # the expert closes from here
-        yield action
+    yield from move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5))
     yield from hold(env, 1.0, 10)
     if env.geometry[name].wall_thickness is not None:
         # a thin wall (a bowl's rim) is reached only when the fingers are nearly shut, after the usual 10 steps
@@ -511,20 +499,6 @@ def _final_approach(
             if env.is_grasped(name):
                 break
             yield from hold(env, 1.0, 1)
-
-
-def close_enough(
-    obs: dict, point: np.ndarray, rot: np.ndarray, lateral_tol: float = 0.012, short_tol: float = 0.008
-) -> bool:
-    """Whether a hand at ``obs`` is near enough the grasp pose ``(point, rot)`` to close on the object.
-
-    The script itself goes on to within 4 mm and 3 degrees before closing, but the frames between are
-    labeled "close" (memoryless, DART-like): a policy accurate to about a centimetre otherwise hovered 9 mm
-    to the side of the grasp point, told by the data to keep creeping in, and pushed the cup away without
-    ever closing (pouring seed 1006; the misses of the steerability suite are all grasps never closed).
-    """
-    back, lateral, turned = _grasp_offsets(obs, point, rot)
-    return lateral < lateral_tol and -0.005 < back < short_tol and turned < 0.1
 
 
 def _grasp_offsets(obs: dict, point: np.ndarray, rot: np.ndarray) -> tuple[float, float, float]:

@@ -24,7 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from relabel.templates import without_side
+from relabel.templates import parse_instruction
 from skills_api.errors import BackendUnavailable
 
 StepFn = Callable[[np.ndarray], dict[str, Any]]
@@ -195,8 +195,10 @@ class PolicyBackend:
         self._policy = loader(self.checkpoint)
         # read before the session embeds new texts: the vocabulary as trained
         vocabulary = getattr(getattr(self._policy, "embedder", None), "vocabulary", {})
-        self.knows_place_near = any(t.startswith("place ") and " near " in t for t in vocabulary)
-        self.knows_sides = any(without_side(t) != t for t in vocabulary)
+        names = list(getattr(getattr(self._policy, "config", None), "object_names", None) or [])
+        said = [parse_instruction(t, names) for t in vocabulary]
+        self.knows_place_near = any(p.primitive == "place" and p.near is not None for p in said)
+        self.knows_sides = any(p.side is not None for p in said)
         return self._policy
 
     def execute(

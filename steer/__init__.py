@@ -20,19 +20,18 @@ DEFAULT_POLICY = Path(__file__).resolve().parent / "assets" / "policies" / "stee
 DEFAULT_BASELINE = Path(__file__).resolve().parent / "assets" / "policies" / "rt1_baseline"
 
 
-def load_policy(path: str | os.PathLike[str], **kwargs: Any) -> Any:
+def load_policy(path: str | os.PathLike[str]) -> Any:
     """Load a trained STEER policy (lazy wrapper: imports torch on first call).
 
     Args:
         path: checkpoint directory from ``steer train``.
-        **kwargs: passed to ``SteerPolicy`` (``sample=True`` draws actions from the bin distributions).
 
     Raises:
         steer.policies.steer_policy.errors.CheckpointError: the directory is not a usable checkpoint.
     """
     from steer.policies.steer_policy.modeling_steer_policy import load_policy as _load
 
-    return _load(path, **kwargs)
+    return _load(path)
 
 
 __all__ = ["DEFAULT_BASELINE", "DEFAULT_POLICY", "load_policy"]

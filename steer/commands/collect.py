@@ -10,13 +10,6 @@ Examples::
     steer collect --episodes 8 --out data/sim
     steer collect --tasks "pick pink cup" "knock red can over" --episodes 40 --workers 2 --out data/sim
     steer collect --cameras agentview --image-size 96 --episodes 4 --out data/sim_video
-    steer collect --episodes 480 --workers 2 --out data/sim_rollin --rollin-policy ckpt/steer
-
-``--rollin-policy CKPT`` collects DAgger-style: before each primitive, with probability ``--rollin-prob``,
-the trained policy drives it for a random number of steps (up to ``--rollin-steps``; grasps up to
-``--rollin-grasp-steps``), unrecorded, and the scripted expert then takes over from wherever the policy left
-the scene. The dataset holds the expert's recoveries from the policy's own mistakes; ``groundtruth.jsonl``
-lists the roll-in steps per primitive (``rollin_steps``).
 """
 
 from __future__ import annotations
@@ -55,12 +48,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--keep-failures", action="store_true", help="keep failed demos instead of retrying")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --out")
     p.add_argument("--repo-id", default="local/steer_sim", help="LeRobot repo id stored in the metadata")
-    p.add_argument(
-        "--rollin-policy", metavar="CKPT", help="start primitives with this trained policy (DAgger-style)"
-    )
-    p.add_argument("--rollin-prob", type=float, default=0.5, help="chance of a roll-in per primitive (0.5)")
-    p.add_argument("--rollin-steps", type=int, default=60, help="longest roll-in of lift/reorient/place (60)")
-    p.add_argument("--rollin-grasp-steps", type=int, default=150, help="longest roll-in of a grasp (150)")
     p.add_argument(
         "--press-prob",
         type=float,
@@ -111,30 +98,6 @@ def run(args: argparse.Namespace) -> int:
     from sim_scenes import SceneError
     from sim_scenes.collect import CollectConfig, collect
 
-    rollin = None
-    if args.rollin_policy:
-        from sim_scenes.demonstrators import RollIn
-        from steer.policies.steer_policy.rollin import PolicyLearner
-
-        if not Path(args.rollin_policy, "model.safetensors").is_file():
-            print(
-                f"steer collect: error: --rollin-policy {args.rollin_policy} is not a checkpoint directory "
-                "(no model.safetensors); pass one written by `steer train`",
-                file=sys.stderr,
-            )
-            return 2
-        if not 0.0 <= args.rollin_prob <= 1.0 or min(args.rollin_steps, args.rollin_grasp_steps) < 1:
-            print(
-                "steer collect: error: --rollin-prob must be in [0, 1] and the step caps >= 1",
-                file=sys.stderr,
-            )
-            return 2
-        rollin = RollIn(
-            PolicyLearner(str(args.rollin_policy)),
-            prob=args.rollin_prob,
-            max_steps=args.rollin_steps,
-            max_grasp_steps=args.rollin_grasp_steps,
-        )
     for flag, value in (
         ("--press-prob", args.press_prob),
         ("--lying-inward", args.lying_inward),
@@ -155,7 +118,6 @@ def run(args: argparse.Namespace) -> int:
         keep_failures=args.keep_failures,
         overwrite=args.overwrite,
         repo_id=args.repo_id,
-        rollin=rollin,
         press_prob=args.press_prob,
         lying_inward=args.lying_inward,
         approach=args.approach,

@@ -149,34 +149,6 @@ def test_a_lined_up_hand_at_the_pre_grasp_pose_is_labeled_to_go_in(env):
     np.testing.assert_allclose(label(obs)[0], pre)
 
 
-def scripted_style(**kw):
-    from sim_scenes.scripted import Style
-
-    return Style(**kw)
-
-
-def test_close_enough_labels_a_centimetre_of_the_grasp_pose_as_close(env):
-
-    from sim_scenes.scripted import close_enough, grasp_pose
-    from steer_common.rotations import matrix_to_quat
-
-    env.reset(seed=0)
-    point, rot = grasp_pose(env, "pink cup", "side")
-    a, side = rot[:, 2], np.cross(rot[:, 2], [0, 0, 1])
-    obs = {"eef_pos": point + side * 0.009, "eef_quat": matrix_to_quat(rot)}
-    assert close_enough(obs, point, rot)  # 9 mm to the side (pouring seed 1006 hovered there)
-    obs["eef_pos"] = point - a * 0.02
-    assert not close_enough(obs, point, rot)  # 2 cm short: keep going in
-    # with Style.close_label the demo's label closes before the executed gripper does
-    demo = run_demo(
-        env, Task("pick", "pink cup"), seed=0, approach="side", style=scripted_style(close_label=True)
-    )
-    g = demo.truth.grasp_frames[0]
-    assert len(demo.truth.grasp_frames) == 1  # latched: no flicker
-    widths = [abs(o["gripper_qpos"][0]) + abs(o["gripper_qpos"][1]) for o in demo.observations]
-    assert widths[g] > 0.075 and demo.truth.success  # fingers still wide open at the labeled close
-
-
 def test_a_pressed_place_is_labeled_open_while_the_closed_hand_pushes_down(env):
     """Style.press_prob: the executed hand pushes the set-down object onto the table, the label opens."""
 
@@ -303,49 +275,6 @@ def test_primitive_detector_follows_the_scripted_pour(env):
         PrimitiveDetector(env, "reorient", "pink cup", "sideways")
 
 
-class _RaiseHandLearner:
-    """Test double of a learner: raises the hand with the gripper as given (a policy that drifts upwards)."""
-
-    def __init__(self, gripper: float = -1.0):
-        self.gripper = gripper
-        self.resets = 0
-
-    def reset(self) -> None:
-        self.resets += 1
-
-    def act(self, obs, primitive, obj, arg):
-        return np.array([0, 0, 0.5, 0, 0, 0, self.gripper if primitive == "grasp" else 1.0])
-
-
-def test_a_roll_in_is_unrecorded_and_the_expert_takes_over_from_where_it_left(env):
-    """DAgger-style collection: the learner's steps are not in the data; the script starts from its state."""
-    from sim_scenes.demonstrators import RollIn
-
-    task = Task("pick", "pink cup")
-    plain = run_demo(env, task, seed=3)
-    start_z = plain.observations[0]["eef_pos"][2]
-    off = run_demo(env, task, seed=3, rollin=RollIn(_RaiseHandLearner(), prob=0.0))
-    assert off.truth.rollin_steps == [0, 0]
-    assert np.array_equal(np.array(off.actions), np.array(plain.actions))  # no roll-in: the same demo
-
-    learner = _RaiseHandLearner()
-    demo = run_demo(env, task, seed=3, rollin=RollIn(learner, prob=1.0, max_steps=5, max_grasp_steps=40))
-    assert demo.truth.success
-    assert 1 <= demo.truth.rollin_steps[0] <= 40 and 1 <= demo.truth.rollin_steps[1] <= 5
-    assert learner.resets == 2
-    # the first recorded frame is where the learner left the hand: higher than the reset pose
-    assert demo.observations[0]["eef_pos"][2] > start_z + 0.002 * demo.truth.rollin_steps[0]
-    assert len(demo.observations) == len(demo.actions) == demo.truth.length
-    assert demo.truth.to_json()["rollin_steps"] == demo.truth.rollin_steps
-
-
-def test_a_roll_in_stops_when_the_learner_would_close_the_gripper(env):
-    from sim_scenes.demonstrators import RollIn
-
-    demo = run_demo(env, Task("pick", "red can"), seed=4, rollin=RollIn(_RaiseHandLearner(1.0), prob=1.0))
-    assert demo.truth.rollin_steps[0] == 0  # closing is the expert's decision
-
-
 def test_the_recovery_label_corrects_onto_the_line_outside_the_object_and_backs_out_inside():
     from sim_scenes import scripted
 
@@ -363,45 +292,3 @@ def test_the_recovery_label_corrects_onto_the_line_outside_the_object_and_backs_
     np.testing.assert_allclose(onto, point + [-0.06, 0, 0], atol=1e-9)
     out, _ = label(obs_at(point + [-0.02, 0.025, 0]))  # off the line with the fingers around it: back out
     np.testing.assert_allclose(out, point + [-0.02 - 0.015, 0.025, 0], atol=1e-9)
-
-
-class _ScriptedGraspLearner:
-    """Test double of a learner that grasps like the expert (noise-free): its roll-ins end on the approach."""
-
-    def __init__(self, env):
-        self.env = env
-        self.gen = None
-
-    def reset(self) -> None:
-        self.gen = None
-
-    def act(self, obs, primitive, obj, arg):
-        from sim_scenes import scripted
-
-        if primitive != "grasp":
-            return np.array([0, 0, 0, 0, 0, 0, 1.0])
-        if self.gen is None:
-            self.gen = scripted.grasp(self.env, obj, arg, scripted.Style())
-        return next(self.gen, np.array([0, 0, 0, 0, 0, 0, 1.0]))
-
-
-def test_a_grasp_taken_over_near_the_approach_line_goes_on_from_there(env, monkeypatch):
-    from sim_scenes import scripted
-    from sim_scenes.demonstrators import RollIn
-
-    calls = []
-    final = scripted._final_approach
-    monkeypatch.setattr(
-        scripted, "_final_approach", lambda *a, **k: calls.append(k.get("recovery", False)) or final(*a, **k)
-    )
-    task = Task("pick", "pink cup")
-    plain = run_demo(env, task, seed=5, approach="side")
-    rollin = RollIn(_ScriptedGraspLearner(env), prob=1.0, max_steps=1, max_grasp_steps=10_000)
-    for seed in (5, 6, 7):
-        demo = run_demo(env, task, seed=seed, approach="side", rollin=rollin)
-        if calls and calls[-1]:
-            break
-    assert calls and calls[-1], "no roll-in ended near the approach line"
-    assert demo.truth.success
-    grasp = demo.truth.segments[0]
-    assert grasp.end - grasp.start < plain.truth.segments[0].end - plain.truth.segments[0].start

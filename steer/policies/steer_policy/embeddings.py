@@ -6,20 +6,20 @@ loaded only when a text is not cached. Two caches sit in front of it:
 - the in-memory vocabulary of a :class:`TextEmbedder` (saved with every checkpoint, so a trained policy
   answers its training instructions without loading MiniLM at all);
 - an optional on-disk cache (``$STEER_CACHE_DIR/minilm_embeddings.npz``, default ``~/.cache/steer``), shared
-  by training runs and tests; it is written atomically (temporary file, then ``os.replace``).
+  by training runs and tests; it is written atomically (:func:`steer_common.files.atomic_write`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from steer.policies.steer_policy.errors import PolicyError
+from steer_common.files import atomic_write
 
 TEXT_DIM = 384
 CACHE_FILE = "minilm_embeddings.npz"
@@ -94,16 +94,7 @@ class TextEmbedder:
         if self.disk_cache is None or not new:
             return
         merged = self._read_disk() | new
-        self.disk_cache.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".emb-", suffix=".npz", dir=self.disk_cache.parent)
-        os.close(fd)
-        try:
-            np.savez(tmp, **merged)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, self.disk_cache)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        atomic_write(self.disk_cache, lambda p: np.savez(p, **merged), suffix=".npz")
 
     def embed(self, texts: Iterable[str]) -> np.ndarray:
         """``(len(texts), 384)`` float32 embeddings; loads MiniLM only for texts in no cache."""

@@ -26,4 +26,5 @@ class ObservationError(PolicyError):
 
 
 class TrainingConfigError(PolicyError):
-    """A training option is out of its range (e.g. ``--ema-decay`` outside [0, 1))."""
+    """A training option is out of its range or does not fit (e.g. ``balance`` outside [0, 1]); the message
+    starts with the option's name (``steer train`` spells it as its flag)."""

@@ -16,13 +16,6 @@ it (the scripted operator approaches from the midline outwards), and nothing rel
 it reliably once the gripper has moved; saturating at +-1 a few centimetres off the midline, it says the side
 without giving the network a position to memorize.
 
-Optionally (:attr:`SteerPolicyConfig.bearing_from`), two more (after the side feature, if any): the horizontal
-unit vector from a fixed point, the robot's base, to the object, its *bearing*. Side and diagonal grasps point
-the hand along the tangent to it, so the wrist's target yaw is a function of it alone; without it the network
-has no way to tell that yaw (no feature holds the object's world position, and the gripper's position is only
-known relative to the object), and a side grasp came in 15 degrees off its yaw and never closed (pouring seed
-1003). It is a direction, not a position: objects at the same bearing but different distances look the same.
-
 No feature holds a horizontal *world* position: what the demonstrator does depends on where things are
 relative to the gripper, and absolute x/y let the network memorize training trajectories instead (measured:
 validation loss rose while training loss fell, and rollouts drifted to where training objects had been). The object's *name* is not a feature here: the model adds the MiniLM
@@ -44,11 +37,9 @@ OBJECT_FEATURE_DIM = 17
 MIDLINE_WIDTH = 0.05
 
 
-def object_feature_dim(
-    midline_y: float | None, bearing_from: tuple[float, float] | list[float] | None = None
-) -> int:
-    """Object feature width: 17, plus 1 with the midline side feature and 2 with the bearing."""
-    return OBJECT_FEATURE_DIM + (midline_y is not None) + 2 * (bearing_from is not None)
+def object_feature_dim(midline_y: float | None) -> int:
+    """Object feature width: 17, plus 1 with the midline side feature."""
+    return OBJECT_FEATURE_DIM + (midline_y is not None)
 
 
 def _rot6d(m: np.ndarray) -> np.ndarray:
@@ -87,7 +78,6 @@ def object_features(
     state: np.ndarray,
     objects: np.ndarray,
     midline_y: float | None = None,
-    bearing_from: tuple[float, float] | list[float] | None = None,
 ) -> np.ndarray:
     """Per-object features relative to the end effector.
 
@@ -95,23 +85,21 @@ def object_features(
         state: ``(N, 9)`` robot state (see :func:`robot_features`).
         objects: ``(N, K, 7)`` each object's world position and xyzw quaternion.
         midline_y: world y of the robot's midline, for the side feature; None leaves it out.
-        bearing_from: world ``(x, y)`` the bearing is measured from (the robot's base); None leaves it out.
 
     Returns:
-        ``(N, K, F)`` float32 features, ``F = object_feature_dim(midline_y, bearing_from)`` (module docstring).
+        ``(N, K, F)`` float32 features, ``F = object_feature_dim(midline_y)`` (module docstring).
     """
     state = _checked_state(state)
     objects = _checked_objects(objects, state.shape[0])
     r_eef = quat_to_matrix(state[:, 3:7])  # (N, 3, 3)
     r_obj = quat_to_matrix(objects[..., 3:7])  # (N, K, 3, 3)
-    return _object_features(state, objects, r_eef, r_obj, midline_y, bearing_from)
+    return _object_features(state, objects, r_eef, r_obj, midline_y)
 
 
 def token_features(
     state: np.ndarray,
     objects: np.ndarray,
     midline_y: float | None = None,
-    bearing_from: tuple[float, float] | list[float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(robot_features(state), object_features(state, objects, ...))``, the same values, with every
     rotation matrix computed in one call (what the policy runs at every step; see :func:`object_features`)."""
@@ -119,9 +107,7 @@ def token_features(
     objects = _checked_objects(objects, state.shape[0])
     rots = quat_to_matrix(np.concatenate([state[:, None, 3:7], objects[..., 3:7]], axis=1))
     r_eef, r_obj = rots[:, 0], rots[:, 1:]
-    return _robot_features(state, r_eef), _object_features(
-        state, objects, r_eef, r_obj, midline_y, bearing_from
-    )
+    return _robot_features(state, r_eef), _object_features(state, objects, r_eef, r_obj, midline_y)
 
 
 def _object_features(
@@ -130,7 +116,6 @@ def _object_features(
     r_eef: np.ndarray,
     r_obj: np.ndarray,
     midline_y: float | None,
-    bearing_from: tuple[float, float] | list[float] | None,
 ) -> np.ndarray:
     eef_pos = state[:, None, :3]
     rel_world = objects[..., :3] - eef_pos
@@ -141,9 +126,6 @@ def _object_features(
     parts = [rel_eef, rel_world, objects[..., 2:3], _rot6d(r_rel), up, dist]
     if midline_y is not None:
         parts.append(np.tanh((objects[..., 1:2] - midline_y) / MIDLINE_WIDTH))
-    if bearing_from is not None:
-        radial = objects[..., :2] - np.asarray(bearing_from, dtype=np.float64)
-        parts.append(radial / np.maximum(np.linalg.norm(radial, axis=-1, keepdims=True), 1e-9))
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
 

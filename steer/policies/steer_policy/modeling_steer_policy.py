@@ -13,11 +13,8 @@ Architecture (:class:`SteerPolicyModel`), sized for CPU inference at batch 1:
 - **heads** (read from the robot and instruction tokens): RT-1-style discretized actions, ``n_bins`` classes
   for each of the 6 arm dimensions trained with cross-entropy (so multimodal demonstrations are not averaged),
   a separate 2-class gripper head (open/close), and a termination head: the probability that the primitive
-  named by the instruction is finished in the current state. With ``arm_modes`` K > 1 the arm head is a
-  mixture of K such joint distributions (and a K-way mixture weight), so that two distinct motions stay two
-  components instead of being mixed per dimension; the policy acts with the most likely component. With
-  ``chunk`` H > 1 the arm head predicts the next H actions (action chunking) and the policy acts on the
-  temporal ensemble of the last H predictions of the current step.
+  named by the instruction is finished in the current state. The policy acts with each dimension's expected
+  bin centre (:func:`mean_actions`).
 
 :class:`SteerPolicy` wraps a trained model for the skill API: ``act(obs, instruction)`` -> ``(7,)`` action and
 ``done(obs, instruction)`` -> bool, from live :class:`sim_scenes.tabletop.TabletopEnv` observations. Its
@@ -29,7 +26,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +38,7 @@ from steer.policies.steer_policy.configuration_steer_policy import SteerPolicyCo
 from steer.policies.steer_policy.embeddings import TextEmbedder, code_sides
 from steer.policies.steer_policy.errors import CheckpointError
 from steer.policies.steer_policy.features import observation_arrays, token_features
+from steer_common.files import atomic_write
 
 WEIGHTS_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
@@ -125,8 +122,7 @@ class SteerPolicyModel(nn.Module):
         self.match_scale = nn.Parameter(torch.tensor(float(config.name_match))) if config.name_match else None
         self.target_in = _mlp(config.object_feature_dim, d, d)
         self.trunk = _mlp(3 * d, 2 * d, d)
-        self.arm_head = nn.Linear(d, config.chunk * config.arm_modes * 6 * config.n_bins)
-        self.mode_head = nn.Linear(d, config.arm_modes) if config.arm_modes > 1 else None
+        self.arm_head = nn.Linear(d, 6 * config.n_bins)
         self.gripper_head = nn.Linear(d, 2)
         self.done_head = nn.Linear(d, 1)
         self.register_buffer("robot_mean", torch.zeros(config.robot_feature_dim))
@@ -200,10 +196,7 @@ class SteerPolicyModel(nn.Module):
 
         Returns:
             ``arm`` ``(B, 6, n_bins)``, ``gripper`` ``(B, 2)`` and ``done`` ``(B,)`` logits, and ``pointer``
-            ``(B, K)``: the target pointer's weights over the objects. With ``arm_modes`` M > 1 also
-            ``arm_modes`` ``(B, M, 6, n_bins)`` (every component's bin logits) and ``mode`` ``(B, M)`` (mixture
-            logits); ``arm`` is then the most likely component's. With ``chunk`` H > 1 also ``arm_chunk``
-            ``(B, H, 6, n_bins)``: the logits of the current and the next H - 1 actions (``arm`` is the first).
+            ``(B, K)``: the target pointer's weights over the objects.
         """
         b = objects.shape[0]
         if conditioning is None:
@@ -226,22 +219,10 @@ class SteerPolicyModel(nn.Module):
         pointer = c.pointer
         target = self.target_in((pointer.unsqueeze(-1) * obj_n).sum(1))
         h = self.trunk(torch.cat([x[:, 1], x[:, 0], target], dim=-1))
-        out = {
-            "gripper": self.gripper_head(h),
-            "done": self.done_head(h).squeeze(-1),
-            "pointer": pointer,
-        }
-        if self.config.chunk > 1:
-            chunk = self.arm_head(h).view(b, self.config.chunk, 6, self.config.n_bins)
-            out["arm_chunk"], out["arm"] = chunk, chunk[:, 0]
-            return out
-        if self.mode_head is None:
-            out["arm"] = self.arm_head(h).view(b, 6, self.config.n_bins)
-            return out
-        arms = self.arm_head(h).view(b, self.config.arm_modes, 6, self.config.n_bins)
-        mode = self.mode_head(h)
-        out["arm_modes"], out["mode"] = arms, mode
-        out["arm"] = arms[torch.arange(b), mode.argmax(-1)]
+        out = {"gripper": self.gripper_head(h), "done": self.done_head(h).squeeze(-1), "pointer": pointer}
+        # the arm head last: the order of the matrix products decides which freed buffers they reuse, and
+        # with them the alignment that the kernels' rounding depends on (as the shipped weights were trained)
+        out["arm"] = self.arm_head(h).view(b, 6, self.config.n_bins)
         return out
 
     def _encoder_layer(
@@ -307,12 +288,6 @@ def actions_to_bins(actions: np.ndarray, config: SteerPolicyConfig) -> np.ndarra
     return np.clip(idx, 0, config.n_bins - 1).astype(np.int64)
 
 
-def bins_to_actions(bins: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
-    """``(..., 6)`` bin indices -> bin-centre arm actions."""
-    low, width = bin_edges(config)
-    return low + (np.asarray(bins) + 0.5) * width
-
-
 def _bin_centres(config: SteerPolicyConfig) -> np.ndarray:
     """``(6, n_bins)`` the arm action at the centre of every bin."""
     low, width = bin_edges(config)
@@ -324,33 +299,8 @@ def mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
     return (probs * _bin_centres(config)).sum(-1) / probs.sum(-1)
 
 
-def local_mean_actions(probs: np.ndarray, config: SteerPolicyConfig) -> np.ndarray:
-    """``(..., 6)`` actions: the mean bin centre weighted by ``probs`` within ``decode_window`` bins of the mode.
-
-    ``probs``: ``(..., 6, n_bins)`` bin probabilities. Only the neighbourhood of the most likely bin counts, so
-    two separated modes are never averaged into a motion neither demonstrated.
-    """
-    near = np.abs(np.arange(probs.shape[-1]) - probs.argmax(-1)[..., None]) <= config.decode_window
-    w = probs * near
-    return (w * _bin_centres(config)).sum(-1) / w.sum(-1)
-
-
 # ---------------------------------------------------------------------------------------------------------
 # Checkpoint files (weights and embeddings in safetensors, config as JSON), each written atomically.
-
-
-def _atomic_write(path: Path, write: Any) -> None:
-    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then ``os.replace`` it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def save_pretrained(
@@ -366,17 +316,17 @@ def save_pretrained(
     directory = Path(directory)
     cfg_json = model.config.to_json()
     state = {k: v.detach().contiguous().clone() for k, v in model.state_dict().items()}
-    _atomic_write(directory / WEIGHTS_FILE, lambda p: save_file(state, p, metadata={"config": cfg_json}))
+    atomic_write(directory / WEIGHTS_FILE, lambda p: save_file(state, p, metadata={"config": cfg_json}))
     texts = sorted(vocabulary)
     emb = torch.as_tensor(
         np.stack([vocabulary[t] for t in texts]) if texts else np.zeros((0, model.config.text_dim)),
         dtype=torch.float32,
     )
-    _atomic_write(
+    atomic_write(
         directory / EMBEDDINGS_FILE,
         lambda p: save_file({"embeddings": emb}, p, metadata={"texts": json.dumps(texts)}),
     )
-    _atomic_write(directory / CONFIG_FILE, lambda p: Path(p).write_text(cfg_json))
+    atomic_write(directory / CONFIG_FILE, lambda p: Path(p).write_text(cfg_json))
     return directory
 
 
@@ -457,29 +407,23 @@ class SteerPolicy:
         model: a trained :class:`SteerPolicyModel` (put in eval mode here).
         embedder: text embedder holding at least the training vocabulary; unseen instructions or object names
             are embedded by MiniLM on first use (loaded lazily).
-        sample: draw actions from the bin distributions instead of taking the most likely bin.
-        seed: seed of the sampler (with ``sample``).
     """
 
-    def __init__(self, model: SteerPolicyModel, embedder: TextEmbedder, sample: bool = False, seed: int = 0):
+    def __init__(self, model: SteerPolicyModel, embedder: TextEmbedder):
         self.model = model.eval()
         self.config = model.config
         self.embedder = embedder
-        self.sample = sample
-        self._rng = np.random.default_rng(seed)
         self._last: tuple[Any, str, PolicyOutput] | None = None
         self._closed: bool | None = None  # gripper state this policy commanded; None: read it off the fingers
         self._since_switch = 0  # steps since this policy last switched the gripper command
-        self._chunks: list[np.ndarray] = []  # the last `chunk` predictions (H, 6, n_bins), newest last
-        self._chunks_instruction: str | None = None
         self._conditioning_key: tuple[str, ...] | None = None
         self._conditioning_value: Conditioning | None = None
 
     @classmethod
-    def from_pretrained(cls, path: str | os.PathLike[str], **kwargs: Any) -> SteerPolicy:
+    def from_pretrained(cls, path: str | os.PathLike[str]) -> SteerPolicy:
         """Load a checkpoint directory (see :func:`load_pretrained`)."""
         model, vocab = load_pretrained(path)
-        return cls(model, TextEmbedder(vocab), **kwargs)
+        return cls(model, TextEmbedder(vocab))
 
     def reset(self) -> None:
         """Forget the cached step and the gripper state (call at the start of each primitive).
@@ -489,7 +433,6 @@ class SteerPolicy:
         self._last = None
         self._closed = None
         self._since_switch = 0
-        self._chunks = []
 
     def _gripper(self, close_prob: float, state: np.ndarray) -> float:
         """The gripper command (+1 close / -1 open) for one step: an open gripper closes above
@@ -528,42 +471,18 @@ class SteerPolicy:
         if self._last is not None and self._last[0] is obs and self._last[1] == instruction:
             return self._last[2]
         state, objects, names = observation_arrays(obs)
-        robot_np, objects_np = token_features(state, objects, self.config.midline_y, self.config.bearing_from)
+        robot_np, objects_np = token_features(state, objects, self.config.midline_y)
         robot, objs = torch.from_numpy(robot_np), torch.from_numpy(objects_np)
         out = self.model(robot, objs, None, None, conditioning=self._conditioning(names, instruction))
-        if self.config.chunk > 1:
-            arm = self._temporal_ensemble(torch.softmax(out["arm_chunk"][0], dim=-1).numpy(), instruction)
-        else:
-            arm = torch.softmax(out["arm"][0], dim=-1).numpy()
+        arm = torch.softmax(out["arm"][0], dim=-1).numpy()
         grip = float(torch.softmax(out["gripper"][0], dim=-1)[1])
         done = float(torch.sigmoid(out["done"][0]))
         action = np.empty(7)
-        if self.sample:
-            bins = np.array([self._rng.choice(arm.shape[1], p=p / p.sum()) for p in arm])
-            action[:6] = bins_to_actions(bins, self.config)
-        elif self.config.decode == "mean":
-            action[:6] = mean_actions(arm, self.config)
-        elif self.config.decode == "local_mean":
-            action[:6] = local_mean_actions(arm, self.config)
-        else:
-            action[:6] = bins_to_actions(arm.argmax(axis=1), self.config)
+        action[:6] = mean_actions(arm, self.config)
         action[6] = self._gripper(grip, state)
         result = PolicyOutput(action=action, arm_probs=arm, gripper_close=grip, done=done)
         self._last = (obs, instruction, result)
         return result
-
-    def _temporal_ensemble(self, chunk_probs: np.ndarray, instruction: str) -> np.ndarray:
-        """``(6, n_bins)`` probabilities of the current action: the weighted mean of what each of the last
-        ``chunk`` predictions said about this step (a prediction ``age`` steps old offers its entry ``age``,
-        weighted ``exp(-chunk_decay * age)``). A new instruction starts the ensemble afresh."""
-        if instruction != self._chunks_instruction:
-            self._chunks, self._chunks_instruction = [], instruction
-        self._chunks.append(chunk_probs)
-        del self._chunks[: -self.config.chunk]
-        ages = np.arange(len(self._chunks))
-        entries = np.stack([self._chunks[-1 - a][a] for a in ages])  # (n, 6, n_bins)
-        w = np.exp(-self.config.chunk_decay * ages)
-        return np.tensordot(w / w.sum(), entries, axes=1)
 
     def act(self, obs: dict[str, Any], instruction: str) -> np.ndarray:
         """``(7,)`` action for ``obs`` under ``instruction``."""
@@ -574,6 +493,6 @@ class SteerPolicy:
         return self.predict(obs, instruction).done > self.config.done_threshold
 
 
-def load_policy(path: str | os.PathLike[str], **kwargs: Any) -> SteerPolicy:
+def load_policy(path: str | os.PathLike[str]) -> SteerPolicy:
     """Load a trained STEER policy from a ``steer train`` checkpoint directory (see :class:`SteerPolicy`)."""
-    return SteerPolicy.from_pretrained(path, **kwargs)
+    return SteerPolicy.from_pretrained(path)
