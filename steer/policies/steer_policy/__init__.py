@@ -8,7 +8,11 @@ Modules:
 - :mod:`.embeddings`: the offline MiniLM instruction/name embedder with a vocabulary cache;
 - :mod:`.modeling_steer_policy`: the torch model (:class:`SteerPolicyModel`) and the inference wrapper
   (:class:`SteerPolicy`, what ``steer.load_policy`` returns);
-- :mod:`.training`: ``steer train`` (dataset reading, split, loop, checkpoints, resume, curve);
+- training, what ``steer train`` runs: :mod:`.train_config` (the options, each defined once, and the
+  command line and recipe files made from them), :mod:`.data` (a dataset's columns as samples),
+  :mod:`.augmentation` (paraphrased, side-generalized and swapped names; balanced sampling), :mod:`.losses`,
+  :mod:`.checkpoint` (warm start, resume state, log), :mod:`.plots` (the curve) and :mod:`.training` (the
+  loop);
 - :mod:`.threads`: LayerNorm's backward on fewer threads than the rest of a step, so more threads train the
   weights of fewer (``steer train --reduce-threads``).
 

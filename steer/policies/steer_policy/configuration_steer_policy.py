@@ -58,44 +58,27 @@ class SteerPolicyConfig:
         midline_y: world y of the robot's midline for the object side feature (:mod:`.features`), or None
             (checkpoints before it). ``steer train`` sets it from ``--midline-y``.
         side_code: length of the direction added to the embedding of an instruction that names a grasp's side
-            (:func:`.embeddings.code_sides`: "from the left side" one way, "from the right side" the other),
-            so the network can tell the sides apart; 0 (the default, and checkpoints before it) adds
-            nothing. ``steer train --side-code``.
-        name_match: starting weight of a name-match term in the target pointer's score: the cosine between
-            the instruction's MiniLM embedding and each object name's, times a learned scale that starts at
-            this value, added to the learned query-key score. The similarity is the sentence encoder's, not
-            learned from the training objects' names, so it points at an object called by a name never
-            trained on ("grasp the white kettle from the top" -> "white kettle"). 0 (the default, and
-            checkpoints before it): no such term. ``steer train --name-match``.
+            (:func:`.embeddings.code_sides`), so the network can tell left from right; 0 adds nothing.
+        name_match: starting value of the learned scale of a name-match term in the target pointer's score:
+            the cosine between the instruction's MiniLM embedding and each object name's. Not learned from
+            the training names, it points at objects called by names never trained on. 0: no such term.
         n_bins: discretization bins per continuous action dimension (RT-1 style; odd, so that zero motion
             is a bin centre of the symmetric range).
         action_low: lower edge of the bin range of each of the 6 arm action dimensions.
         action_high: upper edge of the bin range of each of the 6 arm action dimensions.
         gripper_threshold: gripper commands above it are the "close" class.
-        close_threshold: gripper-close probability above which an OPEN gripper closes. Far below 0.5 because
-            closing is rare in the data and its onset is ambiguous: the demonstrator closes once within a few
-            millimetres *and* with its wrist within tolerance of a target the policy cannot see (the yaw it
-            chose at the start), so at the grasp point the network says ~0.35, holds still there and, at
-            0.5, never closes (traced on the seed-0 checkpoint, pink cup top-down). Far from an object it
-            says ~0.000, so a low threshold does not close early there. Chosen on steerability seeds
-            1000-1002 of the seed-0 checkpoint (approach match 0.5: 33%, 0.3: 54%, 0.2: 67%, 0.1: 75%,
-            0.05: 83%, 0.02: 83%). Weights trained with ``close_radius`` (``steer train --close-radius``) say
-            0.6-0.98 at the grasp pose, and 0.05 closes them 1-2 cm short of it: both shipped checkpoints use
-            0.6 (``steer train --close-threshold``; STEER pours 130/140 there against 124/140 at 0.05).
-        open_threshold: gripper-close probability below which a CLOSED gripper opens, once it has been
-            closed for ``close_hold_steps`` steps. Above 0.5 for the mirror reason of ``close_threshold``:
-            the demonstrator lets go once the object touches the table within a tolerance the policy cannot
-            see, so with a cup resting on the table the network says 0.6-0.8 and, at 0.5, the place never
-            let go (traced on pouring seed 1013); in the air, holding, it says ~1.00. Chosen on pouring seeds
-            1000-1019 of the shipped weights (0.5: 50%, 0.7: 55%, 0.8: 55%, 0.9: 50%; held-out seeds 4000: 25%
-            at 0.5 and 0.8); steerability seeds 2000 unchanged at 0.8 (81% match, 53% held).
-        close_hold_steps: steps a close command is kept regardless of the network (the fingers take ~8 to
-            close; the demonstrator holds 10). Without it, closing at p = 0.35 would reopen on the next step
-            (0.35 < ``open_threshold``) and chatter; after it, fingers around an object make the network say
-            "closed" (~1), and fingers closed on air let it reopen and try again.
-        open_hold_steps: steps an open command is kept regardless of the network. Without it, setting a cup
-            down reopened at p = 0.27 and closed again on the next step (p 0.35-0.44 > ``close_threshold``
-            while the fingers were still round the cup), so place never let go (traced on pouring seed 1003).
+        close_threshold: gripper-close probability above which an OPEN gripper closes. Below 0.5 because
+            closing is rare in the data and its onset ambiguous (the demonstrator closes within a tolerance
+            the policy cannot see): at the grasp point a network trained on the recorded labels says ~0.35,
+            far from objects ~0.000. Weights trained with ``close_radius`` say 0.6-0.98 at the grasp pose and
+            close 1-2 cm short at 0.05: both shipped checkpoints use 0.6 (numbers in the model card).
+        open_threshold: gripper-close probability below which a CLOSED gripper opens, once it has been closed
+            for ``close_hold_steps`` steps; above 0.5 for the mirror reason (with a cup resting on the table
+            the network says 0.6-0.8; holding it in the air ~1.00).
+        close_hold_steps: steps a close command is kept whatever the network says (the fingers take ~8 to
+            close; the demonstrator holds 10), so that a close at p = 0.35 does not reopen at once and chatter.
+        open_hold_steps: steps an open command is kept whatever the network says, so that a cup being set
+            down is let go rather than grasped again while the fingers are still round it.
         open_width: finger opening (sum of both finger positions, metres) at or above which the gripper
             counts as open when a primitive starts; the policy tracks its own commands after that.
         done_threshold: termination probability above which ``done()`` says the primitive finished.

@@ -81,8 +81,8 @@ def _original_tasks(root: Path) -> dict[int, str] | None:
     return out
 
 
-#: Turn (radians) within which a frame before a close counts as at the closing pose (:func:`extend_close_labels`);
-#: the demonstrator's own "near enough to close" tolerance (``sim_scenes.scripted.close_enough``).
+#: Turn (radians, about 6 degrees) within which a frame before a close counts as at the closing pose
+#: (:func:`extend_close_labels`).
 CLOSE_TURN = 0.1
 
 

@@ -18,8 +18,8 @@ Architecture (:class:`SteerPolicyModel`), sized for CPU inference at batch 1:
 
 :class:`SteerPolicy` wraps a trained model for the skill API: ``act(obs, instruction)`` -> ``(7,)`` action and
 ``done(obs, instruction)`` -> bool, from live :class:`sim_scenes.tabletop.TabletopEnv` observations. Its
-gripper command has hysteresis: closing at a low close probability, holding a close for a few steps, opening
-below 0.5 (:class:`SteerPolicyConfig` ``close_threshold``, ``close_hold_steps``, ``open_threshold``).
+gripper command has hysteresis: closing above ``close_threshold``, opening below ``open_threshold``, each
+command held for a few steps (:class:`SteerPolicyConfig`).
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ Compared on a batch of the recipe's training (session 42), every forward output 
 came out bit for bit the same on one thread and on two (so did the gradient norm and the normalization
 statistics on random tensors of up to 400,000 rows); and 300 steps of ``steer train`` with each of the
 recipe's three stages' options give the weights of a one-thread run on two threads once LayerNorm's
-backward runs on one (tested on a short run in ``tests/steer/test_policy.py``). So a run trained on one
-thread can be trained again on both cores, to the same weights.
+backward runs on one (tested on a short run). So a run trained on one thread can be trained again on both
+cores, to the same weights.
 """
 
 from __future__ import annotations

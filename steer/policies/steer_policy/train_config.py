@@ -17,14 +17,24 @@ from steer.policies.steer_policy.errors import TrainingConfigError
 #: Training options that end up in the checkpoint's :class:`SteerPolicyConfig` under the same name.
 POLICY_OPTIONS = ("midline_y", "side_code", "name_match")
 
+#: Options left out of a run's identity at these values, the ones runs had before the options existed, so
+#: that those runs resume.
+_LEFT_OUT_AT = {
+    **dict.fromkeys(("balance", "close_radius", "name_swap", "pointer_loss", "side_code", "name_match"), 0.0),
+    "init": None,
+    "close_threshold": None,
+    "side_augment": 0.5,
+}
 
-def _option(default: Any = MISSING, help: str = "", at_least: float | None = None, **meta: Any) -> Any:
-    """A :class:`TrainConfig` field: ``help`` for ``--help``; ``at_least`` and ``at_most`` (or ``below``) its
-    range; ``choices``, ``metavar`` and ``parse`` (the flag's type) as argparse takes them."""
-    meta |= {"help": help, "at_least": at_least}
-    if isinstance(default, list):
-        return field(default_factory=lambda: list(default), metadata=meta)
-    return field(default=default, metadata=meta)
+
+def _option(default: Any, help: str, low: float | None = None, high: float | None = None, **meta: Any) -> Any:
+    """A :class:`TrainConfig` field: ``help`` for ``--help``, its range ``[low, high]`` (``high_open``: below
+    ``high``), and ``choices``, ``metavar``, ``nargs`` and ``parse`` (the flag's type) for argparse."""
+    return field(default=default, metadata=meta | {"help": help, "low": low, "high": high})
+
+
+def _probability(default: float, help: str) -> Any:
+    return _option(default, help, 0.0, 1.0, metavar="P")
 
 
 def _float_or_none(text: str) -> float | None:
@@ -40,14 +50,14 @@ def _float_or_none(text: str) -> float | None:
 class TrainConfig:
     """Options of one training run (``steer train``); each field's metadata holds its help text and range.
 
-    Attributes beyond the options: ``policy``, the network sizes (:class:`SteerPolicyConfig`; its feature
-    options come from :data:`POLICY_OPTIONS` here, its action range from the data).
+    ``policy`` is no option: the network sizes (its :data:`POLICY_OPTIONS` come from here, its action range
+    from the data).
     """
 
     dataset: list[Path] = _option(
         MISSING,
-        "LeRobot v3 dataset root (relabeled by `steer relabel` for dense labels); several train as one: their "
-        "episodes renumbered one after another, their vocabularies merged; they must record the same objects",
+        "LeRobot v3 dataset root (relabeled for dense labels); several train as one (episodes renumbered, "
+        "vocabularies merged; the same objects)",
         metavar="DIR",
         parse=Path,
         nargs="+",
@@ -55,126 +65,102 @@ class TrainConfig:
     out: Path = _option(MISSING, "checkpoint directory to write", metavar="CKPT", parse=Path)
     labels: str = _option(
         "dense",
-        "dense relabeled instructions (STEER) or the episode's original coarse task (the RT-1-style baseline)",
+        "dense relabeled instructions (STEER) or the coarse task (RT-1 baseline)",
         choices=LABEL_KINDS,
     )
-    steps: int = _option(3000, "optimizer steps in total", at_least=1)
-    batch_size: int = _option(128, "samples per step", at_least=1)
-    lr: float = _option(1e-3, "peak learning rate (linear warmup, cosine decay to 10%)", at_least=0.0)
-    warmup: int = _option(100, "learning-rate warmup steps", at_least=1)
-    weight_decay: float = _option(
-        1e-4, "AdamW weight decay (not on biases, norms, type embeddings)", at_least=0.0
-    )
+    steps: int = _option(3000, "optimizer steps in total", 1)
+    batch_size: int = _option(128, "samples per step", 1)
+    lr: float = _option(1e-3, "peak learning rate (linear warmup, cosine decay to 10%)", 0.0)
+    warmup: int = _option(100, "learning-rate warmup steps", 1)
+    weight_decay: float = _option(1e-4, "AdamW weight decay (not on biases, norms, type embeddings)", 0.0)
     seed: int = _option(2, "seed of the split, initialization, sampling and dropout")
     val_fraction: float = _option(
-        0.15,
-        "fraction of episodes held out for validation (at least one of two or more)",
-        at_least=0.0,
-        below=1.0,
+        0.15, "fraction of episodes held out for validation", 0.0, 1.0, high_open=True
     )
-    eval_every: int = _option(1000, "validation interval in steps (changes no weight)", at_least=1)
+    eval_every: int = _option(1000, "validation interval in steps (changes no weight)", 1)
     val_samples: int = _option(
         5000,
-        "validate on a fixed subset of at most N validation samples, drawn once from the seed, until the last "
-        "step, which uses all of them (0: all of them every time; the weights are the same either way)",
-        at_least=0,
+        "validate on a fixed subset of N samples (drawn from the seed), at the last step on all of them (0: "
+        "all every time; the weights are the same either way)",
+        0,
         metavar="N",
     )
-    save_every: int = _option(500, "checkpoint interval in steps", at_least=1)
+    save_every: int = _option(500, "checkpoint interval in steps", 1)
     resume: bool = _option(False, "continue the run saved in --out (to the weights of an uninterrupted run)")
-    name_augment: float = _option(
-        0.3,
-        "probability that a training instruction names its object by a paraphrase ('mug', 'pink object'; "
-        "relabel.templates.training_name_forms); object tokens keep the scene names",
-        at_least=0.0,
-        at_most=1.0,
-        metavar="P",
+    name_augment: float = _probability(
+        0.3, "chance that a training instruction names its object by a paraphrase ('mug', 'pink object')"
     )
-    side_augment: float = _option(
+    side_augment: float = _probability(
         0.5,
-        "probability that a grasp instruction naming its side ('from the left side', relabel --name-sides) is "
-        "given as the plain 'from the side', so the plain command is understood too",
-        at_least=0.0,
-        at_most=1.0,
-        metavar="P",
+        "chance that a grasp naming its side ('from the left side') is given as the plain 'from the side'",
     )
-    name_swap: float = _option(
+    name_swap: float = _probability(
         0.0,
-        "probability that a sample's objects are renamed to made-up names ('orange bottle'; distinct within "
-        "the sample): the one acted on in the instruction and its token alike, the others in their tokens, "
-        "so the policy finds an object it was never shown by its name",
-        at_least=0.0,
-        at_most=1.0,
-        metavar="P",
+        "chance that a sample's objects get made-up names ('orange bottle'), in instruction and tokens alike, "
+        "so the policy finds objects by names it never saw",
     )
     pointer_loss: float = _option(
         0.0,
-        "weight of a cross-entropy term teaching the target pointer the object each instruction aims at "
-        "(the destination of 'place X near Y', else the object acted on)",
-        at_least=0.0,
+        "weight of a cross-entropy term teaching the target pointer the object an instruction aims at",
+        0.0,
         metavar="W",
     )
     balance: float = _option(
         0.5,
-        "draw training samples with probability count(kind)**-A, a kind being the instruction without its "
-        "object names ('reorient the {obj} to be vertical'): 0 uniform over samples, 1 uniform over kinds",
-        at_least=0.0,
-        at_most=1.0,
+        "draw samples with probability count(kind)**-A, a kind being the instruction with its object names "
+        "taken out: 0 uniform over samples, 1 over kinds",
+        0.0,
+        1.0,
         metavar="A",
     )
     init: Path | None = _option(
         None,
-        "warm start from this checkpoint's weights, action bins and normalization; its labels and "
-        "--midline-y must be the run's",
+        "warm start from this checkpoint (weights, bins, normalization; same labels and --midline-y)",
         metavar="CKPT",
         parse=Path,
     )
     close_radius: float = _option(
         0.0,
-        "also label 'close' the open frames just before each demonstrated close whose hand is within M metres "
-        "(and 0.1 rad) of where the demonstrator closed (0: the recorded labels)",
-        at_least=0.0,
-        at_most=0.05,
+        "also label 'close' the open frames before each demonstrated close within M metres (and 0.1 rad) "
+        "of its pose (0: the recorded labels)",
+        0.0,
+        0.05,
         metavar="M",
     )
     close_threshold: float | None = _option(
         None,
-        "gripper-close probability above which the trained policy closes an open gripper, saved in the "
-        "checkpoint (inference only; none: 0.05, or with --init the warm start's)",
-        at_least=0.0,
-        at_most=1.0,
+        "gripper-close probability the checkpoint closes at (inference only; none: 0.05, or the --init's)",
+        0.0,
+        1.0,
         metavar="P",
         parse=_float_or_none,
     )
     midline_y: float | None = _option(
         0.0,
-        "world y of the robot's midline, for the object side feature (which way a side grasp comes from "
-        "depends on it); 0.0 is the base of the tabletop scenes; none leaves the feature out",
+        "world y of the robot's midline, for the object side feature (none: no such feature)",
         metavar="Y|none",
         parse=_float_or_none,
     )
     side_code: float = _option(
         0.0,
-        "length of a direction of its own that the side an instruction names gets in the instruction "
-        "embedding, which MiniLM hardly changes between left and right (0: none; with --init, 0 keeps the "
-        "warm start's)",
-        at_least=0.0,
+        "length of the direction of its own that a named side gets in the instruction embedding (0: none; "
+        "with --init, 0 keeps the warm start's)",
+        0.0,
         metavar="C",
     )
     name_match: float = _option(
         0.0,
-        "starting scale of the sentence encoder's instruction-to-name similarity added to the target pointer, "
-        "so it finds objects by names never trained on (0: none; with --init, 0 keeps the warm start's)",
-        at_least=0.0,
+        "starting scale of the encoder's instruction-to-name similarity in the target pointer (0: none; with "
+        "--init, 0 keeps the warm start's)",
+        0.0,
         metavar="S",
     )
-    threads: int | None = _option(None, "torch CPU threads (default: torch's choice)", at_least=1, parse=int)
+    threads: int | None = _option(None, "torch CPU threads (default: torch's choice)", 1, parse=int)
     reduce_threads: int = _option(
         0,
-        "run LayerNorm's backward, the one kernel whose sums depend on the thread count, on N threads and the "
-        "rest on --threads: --threads 2 --reduce-threads 1 trains the weights of a one-thread run (0: all on "
-        "--threads)",
-        at_least=0,
+        "run LayerNorm's backward, whose sums depend on the thread count, on N threads (--threads 2 "
+        "--reduce-threads 1: a one-thread run's weights; 0: on --threads)",
+        0,
         metavar="N",
     )
     policy: SteerPolicyConfig = field(default_factory=SteerPolicyConfig, metadata={"option": False})
@@ -189,13 +175,12 @@ class TrainConfig:
             value, m = getattr(self, f.name), f.metadata
             if value is None or isinstance(value, bool | str | list | Path):
                 continue
-            name = f.name
-            low, high, below = m["at_least"], m.get("at_most"), m.get("below")
-            if (low is not None and value < low) or (high is not None and value > high):
-                span = f">= {low}" if high is None else f"in [{low}, {high}]"
-                raise TrainingConfigError(f"{name} must be {span}, got {value}")
-            if below is not None and value >= below:
-                raise TrainingConfigError(f"{name} must be in [{low}, {below}), got {value}")
+            low, high = m["low"], m["high"]
+            if high is None and low is not None and value < low:
+                raise TrainingConfigError(f"{f.name} must be >= {low}, got {value}")
+            if high is not None and not (low <= value < high if m.get("high_open") else low <= value <= high):
+                span = f"[{low}, {high})" if m.get("high_open") else f"[{low}, {high}]"
+                raise TrainingConfigError(f"{f.name} must be in {span}, got {value}")
 
     def policy_config(self) -> SteerPolicyConfig:
         """``policy`` with this run's :data:`POLICY_OPTIONS` (its object feature width to fit)."""
@@ -204,8 +189,7 @@ class TrainConfig:
 
     def identity(self) -> dict[str, Any]:
         """The fields a resumed run must share with the saved one (all but the steps, paths, intervals and
-        thread counts); options at the defaults they had before they existed are left out, so older runs
-        resume."""
+        thread counts; :data:`_LEFT_OUT_AT`)."""
         d = asdict(self)
         for k in (
             "steps",
@@ -220,19 +204,10 @@ class TrainConfig:
             d.pop(k)
         for k in POLICY_OPTIONS:
             d.pop(k)
-        d["policy"] = self.policy_config().to_dict()
-        for key in ("balance", "init", "close_radius", "name_swap", "pointer_loss"):
-            if not d[key]:
-                d.pop(key)
-        if d["close_threshold"] is None:
-            d.pop("close_threshold")
-        if d["side_augment"] == 0.5:
-            d.pop("side_augment")
+        d["policy"] = {k: v for k, v in self.policy_config().to_dict().items() if _LEFT_OUT_AT.get(k, v) != v}
+        d = {k: v for k, v in d.items() if _LEFT_OUT_AT.get(k, v) != v}
         if "init" in d:
             d["init"] = str(Path(d["init"]).resolve())
-        for key in ("side_code", "name_match"):
-            if not d["policy"][key]:
-                d["policy"].pop(key)
         roots = self.dataset_roots()
         d["dataset"] = roots[0] if len(roots) == 1 else roots  # one root stays a string: older runs resume
         return json.loads(json.dumps(d, default=str))
@@ -252,7 +227,7 @@ def add_options(parser: argparse.ArgumentParser) -> None:
     :func:`config_from` can tell it from one that repeats the default."""
     for f in option_fields():
         m = f.metadata
-        default = None if f.default is MISSING and f.default_factory is MISSING else _default(f)
+        default = None if f.default is MISSING else f.default
         shown = "" if default is None or isinstance(default, bool) else f" (default {default})"
         help_text = (m["help"] + shown).replace("%", "%%")  # argparse formats help with %
         kw: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": help_text}
@@ -262,10 +237,6 @@ def add_options(parser: argparse.ArgumentParser) -> None:
             kw["type"] = m.get("parse") or type(default)
             kw |= {k: m[k] for k in ("choices", "metavar", "nargs") if k in m}
         parser.add_argument("--" + f.name.replace("_", "-"), **kw)
-
-
-def _default(f: Any) -> Any:
-    return f.default_factory() if f.default_factory is not MISSING else f.default
 
 
 def read_recipe(path: str | Path) -> dict[str, Any]:
@@ -312,7 +283,7 @@ def config_from(args: argparse.Namespace) -> TrainConfig:
 def _typed(f: Any, value: Any) -> Any:
     """A recipe file's value as the flag's type would give it: paths, and floats for the float options
     (YAML reads ``10`` as an int and ``3e-4`` as text)."""
-    parse = f.metadata.get("parse") or type(_default(f))
+    parse = f.metadata.get("parse") or type(f.default)
     if value is None or isinstance(value, bool) or parse in (bool, str):
         return value
     try:

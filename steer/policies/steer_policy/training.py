@@ -272,9 +272,24 @@ def train(
         interrupted=stop_signal is not None,
         stop_signal=stop_signal,
     )
-    summary = {
-        "steps": step,
-        "labels": cfg.labels,
+    write_log(Path(cfg.out), _summary(run, result, data, roots, train_eps, val_eps))
+    return result
+
+
+def _summary(
+    run: _Run,
+    result: TrainResult,
+    data: TrainingData,
+    roots: list[str],
+    train_eps: np.ndarray,
+    val_eps: np.ndarray,
+) -> dict[str, Any]:
+    """What ``train_log.json`` records of a run."""
+    import torch
+
+    return {
+        "steps": result.steps,
+        "labels": run.cfg.labels,
         "dataset": roots[0] if len(roots) == 1 else roots,
         "options": run.identity,
         "train_episodes": train_eps.tolist(),
@@ -284,16 +299,14 @@ def train(
         "seconds": result.seconds,
         # the weights depend on these (.threads), though a resumed run may change them
         "threads": torch.get_num_threads(),
-        "reduce_threads": cfg.reduce_threads,
+        "reduce_threads": run.cfg.reduce_threads,
         "validation_seconds": run.val_seconds,
-        "validation_samples": int(val_idx.numel()),
+        "validation_samples": int(run.val_idx.numel()),
         "first_train_loss": run.history["train"][0] if run.history["train"] else None,
         "last_train_loss": float(np.mean(run.history["train"][-50:])) if run.history["train"] else None,
         "val": run.history["val"],
-        **init_lineage(cfg),
+        **init_lineage(run.cfg),
     }
-    write_log(Path(cfg.out), summary)
-    return result
 
 
 def _split(data: TrainingData, frame_is_train: np.ndarray, cfg: TrainConfig) -> tuple[Any, Any, Any]:

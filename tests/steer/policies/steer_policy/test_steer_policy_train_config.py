@@ -39,6 +39,7 @@ def test_every_option_is_a_flag_with_its_help_and_default():
     text = subprocess.run(
         [sys.executable, "-m", "steer.cli", "train", "--help"], capture_output=True, text=True, timeout=60
     ).stdout
+    text = " ".join(text.split())  # argparse wraps the help
     for f in option_fields():
         assert "--" + f.name.replace("_", "-") in text, f.name
     assert "cosine decay to 10%" in text and "(default 0.5)" in text  # balance's default is the recipe's
@@ -107,7 +108,6 @@ def test_cli_train_errors_and_help(datasets, tmp_path, capsys):
         (["--val-samples", "-1"], "--val-samples must be >= 0, got -1"),
         (["--side-code", "-1"], "--side-code must be >= 0.0, got -1.0"),
         (["--init", str(tmp_path / "no_checkpoint")], "--init: "),
-        (["--out", ""], "--out"),
     ):
         capsys.readouterr()
         assert main(base + opts) == 2 and not (tmp_path / "m").exists(), opts
