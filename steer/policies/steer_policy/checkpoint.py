@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from steer.policies.steer_policy.configuration_steer_policy import RETIRED_FIELDS
 from steer.policies.steer_policy.errors import TrainingConfigError, TrainingResumeError
 from steer.policies.steer_policy.train_config import TrainConfig
 from steer_common.files import atomic_write
@@ -90,6 +91,9 @@ def load_state(out: Path, identity: dict[str, Any], resume: bool) -> dict[str, A
     if not path.is_file():
         raise TrainingResumeError(f"--resume: {path} does not exist; start without --resume")
     saved = torch.load(path, weights_only=True)
+    policy = saved["identity"].get("policy", {})  # runs saved before options retired: at their one value
+    retired = {k for k, v in policy.items() if k in RETIRED_FIELDS and v == RETIRED_FIELDS[k]}
+    saved["identity"]["policy"] = {k: v for k, v in policy.items() if k not in retired}
     if saved["identity"] != identity:
         keys = set(identity) | set(saved["identity"])  # an option given to one run only is a difference
         diff = sorted(k for k in keys if saved["identity"].get(k) != identity.get(k))

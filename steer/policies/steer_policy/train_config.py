@@ -27,6 +27,10 @@ _LEFT_OUT_AT = {
 }
 
 
+def _left_out(name: str, value: Any) -> bool:
+    return name in _LEFT_OUT_AT and value == _LEFT_OUT_AT[name]
+
+
 def _option(default: Any, help: str, low: float | None = None, high: float | None = None, **meta: Any) -> Any:
     """A :class:`TrainConfig` field: ``help`` for ``--help``, its range ``[low, high]`` (``high_open``: below
     ``high``), and ``choices``, ``metavar``, ``nargs`` and ``parse`` (the flag's type) for argparse."""
@@ -204,8 +208,8 @@ class TrainConfig:
             d.pop(k)
         for k in POLICY_OPTIONS:
             d.pop(k)
-        d["policy"] = {k: v for k, v in self.policy_config().to_dict().items() if _LEFT_OUT_AT.get(k, v) != v}
-        d = {k: v for k, v in d.items() if _LEFT_OUT_AT.get(k, v) != v}
+        d["policy"] = {k: v for k, v in self.policy_config().to_dict().items() if not _left_out(k, v)}
+        d = {k: v for k, v in d.items() if not _left_out(k, v)}
         if "init" in d:
             d["init"] = str(Path(d["init"]).resolve())
         roots = self.dataset_roots()
