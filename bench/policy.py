@@ -86,7 +86,7 @@ def bench_inference(policy_dir: Path, calls: int) -> None:
         f"  simulator control step (same run): {env_ms:.2f} ms; policy / simulator = {policy_ms / env_ms:.3f}"
     )
     # The network alone, with the primitive's instruction- and name-only part reused (what the policy does)
-    # and recomputed at every step (what it did before session 24).
+    # and recomputed at every step.
     from steer.policies.steer_policy.features import observation_arrays, token_features
 
     state, objects, names = observation_arrays(obs)
@@ -107,7 +107,7 @@ def bench_inference(policy_dir: Path, calls: int) -> None:
         f"recomputing it every step; ratio {every_ms / reused_ms:.2f}"
     )
 
-    # The encoder layers' fused kernel called directly (what the model does at inference since session 25)
+    # The encoder layers' fused kernel called directly (what the model does at inference)
     # and through TransformerEncoderLayer.forward, which checks its fast-path conditions first.
     def through_module():
         model._fusable = False
@@ -174,7 +174,7 @@ def bench_training(dataset: Path, steps: int) -> float:
         f"torch threads {torch.get_num_threads()}); forward only (same batches): {fwd_sps:.1f} steps/s, "
         f"ratio {train_sps / fwd_sps:.2f}"
     )
-    # The loss alone (what steer train's loop asks for since session 41) beside the loss with the accuracies
+    # The loss alone (what steer train's loop asks for) beside the loss with the accuracies
     # validation logs, timed alternately on the same batch.
     with torch.no_grad():
         lean_ms, detailed_ms = _paired_median_ms(

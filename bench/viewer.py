@@ -20,7 +20,7 @@ Measured (all on a real viser server, no browser needed), and printed with the m
 - scrub: wall time of ``ReplayViewer.show(frame)`` for random frames (what dragging the scrubber does);
 - message sizes: the initial scene a client receives (raw and zstd), bytes per frame update, the export.
 
-Target (issue 7 §5): a 1000-step rollout loads in under 2 s.
+Target: a 1000-step rollout loads in under 2 s.
 """
 
 from __future__ import annotations

@@ -7,14 +7,14 @@
 # 8 default tasks x 60, seeds 3, 5, 7), and 120 top-down picks of the blue bowl and the green block (seed 9),
 # 2. relabel them with STEER's primitives, 3. train the STEER policy (dense labels) and the RT-1-style
 # baseline (the same frames with their original coarse tasks) on all four as one, one after the other, each
-# with the weights of a one-thread run on two threads (steer_s19, rt1_s19), 4. collect 1160 more (240 picks of
+# with the weights of a one-thread run on two threads (steer_stage1, rt1_stage1), 4. collect 1160 more (240 picks of
 # the pink cup and the red can, the demonstrator coming from the lower neighbour's side where both sides are
 # blocked, `--lower-blockers`, seed 11; 480 of the 8 default tasks, seed 11; 200 stand-ups of the cup and the
 # can, three in four lying with the top towards the midline, seed 13; 240 side picks of the cup and the can
 # with --lower-blockers, seed 21), relabel them naming each side grasp's side (`--name-sides`), and continue
 # both checkpoints for 4000 steps (`--init`) on them and stage 1's bowl and block picks, each demonstrated
 # close extended back over the frames already at the closing pose (close_radius 0.012), the named side given
-# its own direction in the instruction embedding (side_code 1.0; steer_s31, rt1_s31), 5. collect 320 more of
+# its own direction in the instruction embedding (side_code 1.0; steer_stage2, rt1_stage2), 5. collect 320 more of
 # the 8 default tasks (seed 31) and continue both for 3000 steps on stage 2's data, these and the bowl and
 # block picks, with the object names made to matter (name_swap, pointer_loss, name_match): the shipped steer
 # and rt1_baseline, 6. evaluate those on every suite (steerability also on the seeds from 2000 and 3000 and
@@ -59,9 +59,9 @@ train() {  # train OUT RECIPE [steer train options...]
 # backward is the one kernel whose sums depend on the thread count: run on one thread (reduce_threads 1),
 # it gives two-thread runs the one-thread weights bit for bit, and each run, one after the other, gets both
 # cores.
-train steer_s19 steer_stage1 > "$WORK/train_steer_s19.log" 2>&1
-train rt1_s19 rt1_stage1 > "$WORK/train_rt1_s19.log" 2>&1
-tail -n 4 "$WORK/train_steer_s19.log" "$WORK/train_rt1_s19.log"
+train steer_stage1 steer_stage1 > "$WORK/train_steer_stage1.log" 2>&1
+train rt1_stage1 rt1_stage1 > "$WORK/train_rt1_stage1.log" 2>&1
+tail -n 4 "$WORK/train_steer_stage1.log" "$WORK/train_rt1_stage1.log"
 
 # stage 2 (session 31): each side grasp's side named in its instruction (relabel --name-sides), where
 # neighbours block both sides the demonstrator coming from the lower one's (--lower-blockers, session 30)
@@ -79,9 +79,9 @@ DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/upright13_steer" "$WORK
 # 4000 steps on from the first runs, keeping their action bins and normalization (the configs then say
 # 14,000); the named side given a direction of its own in the instruction embedding (side_code); both
 # checkpoints close their gripper at p(close) > 0.6 (close_threshold, inference only)
-train steer_s31 steer_stage2 --init "$WORK/steer_s19" > "$WORK/train_steer_s31.log" 2>&1
-train rt1_s31 rt1_stage2 --init "$WORK/rt1_s19" > "$WORK/train_rt1_s31.log" 2>&1
-tail -n 4 "$WORK/train_steer_s31.log" "$WORK/train_rt1_s31.log"
+train steer_stage2 steer_stage2 --init "$WORK/steer_stage1" > "$WORK/train_steer_stage2.log" 2>&1
+train rt1_stage2 rt1_stage2 --init "$WORK/rt1_stage1" > "$WORK/train_rt1_stage2.log" 2>&1
+tail -n 4 "$WORK/train_steer_stage2.log" "$WORK/train_rt1_stage2.log"
 
 # stage 3 (sessions 33-36): the object's name made to matter, so that a new object is grasped by its own name.
 # 320 more of the 8 default tasks (seed 31); then 3000 steps on from stage 2 on stage 2's data, these, and
@@ -94,8 +94,8 @@ tail -n 4 "$WORK/train_steer_s31.log" "$WORK/train_rt1_s31.log"
 collect sim31 31 --name-sides --episodes 320 --press-prob 0.5
 DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/sim31_steer" "$WORK/upright13_steer"
   "$WORK/side_lb_steer" "$WORK/side_lb_steer" "$WORK/sim_picks_steer" "$WORK/sim_picks_steer")
-train steer steer_stage3 --init "$WORK/steer_s31" > "$WORK/train_steer.log" 2>&1
-train rt1_baseline rt1_stage3 --init "$WORK/rt1_s31" > "$WORK/train_rt1.log" 2>&1
+train steer steer_stage3 --init "$WORK/steer_stage2" > "$WORK/train_steer.log" 2>&1
+train rt1_baseline rt1_stage3 --init "$WORK/rt1_stage2" > "$WORK/train_rt1.log" 2>&1
 tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
 
 evaluate() {  # evaluate SUITE EPISODES SEED JSON [steer eval options...]: both checkpoints, side by side

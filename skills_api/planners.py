@@ -118,7 +118,7 @@ class StubPlanner:
         kinds = {o["name"]: o.get("kind", "") for o in context.objects}
         spec = parse_task(context.task, kinds)
         # where the backend follows a named side, say the one with room: a learned policy left to choose
-        # sometimes comes in on a neighbour's side and stalls there (model card, session 31)
+        # sometimes comes in on a neighbour's side and stalls there (docs/experiments.md)
         rooms = {o["name"]: o.get("side_room") for o in context.objects}
         pour_side = rooms.get(spec.obj) if context.named_sides else None
         return Plan(program_for(spec, kinds, pour_side), self.name, spec=spec)

@@ -47,7 +47,7 @@ def aggregate_lives(lives: list[dict[str, Any]], cap: int) -> dict[str, Any]:
         "successes": int(sum(bool(life["reached"]) for life in lives)),
         "mean_falls": float(np.mean([life["falls"] for life in lives])),
         "mean_distance_m": float(np.mean([life["distance"] for life in lives])),
-        # None where the lives predate the heading record (session 27): unknown, not "none turned"
+        # None where a life was recorded without its heading: unknown, not "none turned"
         "turned_lives": (
             int(sum(life["max_heading_deg"] > TURNED_DEG for life in lives))
             if all("max_heading_deg" in life for life in lives)

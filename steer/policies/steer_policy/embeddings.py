@@ -137,7 +137,7 @@ def code_sides(texts: list[str], embeddings: np.ndarray, side_code: float) -> np
 
     Why: MiniLM hardly tells the two apart (cosine 0.996 between "grasp the pink cup from the left side"
     and "... from the right side", against 0.95 between "from the side" and "from the top"), and a policy
-    trained on them came from the commanded side in 45% of 40 grasps (model card, session 29). The side
+    trained on them came from the commanded side in 45% of 40 grasps (docs/experiments.md). The side
     word is one bit; giving it a direction of its own lets the network read it.
     """
     from relabel.templates import named_side

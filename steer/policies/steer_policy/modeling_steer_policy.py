@@ -233,7 +233,7 @@ class SteerPolicyModel(nn.Module):
 
         Before it takes that fast path, ``TransformerEncoderLayer.forward`` checks a dozen conditions, walking
         its submodules for hooks; at batch 1 the checks add about half the kernel's own time (0.30-0.42 ms a
-        layer through it against 0.17-0.28 ms called directly, session 25). The outputs are the same tensors
+        layer through it against 0.17-0.28 ms called directly on the 2-core machine). The outputs are the same tensors
         (tested); forward hooks on the layers are not run on this path.
         """
         if (

@@ -4,7 +4,7 @@ torch splits a kernel's work across its threads, and most kernels give every thr
 their results do not depend on how many threads there are. One in this network's training step does not:
 LayerNorm's backward sums its weight and bias gradients over the rows of the batch in one partial sum per
 thread, then adds the partial sums, so two threads round differently from one (by about 1e-8 here).
-Compared on a batch of the recipe's training (session 42), every forward output and every other gradient
+Compared on a batch of the recipe's training, every forward output and every other gradient
 came out bit for bit the same on one thread and on two (so did the gradient norm and the normalization
 statistics on random tensors of up to 400,000 rows); and 300 steps of ``steer train`` with each of the
 recipe's three stages' options give the weights of a one-thread run on two threads once LayerNorm's
