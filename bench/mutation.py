@@ -48,7 +48,7 @@ class Target:
 TARGETS: dict[str, Target] = {
     "rotations": Target(
         "steer_common/rotations.py",
-        ("tests/steer_common/test_rotations.py", "tests/relabel/test_sides.py"),
+        ("tests/steer_common/test_rotations.py",),
     ),
     "checkers": Target("sim_scenes/checkers.py", ("tests/sim_scenes/test_checkers.py",)),
     "roam_selection": Target(
@@ -110,7 +110,9 @@ def _mutmut(work: Path, *args: str, log: Path | None = None) -> str:
     if log is not None:
         log.write_text(out.stdout + out.stderr)
     if out.returncode != 0:
-        raise RuntimeError(f"mutmut {' '.join(args)} failed in {work}:\n{out.stdout[-3000:]}{out.stderr[-3000:]}")
+        raise RuntimeError(
+            f"mutmut {' '.join(args)} failed in {work}:\n{out.stdout[-3000:]}{out.stderr[-3000:]}"
+        )
     return out.stdout
 
 
@@ -175,7 +177,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-children", type=int, default=2, help="mutants tested at once (default 2)")
     parser.add_argument("--json", type=Path, help="also write the results here")
     parser.add_argument("--list", action="store_true", help="list the modules and their tests, run nothing")
-    parser.add_argument("--tests", nargs="+", help="run these test files instead of the module's (one module)")
+    parser.add_argument(
+        "--tests", nargs="+", help="run these test files instead of the module's (one module)"
+    )
     args = parser.parse_args(argv)
     unknown = [m for m in args.modules if m not in TARGETS]
     if unknown:
@@ -194,7 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     for n in names:
         res = run_target(n, targets[n], args.workdir, args.max_children)
         results[n] = res
-        print(f"\n== {n} ({res['module']}): score {res['score']:.1%} of {res['mutants']} mutants, {res['wall_s']} s")
+        print(
+            f"\n== {n} ({res['module']}): score {res['score']:.1%} of {res['mutants']} mutants, {res['wall_s']} s"
+        )
         print("   " + ", ".join(f"{k} {v}" for k, v in sorted(res["counts"].items())))
         for diff in res["surviving"].values():
             print(diff.rstrip())
