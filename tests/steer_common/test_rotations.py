@@ -43,7 +43,42 @@ def _random_quats(n: int, seed: int, dominant: int) -> np.ndarray:
 def test_quaternion_reordering_both_ways():
     q = np.array([[1.0, 2, 3, 4], [5, 6, 7, 8]])
     np.testing.assert_array_equal(quat_xyzw_to_wxyz(q), [[4, 1, 2, 3], [8, 5, 6, 7]])
+    np.testing.assert_array_equal(quat_wxyz_to_xyzw(q), [[2, 3, 4, 1], [6, 7, 8, 5]])
     np.testing.assert_array_equal(quat_wxyz_to_xyzw([4.0, 1, 2, 3]), [1, 2, 3, 4])
+    np.testing.assert_array_equal(quat_xyzw_to_wxyz([1.0, 2, 3, 4]), [4, 1, 2, 3])
+    q3 = np.arange(24.0).reshape(2, 3, 4)  # leading dimensions kept
+    np.testing.assert_array_equal(quat_wxyz_to_xyzw(quat_xyzw_to_wxyz(q3)), q3)
+    assert quat_xyzw_to_wxyz(q3).shape == (2, 3, 4) and quat_xyzw_to_wxyz(q3)[1, 2, 0] == 23
+
+
+# float32 input (as the simulator and datasets hand it over) is converted in float64
+_F32_CASES = [
+    (quat_to_matrix, _random_quats(4, 21, 3)),
+    (matrix_to_quat, quat_to_matrix(_random_quats(4, 22, 0))),
+    (axis_angle_to_matrix, np.array([[0.3, -1.1, 0.7], [2.0, 0.5, 0.1]])),
+    (quat_to_axis_angle, _random_quats(4, 23, 1)),
+    (axis_angle_to_quat, np.array([[0.3, -1.1, 0.7], [2.0, 0.5, 0.1]])),
+    (euler_to_matrix, np.array([[0.3, -1.1, 0.7], [2.0, 0.5, 0.1]])),
+    (rot6d_to_matrix, np.array([[0.3, -1.1, 0.7, 2.0, 0.5, 0.1]])),
+]
+
+
+@pytest.mark.parametrize("fn,x", _F32_CASES, ids=[f.__name__ for f, _ in _F32_CASES])
+def test_float32_input_is_converted_in_float64(fn, x):
+    x32 = x.astype(np.float32)
+    out = fn(x32)
+    assert out.dtype == np.float64
+    np.testing.assert_allclose(out, fn(x32.astype(np.float64)), rtol=0, atol=1e-14)
+
+
+def test_float32_products_are_float64():
+    a, b = _random_quats(3, 31, 3).astype(np.float32), _random_quats(3, 32, 2).astype(np.float32)
+    out = quat_multiply(a, b)
+    assert out.dtype == np.float64
+    np.testing.assert_allclose(out, quat_multiply(a.astype(np.float64), b.astype(np.float64)), atol=1e-14)
+    m = quat_to_matrix(a).astype(np.float32)
+    v = np.array([0.1, 0.2, 0.3], np.float32)
+    assert rotate_vector(m, v).dtype == np.float64
 
 
 @pytest.mark.parametrize(
@@ -149,7 +184,8 @@ def test_euler_extrinsic_and_intrinsic_orders():
     rz_a, rx_c = axis_angle_to_matrix([0, 0, a]), axis_angle_to_matrix([c, 0, 0])
     np.testing.assert_allclose(euler_to_matrix([a, b, c], "zyx"), rx_c @ ry @ rz_a, atol=1e-12)
     np.testing.assert_allclose(euler_to_matrix([[a, b, c]] * 4, "xyz")[3], rz @ ry @ rx, atol=1e-12)
-    np.testing.assert_allclose(euler_to_matrix([np.pi / 2, 0, 0]), RX90, atol=1e-12)  # default "xyz"
+    np.testing.assert_allclose(euler_to_matrix([a, b, c]), rz @ ry @ rx, atol=1e-12)  # default: extrinsic xyz
+    np.testing.assert_allclose(euler_to_matrix([np.pi / 2, 0, 0]), RX90, atol=1e-12)
     np.testing.assert_allclose(euler_to_matrix([0, np.pi / 2, 0]), RY90, atol=1e-12)
     np.testing.assert_allclose(euler_to_matrix([0, 0, np.pi / 2]), RZ90, atol=1e-12)
 
@@ -221,6 +257,8 @@ def test_quat_multiply_composes_rotations_b_first():
         ((-3, -4, 0), (0, -1, 0), 0.8, "right"),
         ((0, -2e-6, -1), (0, 1, 0), 0.5, "left"),  # horizontal part 2e-6: still judged
         ((0, -5e-7, -1), (0, 1, 0), 0.5, None),  # top-down
+        ((0, -1e-6, -1), (0, 1, 0), 0.5, "left"),  # exactly at the 1e-6 guard: still judged
+        ((0, -1, 0), (0, 1e-9, 1), 0.5, "left"),  # exactly at the 1e-9 guard
         ((0, -1, 0), (0, 2e-9, 1), 0.5, "left"),
         ((0, -1, 0), (0, 5e-10, 1), 0.5, None),  # the left axis has no horizontal part
         ((0, 0, -1), (0, 0, 1), 0.5, None),
