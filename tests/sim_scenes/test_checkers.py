@@ -319,3 +319,31 @@ def test_the_detector_fires_after_hold_steps_consecutive_checks_and_a_break_rese
     assert [d(s) for _ in range(5)] == [False] * 4 + [True]
     quick = PrimitiveDetector(s, "grasp", "cup", hold_steps=2)
     assert [quick(s) for _ in range(3)] == [False, True, True]
+
+
+def test_each_tolerance_is_strict_at_its_exact_value():
+    """A value landing exactly on a tolerance is outside it (``<`` / ``>``, not ``<=`` / ``>=``)."""
+    s = FakeScene()
+    s.put("cup", (0.0, 0.0, 0.0))
+    s.geometry["cup"].height = 0.12
+    s.balls = np.array([[0.04, 0.0, 0.0], [0.0, 0.0, 0.06], [0.0, 0.0, -0.06], [0.0, 0.03, 0.0]])
+    assert balls_in_cup(s, "cup") == 1  # on the wall, on the rim, on the bottom: not inside
+    z = s.poses["cup"][2]
+    assert not on_table(s, "cup", tol=abs(z - (TABLE_TOP_Z + H / 2)))
+    s.grasped.add("cup")
+    s.put("cup", (0.0, 0.0, 0.05))
+    assert not lifted(s, "cup", min_height=0.05)
+    d = PrimitiveDetector(s, "lift", "cup")
+    s.put("cup", (0.0, 0.0, 0.13))  # start 0.05 + 0.08: the difference rounds to exactly 0.08
+    assert s.poses["cup"][2] - d.start_z == 0.08 and not d.goal_reached(s)
+    p = _pair(0.07)
+    assert not near(p, "cup", "bowl", max_gap=footprint_gap(p, "cup", "bowl"))
+    m = FakeScene()
+    m.put("cup", (0.0, 0.0, UPRIGHT_Z))
+    m.put("bowl", (0.0, R + 0.05 + 0.05, UPRIGHT_Z), radius=0.05)
+    m.poses["cup"][0] = 0.03  # moved exactly 3 cm
+    assert moved(m, "cup") == 0.03 and not task_success(m, "move_near", "cup", "bowl")
+    placed = _scene(0.0, UPRIGHT_Z)
+    placed.poses["cup"][:3] = [0.0, 0.0, UPRIGHT_Z]
+    placed.eef = np.array([0.06, 0.0, UPRIGHT_Z])
+    assert not PrimitiveDetector(placed, "place", "cup").goal_reached(placed)
