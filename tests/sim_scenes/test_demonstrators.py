@@ -283,11 +283,31 @@ def test_lower_blockers_takes_the_side_whose_neighbours_are_lower_when_both_are_
 
 
 def test_primitive_detector_follows_the_scripted_pour(env):
-    """The state-based termination: each primitive's goal is reached by the script's end, not at its start."""
-    from sim_scenes.checkers import PrimitiveDetector
+    """The state-based termination on the scripted pour: each primitive's goal is first reached late in its
+    script and then holds to the script's end, and the detector fires exactly ``hold_steps`` checks after it
+    was first reached (not before, and at every check after)."""
+    from sim_scenes.checkers import (
+        HORIZONTAL_DONE_Z,
+        LIFT_DONE_M,
+        VERTICAL_DONE_Z,
+        PrimitiveDetector,
+        on_table,
+        up_axis,
+    )
     from sim_scenes.demonstrators import primitive_actions
 
     env.reset(seed=1)
+    done = {
+        "grasp": lambda d: env.is_grasped("pink cup"),
+        "lift": lambda d: (
+            env.is_grasped("pink cup") and env.object_pose("pink cup")[2] - d.start_z > LIFT_DONE_M
+        ),
+        "horizontal": lambda d: (
+            env.is_grasped("pink cup") and up_axis(env, "pink cup")[2] < HORIZONTAL_DONE_Z
+        ),
+        "vertical": lambda d: env.is_grasped("pink cup") and up_axis(env, "pink cup")[2] > VERTICAL_DONE_Z,
+        "place": lambda d: on_table(env, "pink cup") and not env.is_grasped("pink cup"),
+    }
     for primitive, arg in (
         ("grasp", "side"),
         ("lift", None),
@@ -297,8 +317,16 @@ def test_primitive_detector_follows_the_scripted_pour(env):
     ):
         detector = PrimitiveDetector(env, primitive, "pink cup", arg)
         assert not detector.goal_reached(env), primitive
-        fired = [detector(env) for _ in map(env.step, primitive_actions(env, primitive, "pink cup", arg))]
-        assert fired[-1] or any(fired[-20:]), (primitive, arg)
+        reached, fired = [], []
+        for _ in map(env.step, primitive_actions(env, primitive, "pink cup", arg)):
+            reached.append(detector.goal_reached(env))
+            fired.append(detector(env))
+        n, first = len(reached), reached.index(True) if any(reached) else None
+        assert first is not None and first >= n // 2, (primitive, arg, first, n)
+        assert all(reached[first:]), (primitive, arg)  # once reached, the goal holds to the script's end
+        hold = detector.hold_steps
+        assert fired == [False] * (first + hold - 1) + [True] * (n - first - hold + 1), (primitive, arg)
+        assert done[arg if primitive == "reorient" else primitive](detector), (primitive, arg)
     with pytest.raises(ValueError, match="valid: horizontal, vertical"):
         PrimitiveDetector(env, "reorient", "pink cup", "sideways")
 

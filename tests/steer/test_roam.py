@@ -16,7 +16,7 @@ from steer.roam.behaviors import Behavior, BehaviorSet
 from steer.roam.deploy import METHODS, DeployConfig, prepare, run_life
 from steer.roam.errors import BehaviorSetError, RoamError
 from steer.roam.finetune import FinetuneConfig, finetune_critics, id_ood_values
-from steer.roam.selection import BehaviorStack, softmax_probs
+from steer.roam.selection import BehaviorStack, FastValues, softmax_probs
 
 torch.set_num_threads(1)
 
@@ -93,13 +93,13 @@ def test_cross_entropy_raises_in_distribution_values(two_behaviors, finetuned):
 
 
 def test_roam_selects_the_behavior_of_the_region(finetuned):
-    stack = BehaviorStack(finetuned, seed=0)
+    """The production selection (``FastValues.select``) on the fine-tuned critics picks each region's behavior."""
+    fast = FastValues(BehaviorStack(finetuned, seed=0), seed=0)
     rng = np.random.default_rng(3)
     for region, center in ((0, (1.0, 0.0)), (1, (-1.0, 0.0))):
         obs = (np.asarray(center) + 0.2 * rng.standard_normal((64, 2))).astype(np.float32)
-        v = stack.values(obs)
-        picks = [int(rng.choice(2, p=softmax_probs(v[:, j]))) for j in range(64)]
-        assert np.mean(np.asarray(picks) == region) > 0.8, (region, np.mean(picks))
+        picks = np.array([fast.select(o)[0] for o in obs for _ in range(4)])
+        assert np.mean(picks == region) > 0.8, (region, np.mean(picks == region))
 
 
 # ---------------------------------------------------------------------- the harness on the real quadruped
@@ -157,7 +157,19 @@ def test_single_life_harness_runs_every_method(tiny_set, method, tmp_path):
     assert res.conditions[0] == 0 and res.conditions[55] == 1  # the schedule switched at step 50
     assert 0.0 <= res.max_heading_deg <= 180.0
     if method in ("roam", "roam_noft", "hlc"):
-        assert 0.0 <= res.selection_accuracy <= 1.0 and res.switch_rate is not None
+        from sim_scenes.quadruped import SUITES
+
+        relevant = SUITES["friction"].relevant
+        hits = [b in relevant[c] for b, c in zip(res.chosen, res.conditions, strict=True)]
+        assert res.selection_accuracy == pytest.approx(np.mean(hits))
+        assert res.switch_rate == pytest.approx(np.mean(np.diff(res.chosen) != 0))
+        if method == "hlc":
+            assert res.probs == []
+        else:  # the selection's distribution at every step, and the choices spread over the behaviors
+            assert len(res.probs) == 60 and all(
+                len(p) == 4 and sum(p) == pytest.approx(1, abs=1e-3) for p in res.probs
+            )
+            assert len(set(res.chosen)) > 1
     else:
         assert set(res.chosen) == {0}
     summary = json.loads((tmp_path / "rec" / "summary.json").read_text())
@@ -196,8 +208,6 @@ def test_unknown_method_is_a_typed_error(tiny_set):
 
 
 def test_fast_numpy_values_match_torch(two_behaviors):
-    from steer.roam.selection import FastValues
-
     agents, _ = two_behaviors
     stack = BehaviorStack(agents, n_actions=5)
     fast = FastValues(stack)
@@ -211,8 +221,13 @@ def test_fast_numpy_values_match_torch(two_behaviors):
             acts = torch.tanh(mean + torch.as_tensor(eps[i]) * log_std.clamp(-10, 2).exp())
             manual = float(a.q(torch.as_tensor(obs).expand(5, -1), acts).mean())
         assert fast(obs, eps)[i] == pytest.approx(manual, rel=1e-4, abs=1e-4)
-    b, p = fast.select(obs)
-    assert b in (0, 1) and p.sum() == pytest.approx(1.0)
+    # select: softmax of the values it draws, and the choice its uniform draw lands on (the same seed replays both)
+    replay = FastValues(stack)
+    for _ in range(20):
+        b, p = fast.select(obs)
+        v = replay(obs)
+        np.testing.assert_allclose(p, softmax_probs(torch.as_tensor(v)), rtol=1e-5)
+        assert b == int(np.searchsorted(np.cumsum(p), replay.rng.random()))
 
 
 def test_bench_reports_merge_across_invocations(tmp_path):
