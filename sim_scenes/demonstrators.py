@@ -14,7 +14,6 @@ Tasks and how they are done:
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
@@ -26,47 +25,17 @@ from sim_scenes.errors import DemonstrationFailed, SceneError
 from sim_scenes.objects import KIND_APPROACHES, REORIENTABLE
 from sim_scenes.scripted import Style
 from sim_scenes.tabletop import TabletopEnv
+from steer_common.tasks import ORIGINAL_TASKS, ParsedTask, parse_original_task
 
-#: Coarse task string formats, as in RT-1's data (``relabel.templates`` parses the same strings).
-TASK_FORMATS: dict[str, str] = {
-    "pick": "pick {obj}",
-    "knock_over": "knock {obj} over",
-    "place_upright": "place {obj} upright",
-    "move_near": "move {obj} near {obj2}",
-}
-
-_TASK_PATTERNS = [
-    ("knock_over", re.compile(r"^knock (?P<obj>.+) over$")),
-    ("place_upright", re.compile(r"^place (?P<obj>.+) upright$")),
-    ("move_near", re.compile(r"^move (?P<obj>.+) near (?P<obj2>.+)$")),
-    ("pick", re.compile(r"^pick (?P<obj>.+)$")),
-]
-
-
-@dataclass(frozen=True)
-class Task:
-    """One original task: its kind and the objects it names."""
-
-    kind: str
-    obj: str
-    obj2: str | None = None
-
-    @property
-    def text(self) -> str:
-        return TASK_FORMATS[self.kind].format(obj=self.obj, obj2=self.obj2)
+#: One original task (``Task("knock_over", "pink cup").text == "knock pink cup over"``).
+Task = ParsedTask
 
 
 def parse_task(text: str, env_objects: list[str] | None = None) -> Task:
     """Parse ``"knock pink cup over"`` into a :class:`Task`, checking object names against the scene."""
-    t = " ".join(text.strip().lower().split())
-    for kind, pat in _TASK_PATTERNS:
-        m = pat.match(t)
-        if m:
-            task = Task(kind, m.group("obj"), m.groupdict().get("obj2"))
-            break
-    else:
-        formats = "; ".join(TASK_FORMATS.values())
-        raise SceneError(f"unknown task {text!r}; valid forms: {formats}")
+    task = parse_original_task(text)
+    if task is None:
+        raise SceneError(f"unknown task {text!r}; valid forms: {'; '.join(ORIGINAL_TASKS.values())}")
     if env_objects is not None:
         for o in (task.obj, task.obj2):
             if o is not None and o not in env_objects:
@@ -215,26 +184,22 @@ def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.rand
     The grasp's factory takes ``take_over=True`` after a learner's roll-in (see :func:`scripted.grasp`).
     """
     o = task.obj
+    grasp = ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw))
     if task.kind == "pick":
         return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            grasp,
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.1, 0.15)))),
         ]
-    if task.kind == "knock_over":
+    if task.kind in ("knock_over", "place_upright"):
+        to = "horizontal" if task.kind == "knock_over" else "vertical"
         return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
-            ("reorient", {"direction": "horizontal"}, lambda: scripted.reorient(env, o, "horizontal", style)),
-            ("place", {}, lambda: scripted.place(env, o, style)),
-        ]
-    if task.kind == "place_upright":
-        return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
-            ("reorient", {"direction": "vertical"}, lambda: scripted.reorient(env, o, "vertical", style)),
+            grasp,
+            ("reorient", {"direction": to}, lambda: scripted.reorient(env, o, to, style)),
             ("place", {}, lambda: scripted.place(env, o, style)),
         ]
     if task.kind == "move_near":
         return [
-            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            grasp,
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
             ("place", {}, lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng))),
         ]
@@ -270,7 +235,7 @@ def primitive_actions(
     elif primitive == "place":
         at_xy = near_spot(env, obj, arg, rng) if arg is not None else None
         yield from scripted.place(env, obj, style, at_xy=at_xy)
-    elif primitive in TASK_FORMATS:
+    elif primitive in ORIGINAL_TASKS:
         task = Task(primitive, obj, arg)
         approach = choose_approach(task, env, rng)
         for label, _extra, factory in plan(task, env, approach, style, rng):
@@ -279,7 +244,7 @@ def primitive_actions(
                 return
     else:
         raise SceneError(
-            f"unknown primitive {primitive!r}; valid: grasp, lift, reorient, place, {', '.join(TASK_FORMATS)}"
+            f"unknown primitive {primitive!r}; valid: grasp, lift, reorient, place, {', '.join(ORIGINAL_TASKS)}"
         )
 
 
