@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_scenes.errors import DemonstrationFailed, SceneError
+from sim_scenes.errors import SceneError
 from sim_scenes.objects import KIND_APPROACHES, REORIENTABLE
 from sim_scenes.tabletop import ROBOT_BASE_XY, TABLE_TOP_Z, TabletopEnv
 from steer_common.rotations import (
@@ -685,9 +685,3 @@ def place(env: TabletopEnv, name: str, style: Style, at_xy: np.ndarray | None = 
     retreat = env.last_obs["eef_pos"] - rot[:, 2] * 0.08
     retreat[2] = max(retreat[2], env.last_obs["eef_pos"][2]) + 0.08
     yield from servo(env, retreat, rot, -1.0, style, pos_tol=0.02, rot_tol=0.3)
-
-
-def ensure(condition: bool, message: str) -> None:
-    """Raise :class:`DemonstrationFailed` with ``message`` unless ``condition`` holds."""
-    if not condition:
-        raise DemonstrationFailed(message)

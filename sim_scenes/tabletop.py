@@ -196,8 +196,6 @@ class TabletopEnv:
     axis-angle in the world frame (1 = 0.5 rad), gripper (-1 open, +1 close).
     """
 
-    action_dim = 7
-
     def __init__(self, config: TabletopConfig | None = None):
         self.config = config or TabletopConfig()
         self._env = _make_robosuite_env(self.config)
@@ -236,7 +234,6 @@ class TabletopEnv:
             side: {model.geom_name2id(g) for g in gripper.important_geoms[side]}
             for side in ("left_fingerpad", "right_fingerpad")
         }
-        self._table_geom_id = model.geom_name2id("table_collision")
 
     # ----------------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None) -> dict[str, Any]:

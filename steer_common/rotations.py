@@ -15,12 +15,6 @@ import numpy as np
 SIDES: tuple[str, ...] = ("left", "right")
 
 
-def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
-    """Reorder ``(..., 4)`` quaternions from xyzw to wxyz."""
-    q = np.asarray(q)
-    return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
-
-
 def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
     """Reorder ``(..., 4)`` quaternions from wxyz to xyzw."""
     q = np.asarray(q)
@@ -101,14 +95,6 @@ def quat_to_axis_angle(q_xyzw: np.ndarray) -> np.ndarray:
     return q[..., :3] / np.where(s < 1e-12, 1.0, s) * angle
 
 
-def axis_angle_to_quat(rotvec: np.ndarray) -> np.ndarray:
-    """Convert ``(..., 3)`` rotation vectors to xyzw quaternions."""
-    v = np.asarray(rotvec, dtype=np.float64)
-    theta = np.linalg.norm(v, axis=-1, keepdims=True)
-    axis = v / np.where(theta < 1e-12, 1.0, theta)
-    return np.concatenate([axis * np.sin(theta / 2), np.cos(theta / 2)], axis=-1)
-
-
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -149,27 +135,6 @@ def rot6d_to_matrix(r6: np.ndarray) -> np.ndarray:
     b2 = a2 / np.linalg.norm(a2, axis=-1, keepdims=True)
     b3 = np.cross(b1, b2)
     return np.stack([b1, b2, b3], axis=-1)
-
-
-def rotate_vector(m: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Apply ``(..., 3, 3)`` rotations to a vector ``(3,)`` or vectors ``(..., 3)``."""
-    return np.einsum("...ij,...j->...i", np.asarray(m), np.asarray(v, dtype=np.float64))
-
-
-def quat_multiply(a_xyzw: np.ndarray, b_xyzw: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a * b`` of xyzw quaternions (rotation ``b`` first, then ``a``)."""
-    a, b = np.asarray(a_xyzw, dtype=np.float64), np.asarray(b_xyzw, dtype=np.float64)
-    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
 
 
 def approach_side(

@@ -5,8 +5,6 @@ from __future__ import annotations
 from collections import Counter, defaultdict
 from typing import Any
 
-APPROACH_ORDER = ("top-down", "side", "diagonal", "from-below", "none")
-
 
 def _rate(rows: list[dict], *keys: str) -> float:
     """Share of ``rows`` in which every one of ``keys`` is true."""

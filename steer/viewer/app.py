@@ -233,10 +233,8 @@ class ReplayViewer:
         self._show_gui = gui
         self._lite = bool(lite)
         self.poses = frame_poses(episode, geometry)
-        t0 = time.perf_counter()
         with server.atomic():
             self._build_scene()
-        self.build_seconds = time.perf_counter() - t0
         if gui:
             self._build_gui()
         self.show(0)

@@ -293,21 +293,6 @@ def read_segments_file(root: Path, episode_index: int) -> list[Segment]:
     return []
 
 
-def dataset_episodes(root: str | Path) -> list[int]:
-    """Episode indices present in a LeRobot v3 dataset, sorted."""
-    from steer_common.errors import DatasetIOError
-    from steer_common.lerobot_io import open_layout, read_columns
-
-    try:
-        layout = open_layout(root)
-        eps: set[int] = set()
-        for shard in layout.data_files:
-            eps.update(np.unique(read_columns(shard, ["episode_index"])["episode_index"]).tolist())
-    except DatasetIOError as exc:
-        raise EpisodeFormatError(str(exc)) from exc
-    return sorted(int(e) for e in eps)
-
-
 def load_lerobot_episode(root: str | Path, episode: int = 0) -> Episode:
     """Read episode ``episode`` of a LeRobot v3 dataset (our sim layout) into an :class:`Episode`.
 

@@ -589,7 +589,9 @@ def warm_cache(scene: str, env: Any) -> bool:
 
 def known_scenes() -> list[str]:
     """Scene presets the viewer can build."""
-    return ["tabletop", "tabletop_novel"]
+    from sim_scenes.tabletop import SCENE_NAMES
+
+    return list(SCENE_NAMES)
 
 
 def guess_scene(object_names: list[str]) -> str | None:

@@ -41,11 +41,6 @@ class LoadTimings:
     total: float = 0.0
     geometry_source: str = "none"
 
-    @property
-    def geometry_cached(self) -> bool:
-        """Whether the geometry was read from disk (the rollout's copy or the cache) instead of built."""
-        return self.geometry_source in ("rollout", "dataset", "cache")
-
     def format(self) -> str:
         return (
             f"loaded in {self.total:.2f} s (read {self.read:.2f} s, "
