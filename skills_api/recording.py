@@ -20,13 +20,10 @@ angles, ``robot0_joint1`` ... ``robot0_joint7``, radians), ``object_poses`` (T, 
 ``instruction`` (T,) unicode, ``initial_eef_pos`` (3,), ``initial_joint_pos`` (7,), ``initial_object_poses``
 (N, 7). Load with ``numpy.load(path)`` (no pickle needed).
 
-``joint_pos`` and ``initial_joint_pos`` were added within version 1 (readers treat them as optional: older
-recordings lack them, and the viewer then draws the gripper without the arm links).
-
-``scene_geometry.npz`` (also within version 1, optional) is the viewer's geometry of the scene the rollout
-was recorded in (``steer.viewer.geometry.SceneGeometry.save``, zlib-compressed, ~2 MB for ``tabletop``),
-written by ``Session.stop_recording``: ``steer view`` reads it first, so a rollout opens on any machine
-without building robosuite. Readers that do not draw the scene ignore it.
+``scene_geometry.npz`` is the viewer's geometry of the scene the rollout was recorded in
+(``steer.viewer.geometry.SceneGeometry.save``, zlib-compressed, ~2 MB for ``tabletop``), written by
+``Session.stop_recording``: ``steer view`` reads it first, so a rollout opens on any machine without building
+robosuite. Readers that do not draw the scene ignore it.
 """
 
 from __future__ import annotations
@@ -70,9 +67,8 @@ class Recorder:
             "initial_object_poses": np.stack([obs["objects"][n] for n in self.object_names]).astype(
                 np.float32
             ),
+            "initial_joint_pos": np.asarray(obs["joint_pos"], dtype=np.float32),
         }
-        if "joint_pos" in obs:
-            self._initial["initial_joint_pos"] = np.asarray(obs["joint_pos"], dtype=np.float32)
 
     @property
     def n_steps(self) -> int:
@@ -84,20 +80,20 @@ class Recorder:
         """Append one step's state (after ``action``)."""
         if not self._initial:
             self.start(obs)
-        r = self._rows
-        r.setdefault("eef_pos", []).append(np.asarray(obs["eef_pos"], dtype=np.float32))
-        r.setdefault("eef_quat", []).append(np.asarray(obs["eef_quat"], dtype=np.float32))
-        r.setdefault("gripper_qpos", []).append(np.asarray(obs["gripper_qpos"], dtype=np.float32))
-        if "joint_pos" in obs:
-            r.setdefault("joint_pos", []).append(np.asarray(obs["joint_pos"], dtype=np.float32))
-        r.setdefault("object_poses", []).append(
-            np.stack([obs["objects"][n] for n in self.object_names]).astype(np.float32)
-        )
-        r.setdefault("balls", []).append(np.asarray(obs["balls"], dtype=np.float32).reshape(-1, 3))
-        r.setdefault("action", []).append(np.asarray(action, dtype=np.float32))
-        r.setdefault("call_index", []).append(call_index)
-        r.setdefault("program_line", []).append(-1 if line is None else line)
-        r.setdefault("instruction", []).append(instruction)
+        state = {
+            "eef_pos": obs["eef_pos"],
+            "eef_quat": obs["eef_quat"],
+            "gripper_qpos": obs["gripper_qpos"],
+            "joint_pos": obs["joint_pos"],
+            "object_poses": np.stack([obs["objects"][n] for n in self.object_names]),
+            "balls": np.reshape(obs["balls"], (-1, 3)),
+            "action": action,
+        }
+        for key, value in state.items():
+            self._rows.setdefault(key, []).append(np.asarray(value, dtype=np.float32))
+        self._rows.setdefault("call_index", []).append(call_index)
+        self._rows.setdefault("program_line", []).append(-1 if line is None else line)
+        self._rows.setdefault("instruction", []).append(instruction)
 
     def add_call(self, call: dict[str, Any]) -> None:
         self.calls.append(call)
@@ -115,15 +111,11 @@ class Recorder:
             "object_poses": (0, n_obj, 7),
             "balls": (0, 0, 3),
             "action": (0, 7),
+            "joint_pos": (0, 7),
         }
         for key, shape in empty.items():
             rows = self._rows.get(key)
             arrays[key] = np.stack(rows) if rows else np.zeros(shape, dtype=np.float32)
-        joints = self._rows.get("joint_pos")
-        if joints and len(joints) == self.n_steps:  # observations without joints: leave it out
-            arrays["joint_pos"] = np.stack(joints)
-        elif not joints and "initial_joint_pos" in self._initial:
-            arrays["joint_pos"] = np.zeros((0, 7), dtype=np.float32)
         arrays["call_index"] = np.asarray(self._rows.get("call_index", []), dtype=np.int32)
         arrays["program_line"] = np.asarray(self._rows.get("program_line", []), dtype=np.int32)
         arrays["instruction"] = np.asarray(self._rows.get("instruction", []), dtype=np.str_)

@@ -17,7 +17,7 @@ Scene (node names are stable; tests check them through the server):
 - ``/hud/instruction``: a 3D label with the current instruction (so exported recordings show it too).
 
 Without scene geometry the objects and the end-effector are drawn as coordinate frames with labels. Without
-``joint_pos`` (older rollouts, LeRobot datasets) the arm links are not drawn: the gripper floats at the
+``joint_pos`` (LeRobot datasets) the arm links are not drawn: the gripper floats at the
 end-effector pose over the static base.
 
 GUI: play/pause, frame scrubber, speed, loop, trail toggle; the task, current instruction, segment and the

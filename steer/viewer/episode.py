@@ -14,8 +14,8 @@ Sources understood by :func:`load_episode`:
   the instruction. A dataset relabeled by ``steer relabel`` also has ``steer/segments.jsonl``, whose segments
   (grasp, reorient, lift, place ...) become the colored timeline.
 
-Rollouts also carry the arm's ``joint_pos`` (recordings made before it was added, and ``steer collect`` datasets,
-whose ``observation.state`` is the end-effector pose + fingers only, do not: the arm links are then not drawn).
+Rollouts also carry the arm's ``joint_pos``; ``steer collect`` datasets, whose ``observation.state`` is the
+end-effector pose + fingers only, do not (the arm links are then not drawn).
 
 Everything lands in an :class:`Episode`: ``T`` frames of end-effector pose, finger positions, object poses (by
 name), balls, per-frame instruction and program line, labeled segments and free per-step scalar ``series``
@@ -69,7 +69,7 @@ class Episode:
         eef_pos: ``(T, 3)`` end-effector position (the trail follows it).
         eef_quat: ``(T, 4)`` end-effector orientation (xyzw), or ``None``.
         gripper_qpos: ``(T, 2)`` finger joint positions, or ``None``.
-        joint_pos: ``(T, 7)`` arm joint angles (``robot0_joint1..7``), or ``None`` (older rollouts, datasets):
+        joint_pos: ``(T, 7)`` arm joint angles (``robot0_joint1..7``), or ``None`` (LeRobot datasets):
             with them the viewer poses the arm links, without them it draws the gripper alone.
         object_names: object names, the order of ``object_poses``' second axis.
         object_poses: ``(T, N, 7)`` object position + xyzw, or ``None``.
@@ -187,7 +187,9 @@ def load_rollout_dir(path: str | Path) -> Episode:
             arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError) as exc:
         raise EpisodeFormatError(f"{spath} cannot be read ({exc}); re-record the rollout") from exc
-    missing = [k for k in ("eef_pos", "eef_quat", "gripper_qpos", "object_poses") if k not in arrays]
+    missing = [
+        k for k in ("eef_pos", "eef_quat", "gripper_qpos", "joint_pos", "object_poses") if k not in arrays
+    ]
     if missing:
         raise EpisodeFormatError(f"{spath} lacks arrays {missing}; it has {sorted(arrays)}")
     t = arrays["eef_pos"].shape[0]
@@ -210,7 +212,7 @@ def load_rollout_dir(path: str | Path) -> Episode:
         np.float32
     )
     balls = arrays.get("balls")
-    joints = arrays.get("joint_pos")  # optional: recordings before it was added lack it
+    joints = arrays["joint_pos"]
     episode = Episode(
         source="rollout",
         path=p,
@@ -218,7 +220,7 @@ def load_rollout_dir(path: str | Path) -> Episode:
         eef_pos=arrays["eef_pos"].astype(np.float32),
         eef_quat=arrays["eef_quat"].astype(np.float32),
         gripper_qpos=arrays["gripper_qpos"].astype(np.float32),
-        joint_pos=joints.astype(np.float32) if joints is not None and len(joints) else None,
+        joint_pos=joints.astype(np.float32) if len(joints) else None,
         object_names=objects,
         object_poses=arrays["object_poses"].astype(np.float32),
         balls=balls.astype(np.float32) if balls is not None and balls.size else None,

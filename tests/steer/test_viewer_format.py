@@ -70,41 +70,6 @@ def test_recorded_joints_reproduce_the_recorded_end_effector(recorded):
         arm_kinematics(geo.arm, ep.joint_pos[:, :6])
 
 
-def test_recording_without_joints_stays_readable(recorded, tmp_path: Path):
-    """Rollouts recorded before ``joint_pos`` existed (and observations without joints) read as joint-less."""
-    from skills_api.recording import Recorder
-
-    path, _, _ = recorded
-    old = tmp_path / "old"
-    shutil.copytree(path, old)
-    with np.load(old / "steps.npz") as data:
-        arrays = {k: data[k] for k in data.files if k not in ("joint_pos", "initial_joint_pos")}
-    np.savez_compressed(old / "steps.npz", **arrays)
-    ep = load_episode(old)
-    assert ep.joint_pos is None and ep.n_frames == arrays["eef_pos"].shape[0]
-    # The recorder leaves joint_pos out when the observations have none, and writes it when they do.
-    obs = {
-        "eef_pos": np.zeros(3),
-        "eef_quat": np.array([0.0, 0.0, 0.0, 1.0]),
-        "gripper_qpos": np.zeros(2),
-        "objects": {"cup": np.array([0, 0, 0.8, 0, 0, 0, 1.0])},
-        "balls": np.zeros((0, 3)),
-    }
-    for name, extra in (("nojoints", {}), ("joints", {"joint_pos": np.arange(7.0)})):
-        rec = Recorder(tmp_path / name, ["cup"], {"scene": "tabletop"})
-        rec.start({**obs, **extra})
-        for _ in range(3):
-            rec.add_step({**obs, **extra}, np.zeros(7), 0, 1, "grasp the cup")
-        rec.save(success=True)
-        got = load_episode(tmp_path / name)
-        if extra:
-            np.testing.assert_array_equal(got.joint_pos, np.tile(np.arange(7.0), (3, 1)))
-        else:
-            assert got.joint_pos is None
-            with np.load(tmp_path / name / "steps.npz") as data:
-                assert "joint_pos" not in data.files
-
-
 def test_rollout_rejects_malformed(recorded, tmp_path: Path):
     path, _, _ = recorded
     bad = tmp_path / "bad"
@@ -119,6 +84,9 @@ def test_rollout_rejects_malformed(recorded, tmp_path: Path):
     (bad / "manifest.json").write_text(json.dumps(manifest))
     with np.load(bad / "steps.npz") as data:
         arrays = {k: data[k] for k in data.files}
+    np.savez(bad / "steps.npz", **{k: v for k, v in arrays.items() if k != "joint_pos"})
+    with pytest.raises(EpisodeFormatError, match="lacks arrays.*joint_pos"):
+        load_episode(bad)
     arrays["eef_quat"] = arrays["eef_quat"][:-3]  # truncated array
     np.savez(bad / "steps.npz", **arrays)
     with pytest.raises(EpisodeFormatError, match="eef_quat"):
