@@ -83,32 +83,21 @@ class Executor(Protocol):
 #: How a learned policy's command ends: its termination head, or a success detector from simulator state.
 TERMINATIONS: tuple[str, ...] = ("head", "state")
 
-#: Who decides the gripper during a policy's command (:func:`run_policy_call`).
+#: Who decides the gripper during a policy's command (:class:`PolicyExecutor`).
 GRIPPER_MODES: tuple[str, ...] = ("policy", "hold")
 
 #: Primitives that carry an object already held: no demonstration opens or closes the gripper in them.
 HOLDING_PRIMITIVES: tuple[str, ...] = ("lift", "reorient")
 
 
-def run_policy_call(
-    env: Any,
-    policy: Any,
-    instruction: str,
-    primitive: str,
-    obj: str,
-    arg: str | None,
-    max_steps: int,
-    step: StepFn,
-    termination: str = "state",
-    min_steps: int = 3,
-    gripper: str = "policy",
-) -> CommandResult:
-    """Run one instruction with a learned policy until it is finished or ``max_steps`` pass.
+class PolicyExecutor:
+    """A learned policy: ``act(obs, instruction)`` each step until the command is finished or the cap.
 
     Args:
-        policy: an object with ``act(obs, instruction)`` and optionally ``done`` and ``reset``.
-        primitive, obj, arg: the structured call behind ``instruction`` (read only by the state detector).
-        termination: ``head`` (the policy's ``done``; without one the call runs to the cap) or ``state``
+        policy: an object with ``act(obs, instruction)`` and optionally ``done`` and ``reset``
+            (``steer.load_policy``).
+        name: label in reports (e.g. ``steer`` or ``baseline``).
+        termination: ``head`` (the policy's ``done``; without one a command runs to the cap) or ``state``
             (:class:`sim_scenes.checkers.PrimitiveDetector`, for the four primitives; the head otherwise).
         min_steps: steps before termination is consulted (guards against a stop at a command's first frame).
         gripper: ``policy`` (the network opens and closes the gripper at every step) or ``hold`` (in the
@@ -116,45 +105,8 @@ def run_policy_call(
             whatever the network says; grasp and place, where the demonstrations close and open it, stay
             the network's).
 
-    Returns:
-        the steps taken and whether the command finished by itself.
-    """
-    if termination not in TERMINATIONS:
-        raise ValueError(f"unknown termination {termination!r}; valid: {', '.join(TERMINATIONS)}")
-    if gripper not in GRIPPER_MODES:
-        raise ValueError(f"unknown gripper mode {gripper!r}; valid: {', '.join(GRIPPER_MODES)}")
-    hold = gripper == "hold" and primitive in HOLDING_PRIMITIVES
-    from sim_scenes.checkers import DETECTED_PRIMITIVES, PrimitiveDetector
-
-    if hasattr(policy, "reset"):
-        policy.reset()
-    detector = None
-    if termination == "state" and primitive in DETECTED_PRIMITIVES:
-        detector = PrimitiveDetector(env, primitive, obj, arg)
-    head = getattr(policy, "done", None)
-    obs = env.last_obs
-    for n in range(max_steps):
-        if detector is not None:
-            finished = detector(env)  # checked every step: it counts a streak
-        else:
-            finished = head is not None and n >= min_steps and head(obs, instruction)
-        if finished and n >= min_steps:
-            return CommandResult(n, True)
-        action = np.asarray(policy.act(obs, instruction), dtype=np.float64)
-        if hold:
-            action[6] = 1.0
-        obs = step(action)
-    return CommandResult(max_steps, False)
-
-
-class PolicyExecutor:
-    """A learned policy: ``act(obs, instruction)`` each step until the command is finished or the cap.
-
-    Args:
-        policy: an object with ``act`` and optionally ``done`` and ``reset`` (``steer.load_policy``).
-        name: label in reports (e.g. ``steer`` or ``baseline``).
-        termination: ``head`` or ``state`` (see :func:`run_policy_call`).
-        min_steps: steps before termination is consulted.
+    Raises:
+        ValueError: an unknown ``termination`` or ``gripper``.
     """
 
     def __init__(
@@ -165,6 +117,10 @@ class PolicyExecutor:
         min_steps: int = 3,
         gripper: str = "policy",
     ):
+        if termination not in TERMINATIONS:
+            raise ValueError(f"unknown termination {termination!r}; valid: {', '.join(TERMINATIONS)}")
+        if gripper not in GRIPPER_MODES:
+            raise ValueError(f"unknown gripper mode {gripper!r}; valid: {', '.join(GRIPPER_MODES)}")
         self.policy = policy
         self.name = name
         self.termination = termination
@@ -172,19 +128,29 @@ class PolicyExecutor:
         self.gripper = gripper
 
     def execute(self, env: Any, command: Command, step: StepFn) -> CommandResult:
-        return run_policy_call(
-            env,
-            self.policy,
-            command.instruction,
-            command.primitive,
-            command.obj,
-            command.arg,
-            command.max_steps,
-            step,
-            self.termination,
-            self.min_steps,
-            self.gripper,
-        )
+        from sim_scenes.checkers import DETECTED_PRIMITIVES, PrimitiveDetector
+
+        policy, primitive, min_steps = self.policy, command.primitive, self.min_steps
+        hold = self.gripper == "hold" and primitive in HOLDING_PRIMITIVES
+        if hasattr(policy, "reset"):
+            policy.reset()
+        detector = None
+        if self.termination == "state" and primitive in DETECTED_PRIMITIVES:
+            detector = PrimitiveDetector(env, primitive, command.obj, command.arg)
+        head = getattr(policy, "done", None)
+        obs = env.last_obs
+        for n in range(command.max_steps):
+            if detector is not None:
+                finished = detector(env)  # checked every step: it counts a streak
+            else:
+                finished = head is not None and n >= min_steps and head(obs, command.instruction)
+            if finished and n >= min_steps:
+                return CommandResult(n, True)
+            action = np.asarray(policy.act(obs, command.instruction), dtype=np.float64)
+            if hold:
+                action[6] = 1.0
+            obs = step(action)
+        return CommandResult(command.max_steps, False)
 
 
 class OracleExecutor:

@@ -22,7 +22,7 @@ class MethodSpec:
     """One evaluated method: a label and ``oracle`` or a checkpoint path (language read from its config).
 
     ``termination``: how a policy's commands end, ``head`` or ``state``; ``gripper``: ``policy`` or ``hold``
-    (:func:`steer.evaluation.executors.run_policy_call`). The oracle ends with its script. ``pour_side``:
+    (:class:`steer.evaluation.executors.PolicyExecutor`). The oracle ends with its script. ``pour_side``:
     this method's wording of the pour's grasp (:data:`steer.evaluation.harness.POUR_SIDES`), or None for
     :func:`evaluate`'s.
     """

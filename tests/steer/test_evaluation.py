@@ -171,7 +171,7 @@ def test_oracle_reports_a_command_its_script_refuses_with_the_reason():
 
 def test_state_termination_runs_a_primitive_until_its_goal_holds():
     from sim_scenes.tabletop import TabletopEnv
-    from steer.evaluation.executors import run_policy_call
+    from steer.evaluation.executors import PolicyExecutor
 
     env = TabletopEnv()
     results = {}
@@ -179,22 +179,13 @@ def test_state_termination_runs_a_primitive_until_its_goal_holds():
         env.reset(seed=3)
         step = lambda a: env.step(a)[0]  # noqa: E731
         policy = _ScriptReplayPolicy(env, "red can", "top-down")
-        results[termination] = run_policy_call(
-            env,
-            policy,
-            "grasp the red can from the top",
-            "grasp",
-            "red can",
-            "top-down",
-            450,
-            step,
-            termination,
-        )
+        grasp = Command("grasp the red can from the top", "grasp", "red can", "top-down", 450)
+        results[termination] = PolicyExecutor(policy, termination=termination).execute(env, grasp, step)
         assert env.is_grasped("red can") == (termination == "state"), termination
     assert results["head"] == CommandResult(3, True)  # the (bad) head stops it at the first allowed step
     assert results["state"].finished and 30 < results["state"].steps < 450
     with pytest.raises(ValueError, match="valid: head, state"):
-        run_policy_call(env, policy, "x", "grasp", "red can", None, 1, step, "vibes")
+        PolicyExecutor(policy, termination="vibes")
 
 
 class _LetGoPolicy:
@@ -206,7 +197,7 @@ class _LetGoPolicy:
 
 def test_gripper_hold_keeps_the_object_through_lift():
     from sim_scenes.tabletop import TabletopEnv
-    from steer.evaluation.executors import run_policy_call
+    from steer.evaluation.executors import PolicyExecutor
 
     env = TabletopEnv()
     step = lambda a: env.step(a)[0]  # noqa: E731
@@ -214,17 +205,16 @@ def test_gripper_hold_keeps_the_object_through_lift():
     for gripper in ("policy", "hold"):
         env.reset(seed=3)
         grasp = _ScriptReplayPolicy(env, "red can", "top-down")
-        args = ("grasp the red can from the top", "grasp", "red can", "top-down", 450, step, "state")
-        assert run_policy_call(env, grasp, *args, gripper=gripper).finished
+        command = Command("grasp the red can from the top", "grasp", "red can", "top-down", 450)
+        assert PolicyExecutor(grasp, gripper=gripper).execute(env, command, step).finished
         z0 = env.object_pose("red can")[2]
-        run_policy_call(
-            env, _LetGoPolicy(), "lift the red can", "lift", "red can", None, 40, step, "head", 3, gripper
-        )
+        lift = Command("lift the red can", "lift", "red can", None, 40)
+        PolicyExecutor(_LetGoPolicy(), termination="head", gripper=gripper).execute(env, lift, step)
         held_after[gripper] = (env.is_grasped("red can"), env.object_pose("red can")[2] - z0)
     assert not held_after["policy"][0] and held_after["policy"][1] < 0.02  # the network's "open" dropped it
     assert held_after["hold"][0] and held_after["hold"][1] > 0.05  # held closed, the can rose with the hand
     with pytest.raises(ValueError, match="valid: policy, hold"):
-        run_policy_call(env, _LetGoPolicy(), "x", "lift", "red can", None, 1, step, "head", 3, "loose")
+        PolicyExecutor(_LetGoPolicy(), gripper="loose")
 
 
 def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
