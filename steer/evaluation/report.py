@@ -148,8 +148,16 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
     def row(label: str, values: list[str]) -> None:
         lines.append(f"  {label:<38}" + "".join(f"{v:>14}" for v in values))
 
-    suites = [s for s in SUMMARIZERS if any(s in results[m] for m in methods)]
-    for suite in suites:
+    def breakdown(get: list[dict[str, Any]], field: str, key: str | None = None) -> None:
+        """One row per key of each summary's ``field`` (a rate, or ``key``'s rate inside it)."""
+        for k in sorted({k for d in get for k in d.get(field, {})}):
+            values = [d.get(field, {}).get(k) for d in get]
+            row(
+                f"  {k}",
+                ["-" if v is None else f"{100 * (v if key is None else v[key]):.0f}%" for v in values],
+            )
+
+    for suite in [s for s in SUMMARIZERS if any(s in results[m] for m in methods)]:
         lines.append(f"{suite}")
         row("", methods)
         get = [results[m].get(suite, {}) for m in methods]
@@ -159,12 +167,7 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
             row(f"{what} matches command", [pct(d, "match_rate") for d in get])
             row("object grasped", [pct(d, "grasp_rate") for d in get])
             row(f"{what} matches and object held", [pct(d, "held_match_rate") for d in get])
-            cases = sorted({c for d in get for c in d.get("per_case", {})})
-            for c in cases:
-                row(
-                    f"  {c}",
-                    [f"{100 * d['per_case'][c]:.0f}%" if c in d.get("per_case", {}) else "-" for d in get],
-                )
+            breakdown(get, "per_case")
             for m, d in zip(methods, get, strict=True):
                 conf = d.get("confusion", {})
                 if conf:
@@ -176,28 +179,10 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
             row("success", [pct(d, "success_rate") for d in get])
             row("partial success", [pct(d, "partial_rate") for d in get])
             if suite == "naming":
-                forms = sorted({f for d in get for f in d.get("per_form", {})})
-                for f in forms:
-                    row(
-                        f"  {f}",
-                        [
-                            f"{100 * d['per_form'][f]:.0f}%" if f in d.get("per_form", {}) else "-"
-                            for d in get
-                        ],
-                    )
+                breakdown(get, "per_form")
                 row("drop from canonical (points)", [str(d.get("drop_points", "-")) for d in get])
             else:
-                cases = sorted({c for d in get for c in d.get("per_case", {})})
-                for c in cases:
-                    row(
-                        f"  {c}",
-                        [
-                            f"{100 * d['per_case'][c]['success_rate']:.0f}%"
-                            if c in d.get("per_case", {})
-                            else "-"
-                            for d in get
-                        ],
-                    )
+                breakdown(get, "per_case", "success_rate")
             if suite == "move_near":
                 row("gap to the bowl, cm (mean)", [str(d.get("mean_gap_cm", "-")) for d in get])
                 row("distance moved, cm (mean)", [str(d.get("mean_moved_cm", "-")) for d in get])
