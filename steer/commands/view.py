@@ -12,7 +12,7 @@ Opens http://127.0.0.1:8080 (viser moves to the next free port if it is taken; t
 has play/pause, a frame scrubber, speed, the current instruction and program line, the segment timeline and
 the end-effector trail. The scene (table, robot base, arm links, gripper at the end-effector pose, objects,
 balls) is rebuilt from the MuJoCo model of the recording's scene; the arm links are posed from the recorded
-joint angles (rollouts without them, and LeRobot datasets, show the gripper alone). Scene geometry is cached
+joint angles (LeRobot datasets, which lack them, show the gripper alone). Scene geometry is cached
 under ~/.cache/steer/viewer ($STEER_CACHE_DIR); recording a rollout fills it, otherwise the first view of a
 scene builds robosuite once (seconds).
 In a browser without a GPU (software WebGL) use --lite: the environment map alone takes it tens of seconds.
@@ -79,19 +79,14 @@ def run(args: argparse.Namespace) -> int:
             f"steer view: warning: serving on {args.host}; anyone who can reach it can watch", file=sys.stderr
         )
     if Path(args.path).suffix == ".viser":
-        from steer.viewer.app import CAMERA_LOOK_AT, CAMERA_POSITION
-        from steer.viewer.playback import playback_url, serve_recording
+        from steer.viewer.playback import serve_recording
 
         try:
-            httpd, _ = serve_recording(args.path, host=args.host, port=args.port)
+            httpd, url = serve_recording(args.path, host=args.host, port=args.port)
         except (ViewerError, OSError) as exc:
             print(f"steer view: {exc}", file=sys.stderr)
             return 2
-        h, p = httpd.server_address[:2]
-        print(
-            f"playing {args.path}: {playback_url(f'http://{h}:{p}', CAMERA_POSITION, CAMERA_LOOK_AT)}",
-            flush=True,
-        )
+        print(f"playing {args.path}: {url}", flush=True)
         _wait(args.duration)
         httpd.shutdown()
         return 0

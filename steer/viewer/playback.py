@@ -41,18 +41,17 @@ class _Handler(SimpleHTTPRequestHandler):
         pass
 
 
-def playback_url(
-    base: str,
-    camera_position: tuple[float, float, float] | None = None,
-    look_at: tuple[float, float, float] | None = None,
-) -> str:
-    """The client URL under ``base`` that plays the served recording (optionally with an initial camera)."""
-    url = f"{base}/?playbackPath={quote(RECORDING_URL)}"
-    if camera_position is not None:
-        url += "&initialCameraPosition=" + ",".join(f"{v:g}" for v in camera_position)
-    if look_at is not None:
-        url += "&initialCameraLookAt=" + ",".join(f"{v:g}" for v in look_at)
-    return url
+def playback_url(base: str) -> str:
+    """The client URL under ``base`` that plays the served recording, from the live viewer's initial camera."""
+    from steer.viewer.app import CAMERA_LOOK_AT, CAMERA_POSITION
+
+    return (
+        f"{base}/?playbackPath={quote(RECORDING_URL)}"
+        + "&initialCameraPosition="
+        + ",".join(f"{v:g}" for v in CAMERA_POSITION)
+        + "&initialCameraLookAt="
+        + ",".join(f"{v:g}" for v in CAMERA_LOOK_AT)
+    )
 
 
 def serve_recording(

@@ -56,15 +56,13 @@ def resolve_scene(episode: Episode) -> str | None:
     return guess_scene(episode.object_names)
 
 
-def episode_geometry(
-    episode: Episode, use_cache: bool = True, env: Any = None, warn: bool = True
-) -> SceneGeometry | None:
+def episode_geometry(episode: Episode, use_cache: bool = True) -> SceneGeometry | None:
     """Scene geometry for ``episode``, or ``None`` (unknown scene or build failure: a warning is printed).
 
     In order: the copy a recorded rollout (or a ``steer collect`` dataset, under ``meta/``) carries
     (:func:`~steer.viewer.geometry.rollout_geometry`), the on-disk cache, a robosuite build (seconds); ``use_cache=False`` skips both stored copies and builds.
     """
-    if use_cache and env is None:
+    if use_cache:
         # a rollout carries it beside its manifest; a `steer collect` dataset (and its relabeled copies) in meta/
         if episode.source == "rollout":
             embedded = rollout_geometry(episode.path)
@@ -74,18 +72,16 @@ def episode_geometry(
             return embedded
     scene = resolve_scene(episode)
     if scene is None:
-        if warn:
-            print(
-                f"steer view: scene of {episode.path} unknown (objects {episode.object_names}); "
-                "drawing frames and the end-effector trail",
-                file=sys.stderr,
-            )
+        print(
+            f"steer view: scene of {episode.path} unknown (objects {episode.object_names}); "
+            "drawing frames and the end-effector trail",
+            file=sys.stderr,
+        )
         return None
     try:
-        return scene_geometry(scene, use_cache=use_cache, env=env)
+        return scene_geometry(scene, use_cache=use_cache)
     except SceneGeometryError as exc:
-        if warn:
-            print(f"steer view: {exc}; drawing frames and the end-effector trail", file=sys.stderr)
+        print(f"steer view: {exc}; drawing frames and the end-effector trail", file=sys.stderr)
         return None
 
 

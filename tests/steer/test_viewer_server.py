@@ -13,7 +13,7 @@ import pytest
 from viewer_browser import colored_pixels, scene_region, screenshot
 
 from steer.viewer import ExportError
-from steer.viewer.app import CAMERA_LOOK_AT, CAMERA_POSITION, read_viser_file, scene_node_names, xyzw_to_wxyz
+from steer.viewer.app import read_viser_file, scene_node_names, xyzw_to_wxyz
 
 
 @pytest.fixture()
@@ -254,10 +254,10 @@ def test_export_decodes_and_plays_in_chromium(live, tmp_path: Path):
     thin = viewer.export(tmp_path / "thin.viser", fps=5)
     assert thin.frames == len(range(0, ep.n_frames, 4)) and thin.bytes < stats.bytes
     # It plays in the client without the live server: a static server for the client + file, real Chromium.
-    httpd, _ = serve_recording(stats.path)
+    httpd, url = serve_recording(stats.path)
     try:
         host, port = httpd.server_address[:2]
-        url = playback_url(f"http://{host}:{port}", CAMERA_POSITION, CAMERA_LOOK_AT)
+        assert url == playback_url(f"http://{host}:{port}") and "initialCameraLookAt=-0.12,0,0.85" in url
         with urllib.request.urlopen(f"http://{host}:{port}/recording.viser", timeout=10) as resp:
             assert resp.read() == stats.path.read_bytes()
         shot = screenshot(url, wait_js="document.querySelector('canvas')", until=_objects_visible)
