@@ -184,22 +184,26 @@ def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.rand
     The grasp's factory takes ``take_over=True`` after a learner's roll-in (see :func:`scripted.grasp`).
     """
     o = task.obj
-    grasp = ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw))
     if task.kind == "pick":
         return [
-            grasp,
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.1, 0.15)))),
         ]
-    if task.kind in ("knock_over", "place_upright"):
-        to = "horizontal" if task.kind == "knock_over" else "vertical"
+    if task.kind == "knock_over":
         return [
-            grasp,
-            ("reorient", {"direction": to}, lambda: scripted.reorient(env, o, to, style)),
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            ("reorient", {"direction": "horizontal"}, lambda: scripted.reorient(env, o, "horizontal", style)),
+            ("place", {}, lambda: scripted.place(env, o, style)),
+        ]
+    if task.kind == "place_upright":
+        return [
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
+            ("reorient", {"direction": "vertical"}, lambda: scripted.reorient(env, o, "vertical", style)),
             ("place", {}, lambda: scripted.place(env, o, style)),
         ]
     if task.kind == "move_near":
         return [
-            grasp,
+            ("grasp", {"approach": approach}, lambda **kw: scripted.grasp(env, o, approach, style, **kw)),
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
             ("place", {}, lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng))),
         ]
