@@ -18,7 +18,7 @@ Example::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from skills_api.errors import LocomotionError
@@ -54,15 +54,7 @@ class WalkResult:
     chosen: list[int] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "reached": self.reached,
-            "steps": self.steps,
-            "falls": self.falls,
-            "distance": round(self.distance, 4),
-            "behaviors": self.behaviors,
-            "probabilities": self.probabilities,
-            "chosen": self.chosen,
-        }
+        return {**asdict(self), "distance": round(self.distance, 4)}
 
 
 class LocomotionSkill:
