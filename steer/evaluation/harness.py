@@ -1,7 +1,7 @@
 """The evaluation harness: episodes of commands, scored from simulator state, grouped into suites.
 
 A suite is a list of :class:`Trial` (scene, seed, reset options, one program per language) plus a scorer that
-turns the finished episode into named outcomes. :func:`run_suite` runs every trial with one executor and
+turns the finished episode into named outcomes. :func:`run_trials` runs trials with one executor and
 returns plain-data rows; :mod:`steer.evaluation.report` summarises them.
 
 Programs come in two languages, because the baseline only knows its training labels:
@@ -12,7 +12,7 @@ Programs come in two languages, because the baseline only knows its training lab
 - ``original``: RT-1-style coarse tasks, the best program they allow (pouring: "knock pink cup over", then
   "place pink cup upright").
 
-Suites (issue 4, section 4):
+Suites:
 
 - ``steerability``: "grasp X <approach>" for every object and approach it allows; the executed approach is
   measured from the wrist orientation at the grasp (the frame the gripper is commanded closed, as the relabeler
@@ -230,28 +230,36 @@ def _seeds(episodes: int, seed: int, **trial: Any) -> list[Trial]:
     return [Trial(seed=seed + i, **trial) for i in range(episodes)]
 
 
+def _grasp_trials(
+    episodes: int, seed: int, suite: str, cases: list[tuple[str, str, str | None, str]], executed: Callable
+) -> list[Trial]:
+    """One grasp per ``(object, approach, side, wanted)`` case on the tabletop, scored on whether
+    ``executed(log)`` is ``wanted``. Both languages get the same dense command: the baseline has no other way
+    to be asked for an approach or a side."""
+    trials = []
+    for obj, approach, side, want in cases:
+        program = [Command(grasp_instruction(obj, approach, side), "grasp", obj, approach, GRASP_STEPS, side)]
+        trials += _seeds(
+            episodes,
+            seed,
+            suite=suite,
+            case=f"{obj}/{want}",
+            scene="tabletop",
+            programs={"dense": program, "original": program},
+            scorer=_match_scorer(obj, want, executed),
+            watch=(obj,),
+        )
+    return trials
+
+
 def steerability_trials(episodes: int, seed: int) -> list[Trial]:
     """Every tabletop object x every approach it allows, ``episodes`` seeds each."""
     from sim_scenes.objects import KIND_APPROACHES
     from sim_scenes.tabletop import scene_config
 
-    trials = []
-    for spec in scene_config("tabletop").objects:
-        for approach in KIND_APPROACHES[spec.kind]:
-            program = [
-                Command(grasp_instruction(spec.name, approach), "grasp", spec.name, approach, GRASP_STEPS)
-            ]
-            trials += _seeds(
-                episodes,
-                seed,
-                suite="steerability",
-                case=f"{spec.name}/{approach}",
-                scene="tabletop",
-                programs={"dense": program, "original": program},
-                scorer=_match_scorer(spec.name, approach, _executed_approach),
-                watch=(spec.name,),
-            )
-    return trials
+    objects = scene_config("tabletop").objects
+    cases = [(o.name, a, None, a) for o in objects for a in KIND_APPROACHES[o.kind]]
+    return _grasp_trials(episodes, seed, "steerability", cases, _executed_approach)
 
 
 def new_object_trials(episodes: int, seed: int) -> list[Trial]:
@@ -300,15 +308,6 @@ def pouring_program(cup: str = "pink cup", side: str | None = None) -> dict[str,
 POUR_SIDES: tuple[str, ...] = ("plain", "named")
 
 
-def scene_side(env: Any, obj: str) -> str | None:
-    """The side to grasp ``obj`` from in the scene as it stands (:func:`sim_scenes.scripted.side_with_room`):
-    where the scripted demonstrator's side approach comes from, and where neighbours block both sides, the
-    side whose tallest one is lower (``steer collect --lower-blockers``)."""
-    from sim_scenes.scripted import side_with_room
-
-    return side_with_room(env, obj)
-
-
 def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[Trial]:
     """Pour the balls out of the pink cup; ``episodes`` seeds. ``pour_side``: :data:`POUR_SIDES`."""
     if pour_side not in POUR_SIDES:
@@ -328,7 +327,10 @@ def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[T
 
     programs: dict[str, Any] = pouring_program()
     if pour_side == "named":
-        programs["dense"] = lambda env: pouring_program("pink cup", scene_side(env, "pink cup"))["dense"]
+        from sim_scenes.scripted import side_with_room
+
+        # the side the scripted demonstrator comes from, read from the scene after the reset
+        programs["dense"] = lambda env: pouring_program("pink cup", side_with_room(env, "pink cup"))["dense"]
     return _seeds(
         episodes,
         seed,
@@ -376,27 +378,9 @@ def side_trials(episodes: int, seed: int) -> list[Trial]:
     from sim_scenes.objects import KIND_APPROACHES
     from sim_scenes.tabletop import scene_config
 
-    trials = []
-    for spec in scene_config("tabletop").objects:
-        if "side" not in KIND_APPROACHES[spec.kind]:
-            continue
-        for side in SIDE_PHRASES:
-            program = [
-                Command(
-                    grasp_instruction(spec.name, "side", side), "grasp", spec.name, "side", GRASP_STEPS, side
-                )
-            ]
-            trials += _seeds(
-                episodes,
-                seed,
-                suite="sides",
-                case=f"{spec.name}/{side}",
-                scene="tabletop",
-                programs={"dense": program, "original": program},  # as steerability: one way to ask
-                scorer=_match_scorer(spec.name, side, _executed_side),
-                watch=(spec.name,),
-            )
-    return trials
+    objects = [o for o in scene_config("tabletop").objects if "side" in KIND_APPROACHES[o.kind]]
+    cases = [(o.name, "side", side, side) for o in objects for side in SIDE_PHRASES]
+    return _grasp_trials(episodes, seed, "sides", cases, _executed_side)
 
 
 #: The destination of the move-near suite, and the kinds it carries there.

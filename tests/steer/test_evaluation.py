@@ -221,8 +221,9 @@ def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
     """``pour_side="named"``: the first command names a side, read from the scene after the reset, and it is
     the side the scripted grasp comes from, as the relabeler would name it from the wrist at the close."""
     from relabel.templates import grasp_instruction
+    from sim_scenes.scripted import side_with_room
     from sim_scenes.tabletop import TabletopEnv, scene_config
-    from steer.evaluation.harness import run_episode, scene_side
+    from steer.evaluation.harness import run_episode
     from steer_common.rotations import approach_side
 
     env = TabletopEnv(scene_config("tabletop"))
@@ -232,7 +233,7 @@ def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
     for seed in (104, 103):
         (trial,) = build_trials("pouring", 1, seed, pour_side="named")
         env.reset(seed=seed)
-        side = scene_side(env, "pink cup")
+        side = side_with_room(env, "pink cup")
         grasp_only = Trial(
             "pouring", "pink cup", "tabletop", seed, {"dense": trial.programs["dense"](env)[:1]}, trial.scorer
         )
@@ -247,7 +248,7 @@ def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
     env.reset(seed=7016)
     own = approach_side(approach_vector(env, "pink cup", "side"))
     assert (
-        scene_side(env, "pink cup")
+        side_with_room(env, "pink cup")
         == lower_blocked_side(env, "pink cup")
         == {"left": "right", "right": "left"}[own]
     )
