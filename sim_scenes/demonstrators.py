@@ -217,7 +217,6 @@ def primitive_actions(
     arg: str | None = None,
     style: Style | None = None,
     rng: np.random.Generator | None = None,
-    lift_height: float = 0.12,
     side: str | None = None,
 ) -> Iterator[np.ndarray]:
     """Scripted actions for one call: a primitive (``grasp``/``lift``/``reorient``/``place``) or a coarse task.
@@ -233,7 +232,7 @@ def primitive_actions(
     if primitive == "grasp":
         yield from scripted.grasp(env, obj, arg or "", style, side=side)
     elif primitive == "lift":
-        yield from scripted.lift(env, obj, style, height=lift_height)
+        yield from scripted.lift(env, obj, style)
     elif primitive == "reorient":
         yield from scripted.reorient(env, obj, arg or "", style)
     elif primitive == "place":

@@ -194,7 +194,6 @@ class ReplayViewer:
         episode: what to replay.
         geometry: the scene's geoms, or ``None`` to draw frames and the trail only.
         gui: build the GUI panel (``False`` for export-only runs).
-        trail_steps: length of the recent-trail segment.
         lite: light rendering for software-WebGL clients (headless Chromium, VMs without a GPU): no shadows and
             no environment map (whose prefiltering takes software WebGL tens of seconds), lit by an ambient and a
             hemisphere light instead. Exported recordings inherit the choice.
@@ -207,13 +206,11 @@ class ReplayViewer:
         geometry: SceneGeometry | None = None,
         *,
         gui: bool = True,
-        trail_steps: int = TRAIL_STEPS,
         lite: bool = False,
     ):
         self.server = server
         self.episode = episode
         self.geometry = geometry
-        self.trail_steps = max(2, int(trail_steps))
         self.node_names: list[str] = []
         self._lock = threading.RLock()
         self._state = _State()
@@ -378,10 +375,10 @@ class ReplayViewer:
         )
 
     def _recent_trail(self, frame: int) -> np.ndarray:
-        lo = max(0, frame - self.trail_steps + 1)
+        lo = max(0, frame - TRAIL_STEPS + 1)
         pts = self.episode.eef_pos[lo : frame + 1].astype(np.float32)
-        if len(pts) < self.trail_steps:  # pad with the first point: fixed-size, degenerate segments
-            pts = np.concatenate([np.repeat(pts[:1], self.trail_steps - len(pts), axis=0), pts])
+        if len(pts) < TRAIL_STEPS:  # pad with the first point: fixed-size, degenerate segments
+            pts = np.concatenate([np.repeat(pts[:1], TRAIL_STEPS - len(pts), axis=0), pts])
         return np.stack([pts[:-1], pts[1:]], axis=1)
 
     def _instruction(self, frame: int) -> str:

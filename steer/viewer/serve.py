@@ -94,7 +94,6 @@ def open_viewer(
     use_cache: bool = True,
     gui: bool = True,
     geometry: SceneGeometry | None | bool = True,
-    verbose: bool = False,
     lite: bool = False,
 ) -> tuple[Any, Any, LoadTimings]:
     """Read ``path`` (or take an :class:`Episode`), start a viser server on ``host:port`` and replay it.
@@ -107,7 +106,6 @@ def open_viewer(
         use_cache: read stored geometry (the rollout's own copy, then the on-disk cache); ``False`` builds it.
         gui: build the GUI panel.
         geometry: ``True`` to look it up, ``False``/``None`` to draw without the scene, or a geometry to use.
-        verbose: let viser print its banner.
         lite: light rendering for software-WebGL browsers (no shadows, no environment map).
 
     Returns:
@@ -129,7 +127,7 @@ def open_viewer(
     t2 = time.perf_counter()
     timings.geometry = t2 - t1
     timings.geometry_source = geo.source if geo is not None else "none"
-    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    server = viser.ViserServer(host=host, port=port, verbose=False)
     t3 = time.perf_counter()
     timings.server = t3 - t2
     try:
