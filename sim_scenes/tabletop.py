@@ -22,7 +22,7 @@ import numpy as np
 
 from sim_scenes.errors import PlacementError, SceneError
 from sim_scenes.objects import Geometry, ObjectSpec, object_geoms
-from steer_common.rotations import quat_to_matrix, quat_wxyz_to_xyzw
+from steer_common.rotations import quat_multiply, quat_to_matrix, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 
 TABLE_TOP_Z = 0.8
 TABLE_SIZE = (0.9, 1.0, 0.05)
@@ -430,18 +430,9 @@ class TabletopEnv:
 def _quat_wxyz_lying(direction_yaw: float) -> np.ndarray:
     """Quaternion (wxyz) that turns the object's +z (its top) to the horizontal direction ``direction_yaw``."""
     # First pitch +90 deg about y (z -> x), then yaw about world z.
-    qy = np.array([np.cos(np.pi / 4), 0, np.sin(np.pi / 4), 0])
-    qz = np.array([np.cos(direction_yaw / 2), 0, 0, np.sin(direction_yaw / 2)])
-    w1, x1, y1, z1 = qz
-    w2, x2, y2, z2 = qy
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
+    qy = np.array([0, np.sin(np.pi / 4), 0, np.cos(np.pi / 4)])  # xyzw
+    qz = np.array([0, 0, np.sin(direction_yaw / 2), np.cos(direction_yaw / 2)])
+    return quat_xyzw_to_wxyz(quat_multiply(qz, qy))
 
 
 #: Named scene presets for ``steer collect --scene`` and the evaluation suites.

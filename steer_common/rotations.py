@@ -15,6 +15,12 @@ import numpy as np
 SIDES: tuple[str, ...] = ("left", "right")
 
 
+def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
+    """Reorder ``(..., 4)`` quaternions from xyzw to wxyz."""
+    q = np.asarray(q)
+    return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
+
+
 def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
     """Reorder ``(..., 4)`` quaternions from wxyz to xyzw."""
     q = np.asarray(q)
@@ -135,6 +141,22 @@ def rot6d_to_matrix(r6: np.ndarray) -> np.ndarray:
     b2 = a2 / np.linalg.norm(a2, axis=-1, keepdims=True)
     b3 = np.cross(b1, b2)
     return np.stack([b1, b2, b3], axis=-1)
+
+
+def quat_multiply(a_xyzw: np.ndarray, b_xyzw: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` of xyzw quaternions (rotation ``b`` first, then ``a``)."""
+    a, b = np.asarray(a_xyzw, dtype=np.float64), np.asarray(b_xyzw, dtype=np.float64)
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
 
 
 def approach_side(

@@ -47,6 +47,7 @@ from steer.viewer.episode import Episode
 from steer.viewer.errors import ExportError
 from steer.viewer.geometry import GeomSpec, SceneGeometry, arm_kinematics
 from steer_common.files import atomic_write_bytes, slug
+from steer_common.rotations import quat_xyzw_to_wxyz
 
 #: Timeline colors of the STEER primitive labels (others get a stable hashed hue).
 LABEL_COLORS: dict[str, tuple[int, int, int]] = {
@@ -72,12 +73,6 @@ def label_color(label: str) -> tuple[int, int, int]:
     hue = int(hashlib.md5(label.encode()).hexdigest()[:4], 16) / 0xFFFF
     r, g, b = colorsys.hsv_to_rgb(hue, 0.65, 0.85)
     return int(r * 255), int(g * 255), int(b * 255)
-
-
-def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
-    """Reorder quaternions from xyzw (our recordings) to wxyz (viser)."""
-    q = np.asarray(q)
-    return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
 
 
 def capsule_mesh(radius: float, half_length: float, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
@@ -152,9 +147,9 @@ def frame_poses(episode: Episode, geometry: SceneGeometry | None) -> FramePoses:
     out = FramePoses()
     if ep.object_poses is not None:
         out.object_pos = np.ascontiguousarray(ep.object_poses[..., :3], dtype=np.float64)
-        out.object_wxyz = xyzw_to_wxyz(ep.object_poses[..., 3:7]).astype(np.float64)
+        out.object_wxyz = quat_xyzw_to_wxyz(ep.object_poses[..., 3:7]).astype(np.float64)
     if ep.eef_quat is not None:
-        out.eef_wxyz = xyzw_to_wxyz(ep.eef_quat).astype(np.float64)
+        out.eef_wxyz = quat_xyzw_to_wxyz(ep.eef_quat).astype(np.float64)
     if geo is not None and ep.gripper_qpos is not None:
         dq = ep.gripper_qpos.astype(np.float64) - geo.finger_q0[None, :]  # (T, 2)
         out.finger_pos = dq[:, :, None] * geo.finger_axes[None, :, :]

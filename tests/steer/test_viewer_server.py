@@ -13,7 +13,8 @@ import pytest
 from viewer_browser import colored_pixels, scene_region, screenshot
 
 from steer.viewer import ExportError
-from steer.viewer.app import read_viser_file, scene_node_names, xyzw_to_wxyz
+from steer.viewer.app import read_viser_file, scene_node_names
+from steer_common.rotations import quat_xyzw_to_wxyz
 
 
 @pytest.fixture()
@@ -85,10 +86,10 @@ def test_show_poses_every_node_and_updates_gui(live):
     cup = ep.object_names.index("pink cup")
     node = server.scene._handle_from_node_name["/objects/pink_cup"]
     np.testing.assert_allclose(node.position, ep.object_poses[k, cup, :3], atol=1e-6)
-    np.testing.assert_allclose(node.wxyz, xyzw_to_wxyz(ep.object_poses[k, cup, 3:]), atol=1e-6)
+    np.testing.assert_allclose(node.wxyz, quat_xyzw_to_wxyz(ep.object_poses[k, cup, 3:]), atol=1e-6)
     eef = server.scene._handle_from_node_name["/robot/eef"]
     np.testing.assert_allclose(eef.position, ep.eef_pos[k], atol=1e-6)
-    np.testing.assert_allclose(eef.wxyz, xyzw_to_wxyz(ep.eef_quat[k]), atol=1e-6)
+    np.testing.assert_allclose(eef.wxyz, quat_xyzw_to_wxyz(ep.eef_quat[k]), atol=1e-6)
     finger = server.scene._handle_from_node_name["/robot/eef/finger0"]
     expected = geo.finger_axes[0] * (ep.gripper_qpos[k, 0] - geo.finger_q0[0])
     np.testing.assert_allclose(finger.position, expected, atol=1e-6)
