@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from skills_api.orchestrate import TaskOutcome, format_call, run_task
-from skills_api.planners import Planner, make_planner
+from skills_api.planners import make_planner
 from skills_api.session import Session
 from steer_common.files import atomic_write_text, slug
 
@@ -56,11 +56,11 @@ def run_demo(
     out: str | Path | None,
     tasks: tuple[str, ...] | list[str] = DEMO_TASKS,
     seeds: tuple[int, ...] | list[int] = (0,),
-    planner: Planner | None = None,
     echo: Callable[[str], None] = print,
 ) -> DemoResult:
-    """Run every task for every seed; records under ``out`` (None: no recording) and writes a summary."""
-    planner = planner or make_planner("stub")
+    """Run every task for every seed with the stub planner; records under ``out`` (None: no recording) and
+    writes a summary."""
+    planner = make_planner("stub")
     result = DemoResult(out=Path(out) if out else None)
     t0 = time.perf_counter()
     n = 0
