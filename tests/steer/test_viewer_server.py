@@ -131,7 +131,7 @@ def test_show_poses_every_node_and_updates_gui(live):
 
 
 def test_without_joints_the_gripper_is_drawn_alone(recorded, free_port):
-    """An episode without joint_pos (older rollouts, datasets) gets the gripper but no arm link nodes."""
+    """An episode without joint_pos (a LeRobot dataset) gets the gripper but no arm link nodes."""
     from steer.viewer import load_episode
     from steer.viewer.serve import open_viewer
 
