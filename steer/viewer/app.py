@@ -17,7 +17,7 @@ Scene (node names are stable; tests check them through the server):
 - ``/hud/instruction``: a 3D label with the current instruction (so exported recordings show it too).
 
 Without scene geometry the objects and the end-effector are drawn as coordinate frames with labels. Without
-``joint_pos`` (older rollouts, LeRobot datasets) the arm links are not drawn: the gripper floats at the
+``joint_pos`` (LeRobot datasets) the arm links are not drawn: the gripper floats at the
 end-effector pose over the static base.
 
 GUI: play/pause, frame scrubber, speed, loop, trail toggle; the task, current instruction, segment and the
@@ -47,6 +47,7 @@ from steer.viewer.episode import Episode
 from steer.viewer.errors import ExportError
 from steer.viewer.geometry import GeomSpec, SceneGeometry, arm_kinematics
 from steer_common.files import atomic_write_bytes, slug
+from steer_common.rotations import quat_xyzw_to_wxyz
 
 #: Timeline colors of the STEER primitive labels (others get a stable hashed hue).
 LABEL_COLORS: dict[str, tuple[int, int, int]] = {
@@ -72,12 +73,6 @@ def label_color(label: str) -> tuple[int, int, int]:
     hue = int(hashlib.md5(label.encode()).hexdigest()[:4], 16) / 0xFFFF
     r, g, b = colorsys.hsv_to_rgb(hue, 0.65, 0.85)
     return int(r * 255), int(g * 255), int(b * 255)
-
-
-def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
-    """Reorder quaternions from xyzw (our recordings) to wxyz (viser)."""
-    q = np.asarray(q)
-    return np.concatenate([q[..., 3:4], q[..., :3]], axis=-1)
 
 
 def capsule_mesh(radius: float, half_length: float, n: int = 16) -> tuple[np.ndarray, np.ndarray]:
@@ -152,9 +147,9 @@ def frame_poses(episode: Episode, geometry: SceneGeometry | None) -> FramePoses:
     out = FramePoses()
     if ep.object_poses is not None:
         out.object_pos = np.ascontiguousarray(ep.object_poses[..., :3], dtype=np.float64)
-        out.object_wxyz = xyzw_to_wxyz(ep.object_poses[..., 3:7]).astype(np.float64)
+        out.object_wxyz = quat_xyzw_to_wxyz(ep.object_poses[..., 3:7]).astype(np.float64)
     if ep.eef_quat is not None:
-        out.eef_wxyz = xyzw_to_wxyz(ep.eef_quat).astype(np.float64)
+        out.eef_wxyz = quat_xyzw_to_wxyz(ep.eef_quat).astype(np.float64)
     if geo is not None and ep.gripper_qpos is not None:
         dq = ep.gripper_qpos.astype(np.float64) - geo.finger_q0[None, :]  # (T, 2)
         out.finger_pos = dq[:, :, None] * geo.finger_axes[None, :, :]
@@ -194,7 +189,6 @@ class ReplayViewer:
         episode: what to replay.
         geometry: the scene's geoms, or ``None`` to draw frames and the trail only.
         gui: build the GUI panel (``False`` for export-only runs).
-        trail_steps: length of the recent-trail segment.
         lite: light rendering for software-WebGL clients (headless Chromium, VMs without a GPU): no shadows and
             no environment map (whose prefiltering takes software WebGL tens of seconds), lit by an ambient and a
             hemisphere light instead. Exported recordings inherit the choice.
@@ -207,13 +201,11 @@ class ReplayViewer:
         geometry: SceneGeometry | None = None,
         *,
         gui: bool = True,
-        trail_steps: int = TRAIL_STEPS,
         lite: bool = False,
     ):
         self.server = server
         self.episode = episode
         self.geometry = geometry
-        self.trail_steps = max(2, int(trail_steps))
         self.node_names: list[str] = []
         self._lock = threading.RLock()
         self._state = _State()
@@ -233,10 +225,8 @@ class ReplayViewer:
         self._show_gui = gui
         self._lite = bool(lite)
         self.poses = frame_poses(episode, geometry)
-        t0 = time.perf_counter()
         with server.atomic():
             self._build_scene()
-        self.build_seconds = time.perf_counter() - t0
         if gui:
             self._build_gui()
         self.show(0)
@@ -380,10 +370,10 @@ class ReplayViewer:
         )
 
     def _recent_trail(self, frame: int) -> np.ndarray:
-        lo = max(0, frame - self.trail_steps + 1)
+        lo = max(0, frame - TRAIL_STEPS + 1)
         pts = self.episode.eef_pos[lo : frame + 1].astype(np.float32)
-        if len(pts) < self.trail_steps:  # pad with the first point: fixed-size, degenerate segments
-            pts = np.concatenate([np.repeat(pts[:1], self.trail_steps - len(pts), axis=0), pts])
+        if len(pts) < TRAIL_STEPS:  # pad with the first point: fixed-size, degenerate segments
+            pts = np.concatenate([np.repeat(pts[:1], TRAIL_STEPS - len(pts), axis=0), pts])
         return np.stack([pts[:-1], pts[1:]], axis=1)
 
     def _instruction(self, frame: int) -> str:

@@ -41,11 +41,6 @@ class LoadTimings:
     total: float = 0.0
     geometry_source: str = "none"
 
-    @property
-    def geometry_cached(self) -> bool:
-        """Whether the geometry was read from disk (the rollout's copy or the cache) instead of built."""
-        return self.geometry_source in ("rollout", "dataset", "cache")
-
     def format(self) -> str:
         return (
             f"loaded in {self.total:.2f} s (read {self.read:.2f} s, "
@@ -61,15 +56,13 @@ def resolve_scene(episode: Episode) -> str | None:
     return guess_scene(episode.object_names)
 
 
-def episode_geometry(
-    episode: Episode, use_cache: bool = True, env: Any = None, warn: bool = True
-) -> SceneGeometry | None:
+def episode_geometry(episode: Episode, use_cache: bool = True) -> SceneGeometry | None:
     """Scene geometry for ``episode``, or ``None`` (unknown scene or build failure: a warning is printed).
 
     In order: the copy a recorded rollout (or a ``steer collect`` dataset, under ``meta/``) carries
     (:func:`~steer.viewer.geometry.rollout_geometry`), the on-disk cache, a robosuite build (seconds); ``use_cache=False`` skips both stored copies and builds.
     """
-    if use_cache and env is None:
+    if use_cache:
         # a rollout carries it beside its manifest; a `steer collect` dataset (and its relabeled copies) in meta/
         if episode.source == "rollout":
             embedded = rollout_geometry(episode.path)
@@ -79,18 +72,16 @@ def episode_geometry(
             return embedded
     scene = resolve_scene(episode)
     if scene is None:
-        if warn:
-            print(
-                f"steer view: scene of {episode.path} unknown (objects {episode.object_names}); "
-                "drawing frames and the end-effector trail",
-                file=sys.stderr,
-            )
+        print(
+            f"steer view: scene of {episode.path} unknown (objects {episode.object_names}); "
+            "drawing frames and the end-effector trail",
+            file=sys.stderr,
+        )
         return None
     try:
-        return scene_geometry(scene, use_cache=use_cache, env=env)
+        return scene_geometry(scene, use_cache=use_cache)
     except SceneGeometryError as exc:
-        if warn:
-            print(f"steer view: {exc}; drawing frames and the end-effector trail", file=sys.stderr)
+        print(f"steer view: {exc}; drawing frames and the end-effector trail", file=sys.stderr)
         return None
 
 
@@ -103,7 +94,6 @@ def open_viewer(
     use_cache: bool = True,
     gui: bool = True,
     geometry: SceneGeometry | None | bool = True,
-    verbose: bool = False,
     lite: bool = False,
 ) -> tuple[Any, Any, LoadTimings]:
     """Read ``path`` (or take an :class:`Episode`), start a viser server on ``host:port`` and replay it.
@@ -116,7 +106,6 @@ def open_viewer(
         use_cache: read stored geometry (the rollout's own copy, then the on-disk cache); ``False`` builds it.
         gui: build the GUI panel.
         geometry: ``True`` to look it up, ``False``/``None`` to draw without the scene, or a geometry to use.
-        verbose: let viser print its banner.
         lite: light rendering for software-WebGL browsers (no shadows, no environment map).
 
     Returns:
@@ -138,7 +127,7 @@ def open_viewer(
     t2 = time.perf_counter()
     timings.geometry = t2 - t1
     timings.geometry_source = geo.source if geo is not None else "none"
-    server = viser.ViserServer(host=host, port=port, verbose=verbose)
+    server = viser.ViserServer(host=host, port=port, verbose=False)
     t3 = time.perf_counter()
     timings.server = t3 - t2
     try:

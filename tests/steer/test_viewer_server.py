@@ -13,7 +13,8 @@ import pytest
 from viewer_browser import colored_pixels, scene_region, screenshot
 
 from steer.viewer import ExportError
-from steer.viewer.app import CAMERA_LOOK_AT, CAMERA_POSITION, read_viser_file, scene_node_names, xyzw_to_wxyz
+from steer.viewer.app import read_viser_file, scene_node_names
+from steer_common.rotations import quat_xyzw_to_wxyz
 
 
 @pytest.fixture()
@@ -85,10 +86,10 @@ def test_show_poses_every_node_and_updates_gui(live):
     cup = ep.object_names.index("pink cup")
     node = server.scene._handle_from_node_name["/objects/pink_cup"]
     np.testing.assert_allclose(node.position, ep.object_poses[k, cup, :3], atol=1e-6)
-    np.testing.assert_allclose(node.wxyz, xyzw_to_wxyz(ep.object_poses[k, cup, 3:]), atol=1e-6)
+    np.testing.assert_allclose(node.wxyz, quat_xyzw_to_wxyz(ep.object_poses[k, cup, 3:]), atol=1e-6)
     eef = server.scene._handle_from_node_name["/robot/eef"]
     np.testing.assert_allclose(eef.position, ep.eef_pos[k], atol=1e-6)
-    np.testing.assert_allclose(eef.wxyz, xyzw_to_wxyz(ep.eef_quat[k]), atol=1e-6)
+    np.testing.assert_allclose(eef.wxyz, quat_xyzw_to_wxyz(ep.eef_quat[k]), atol=1e-6)
     finger = server.scene._handle_from_node_name["/robot/eef/finger0"]
     expected = geo.finger_axes[0] * (ep.gripper_qpos[k, 0] - geo.finger_q0[0])
     np.testing.assert_allclose(finger.position, expected, atol=1e-6)
@@ -130,7 +131,7 @@ def test_show_poses_every_node_and_updates_gui(live):
 
 
 def test_without_joints_the_gripper_is_drawn_alone(recorded, free_port):
-    """An episode without joint_pos (older rollouts, datasets) gets the gripper but no arm link nodes."""
+    """An episode without joint_pos (a LeRobot dataset) gets the gripper but no arm link nodes."""
     from steer.viewer import load_episode
     from steer.viewer.serve import open_viewer
 
@@ -254,10 +255,10 @@ def test_export_decodes_and_plays_in_chromium(live, tmp_path: Path):
     thin = viewer.export(tmp_path / "thin.viser", fps=5)
     assert thin.frames == len(range(0, ep.n_frames, 4)) and thin.bytes < stats.bytes
     # It plays in the client without the live server: a static server for the client + file, real Chromium.
-    httpd, _ = serve_recording(stats.path)
+    httpd, url = serve_recording(stats.path)
     try:
         host, port = httpd.server_address[:2]
-        url = playback_url(f"http://{host}:{port}", CAMERA_POSITION, CAMERA_LOOK_AT)
+        assert url == playback_url(f"http://{host}:{port}") and "initialCameraLookAt=-0.12,0,0.85" in url
         with urllib.request.urlopen(f"http://{host}:{port}/recording.viser", timeout=10) as resp:
             assert resp.read() == stats.path.read_bytes()
         shot = screenshot(url, wait_js="document.querySelector('canvas')", until=_objects_visible)
