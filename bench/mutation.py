@@ -59,12 +59,14 @@ TARGETS: dict[str, Target] = {
     "sac": Target("steer/rl/sac.py", ("tests/steer/rl/test_sac.py",), isolation="forkserver"),
     "relabel_events": Target("relabel/events.py", ("tests/relabel/test_events.py",)),
     "relabel_anchors": Target("relabel/anchors.py", ("tests/relabel/test_anchors.py",)),
-    "relabel_templates": Target("relabel/templates.py", ("tests/relabel/test_language.py",)),
+    "relabel_templates": Target(
+        "relabel/templates.py", ("tests/relabel/test_language.py", "tests/relabel/test_parse_instruction.py")
+    ),
     "sandbox": Target("skills_api/sandbox.py", ("tests/skills_api/test_sandbox.py",)),
     "server_auth": Target("skills_api/server.py", ("tests/skills_api/test_server.py",)),
     "policy_decoding": Target(
         "steer/policies/steer_policy/modeling_steer_policy.py",
-        ("tests/steer/test_policy.py",),
+        ("tests/steer/policies/steer_policy/test_modeling_steer_policy.py",),
         isolation="forkserver",
     ),
 }

@@ -408,17 +408,10 @@ def grasp(
     name: str,
     approach: str,
     style: Style,
-    take_over: bool = False,
     side: str | None = None,
 ) -> Iterator[np.ndarray]:
     """Approach object ``name`` along ``approach`` (from ``side``, if named: :func:`approach_vector`) with the
-    gripper open and close on it.
-
-    ``take_over``: the hand was left where it is by a learner (a roll-in). If it is already turned to the
-    approach and near its line, the script skips the way there (rising, turning) and goes on from here,
-    labeled by :func:`approach_label` with ``recover``: rising first would teach the learner to leave the object at the
-    very states where it should correct a centimetre and close.
-    """
+    gripper open and close on it."""
     kind = env.specs[name].kind
     if approach not in KIND_APPROACHES[kind] and not (is_lying(env, name) and approach == "top-down"):
         raise SceneError(
@@ -440,9 +433,6 @@ def grasp(
             pre[2] = max(pre[2], point[2] + 0.06)
         return pre
 
-    if take_over and _near_the_approach(env.last_obs, point, rot, standoff):
-        yield from _final_approach(env, name, approach, rot, style, pre_grasp, recovery=True, side=side)
-        return
     pre = pre_grasp(point)
     toward = approach_label(point, rot, pre)
     above = env.last_obs["eef_pos"].copy()
@@ -472,25 +462,14 @@ def _final_approach(
     rot: np.ndarray,
     style: Style,
     pre_grasp: Callable[[np.ndarray], np.ndarray],
-    recovery: bool = False,
     side: str | None = None,
 ) -> Iterator[np.ndarray]:
-    """From about the pre-grasp pose (``recovery``: from near the approach line), move in and close."""
+    """From about the pre-grasp pose, move in and close."""
     # Look again before the final approach: the object may have been nudged or rolled meanwhile.
     point, _ = grasp_pose(env, name, approach, side)
     pre = pre_grasp(point)
-    if recovery:
-        # execute the memoryless recovery itself, a step at a time, until lined up within a centimetre
-        toward = approach_label(point, rot, pre, recover=True)
-        for _ in range(150):
-            back, lateral, turned = _grasp_offsets(env.last_obs, point, rot)
-            if back < 0.01 and lateral < 0.01 and turned < 0.15:
-                break
-            goal, goal_rot = toward(env.last_obs)  # one step towards it: its own action is the label
-            yield from servo(env, goal, goal_rot, -1.0, style, pos_tol=1e-4, rot_tol=1e-3, max_steps=1)
-    else:
-        toward = approach_label(point, rot, pre)
-        yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
+    toward = approach_label(point, rot, pre)
+    yield from servo(env, pre, rot, -1.0, style, pos_tol=0.006, max_steps=40, label_target=toward)
     yield from move_linear(env, point, rot, -1.0, style, speed=min(style.speed, 0.5))
     yield from hold(env, 1.0, 10)
     if env.geometry[name].wall_thickness is not None:
@@ -511,20 +490,15 @@ def _grasp_offsets(obs: dict, point: np.ndarray, rot: np.ndarray) -> tuple[float
     return back, lateral, float(np.linalg.norm(_rotation_error(obs["eef_quat"], rot)))
 
 
-def approach_label(
-    point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015, recover: bool = False
-) -> LabelTarget:
+def approach_label(point: np.ndarray, rot: np.ndarray, pre: np.ndarray, step: float = 0.015) -> LabelTarget:
     """The memoryless expert of a grasp's final approach: once lined up, go in; otherwise go to ``pre``.
 
     The script itself works in phases (settle at the pre-grasp pose, then move in), so at the pre-grasp
     pose its own action depends on the phase: near zero while settling, inwards after. A state policy
     averages the two and creeps (a side grasp stalled 11-13 cm short for 300 steps). Labeled with this
     function instead, a hand on the approach line (within 1 cm of it, no further out than ``pre``, turned
-    within 0.15 rad) is always told to advance ``step`` along the line, as :func:`move_linear` does.
-
-    ``recover``: for a hand a learner left near the line (``grasp(take_over=True)``), an off-line hand is
-    not sent back to ``pre`` but, while still clear of the object (more than 4 cm out), onto the line at its
-    depth, and with the fingers already around the object, out along the approach until it is clear.
+    within 0.15 rad) is always told to advance ``step`` along the line, as :func:`move_linear` does; any
+    other hand is sent to ``pre``.
     """
     a = rot[:, 2]
     standoff = float(np.dot(point - pre, a))
@@ -533,20 +507,9 @@ def approach_label(
         back, lateral, turned = _grasp_offsets(obs, point, rot)
         if lateral < 0.01 and -0.005 < back < standoff + 0.01 and turned < 0.15:
             return point - a * max(back - step, 0.0), rot
-        if not recover:
-            return pre, rot
-        if back > 0.04:
-            return point - a * min(back, standoff), rot
-        return obs["eef_pos"] - a * step, rot
+        return pre, rot
 
     return target
-
-
-def _near_the_approach(obs: dict, point: np.ndarray, rot: np.ndarray, standoff: float) -> bool:
-    """Whether a hand is turned to the approach (within 0.3 rad) and within 4 cm of its line, not past the
-    grasp point and no further out than 3 cm beyond the pre-grasp pose."""
-    back, lateral, turned = _grasp_offsets(obs, point, rot)
-    return turned < 0.3 and lateral < 0.04 and -0.005 < back < standoff + 0.03
 
 
 def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Iterator[np.ndarray]:

@@ -5,8 +5,8 @@ allocator hands the free top of its heap back to the kernel once more than its t
 and gives blocks above its mmap threshold mappings of their own, unmapped when freed; so step after step
 the kernel maps those pages in again. Raising both thresholds, and the padding the heap grows by, keeps the
 pages mapped. What is computed does not change (the same weights bit for bit, tested on the recipe's first
-stage), only the memory the process keeps (its peak, which it reached anyway). Measured on the 2-core VM
-(session 38): a SAC update of the 10-critic ensemble (batch 256) page-faulted about 4,000 times and ran
+stage), only the memory the process keeps (its peak, which it reached anyway). Measured on a 2-core VM:
+a SAC update of the 10-critic ensemble (batch 256) page-faulted about 4,000 times and ran
 8.3-11.1 updates/s, kept 10.8-13.9; ``steer train``'s 10,000 steps of the recipe's first stage 785.6 s,
 kept 772.5 s (run side by side: its step faults less, as its data loading has already raised the
 thresholds glibc adjusts by itself).

@@ -14,7 +14,7 @@ def _rate(rows: list[dict], *keys: str) -> float:
 def summarize_steerability(rows: list[dict]) -> dict[str, Any]:
     """Match rate, grasp rate, their conjunction, per-case match and the commanded x executed confusion.
 
-    ``match_rate`` is the issue's measure: the approach the wrist had when the gripper was first commanded
+    ``match_rate`` is the steerability measure: the approach the wrist had when the gripper was first commanded
     closed, whether or not the object ended up between the fingers. ``held_match_rate`` also requires the
     object held at the end (the physics checker: both finger pads in contact); it is the stricter figure,
     though the checker misses the bowl's rim grasp (the scripted oracle scores 0/3 on it).

@@ -8,7 +8,6 @@ import pytest
 from sim_scenes import SceneError
 from sim_scenes.demonstrators import Task, parse_task, run_demo
 from sim_scenes.tabletop import TabletopEnv
-from steer_common.rotations import matrix_to_quat
 
 SEEDS = range(20)
 
@@ -301,22 +300,3 @@ def test_primitive_detector_follows_the_scripted_pour(env):
         assert done[arg if primitive == "reorient" else primitive](detector), (primitive, arg)
     with pytest.raises(ValueError, match="valid: horizontal, vertical"):
         PrimitiveDetector(env, "reorient", "pink cup", "sideways")
-
-
-def test_the_recovery_label_corrects_onto_the_line_outside_the_object_and_backs_out_inside():
-    from sim_scenes import scripted
-
-    rot = scripted.gripper_frame(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))  # approach along +x
-    point = np.array([0.5, 0.0, 0.9])
-    pre = point - rot[:, 2] * 0.12
-    label = scripted.approach_label(point, rot, pre, recover=True)
-
-    def obs_at(p):
-        return {"eef_pos": np.asarray(p, float), "eef_quat": matrix_to_quat(rot)}
-
-    ahead, _ = label(obs_at(point + [-0.06, 0.002, 0]))  # lined up, 6 cm out: advance along the line
-    assert ahead[0] > 0.5 - 0.06 and abs(ahead[1]) < 1e-9
-    onto, _ = label(obs_at(point + [-0.06, 0.025, 0]))  # 2.5 cm off, clear of the object: back onto the line
-    np.testing.assert_allclose(onto, point + [-0.06, 0, 0], atol=1e-9)
-    out, _ = label(obs_at(point + [-0.02, 0.025, 0]))  # off the line with the fingers around it: back out
-    np.testing.assert_allclose(out, point + [-0.02 - 0.015, 0.025, 0], atol=1e-9)

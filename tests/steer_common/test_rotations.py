@@ -11,7 +11,6 @@ import pytest
 from steer_common.rotations import (
     approach_side,
     axis_angle_to_matrix,
-    axis_angle_to_quat,
     euler_to_matrix,
     matrix_to_axis_angle,
     matrix_to_quat,
@@ -21,7 +20,6 @@ from steer_common.rotations import (
     quat_wxyz_to_xyzw,
     quat_xyzw_to_wxyz,
     rot6d_to_matrix,
-    rotate_vector,
 )
 
 S = math.sqrt(0.5)
@@ -57,7 +55,6 @@ _F32_CASES = [
     (matrix_to_quat, quat_to_matrix(_random_quats(4, 22, 0))),
     (axis_angle_to_matrix, np.array([[0.3, -1.1, 0.7], [2.0, 0.5, 0.1]])),
     (quat_to_axis_angle, _random_quats(4, 23, 1)),
-    (axis_angle_to_quat, np.array([[0.3, -1.1, 0.7], [2.0, 0.5, 0.1]])),
     (euler_to_matrix, np.array([[0.3, -1.1, 0.7], [2.0, 0.5, 0.1]])),
     (rot6d_to_matrix, np.array([[0.3, -1.1, 0.7, 2.0, 0.5, 0.1]])),
 ]
@@ -76,9 +73,6 @@ def test_float32_products_are_float64():
     out = quat_multiply(a, b)
     assert out.dtype == np.float64
     np.testing.assert_allclose(out, quat_multiply(a.astype(np.float64), b.astype(np.float64)), atol=1e-14)
-    m = quat_to_matrix(a).astype(np.float32)
-    v = np.array([0.1, 0.2, 0.3], np.float32)
-    assert rotate_vector(m, v).dtype == np.float64
 
 
 @pytest.mark.parametrize(
@@ -154,8 +148,6 @@ def test_axis_angle_conversions_round_trip_with_angles_up_to_pi():
     angle = rng.uniform(0.01, np.pi - 0.01, (50, 1))
     v = axis * angle
     np.testing.assert_allclose(matrix_to_axis_angle(axis_angle_to_matrix(v)), v, atol=1e-9)
-    np.testing.assert_allclose(quat_to_axis_angle(axis_angle_to_quat(v)), v, atol=1e-12)
-    np.testing.assert_allclose(quat_to_matrix(axis_angle_to_quat(v)), axis_angle_to_matrix(v), atol=1e-12)
 
 
 def test_quat_to_axis_angle_sign_and_edge_cases():
@@ -167,13 +159,6 @@ def test_quat_to_axis_angle_sign_and_edge_cases():
     np.testing.assert_array_equal(quat_to_axis_angle([0.0, 0, 0, -1]), [0, 0, 0])
     tiny = quat_to_axis_angle([0, 5e-8, 0, 1])  # half-angle sine above the 1e-12 guard
     np.testing.assert_allclose(tiny, [0, 1e-7, 0], rtol=1e-6)
-
-
-def test_axis_angle_to_quat_known():
-    np.testing.assert_allclose(axis_angle_to_quat([np.pi / 2, 0, 0]), [S, 0, 0, S], atol=1e-12)
-    np.testing.assert_allclose(axis_angle_to_quat([0, 0, np.pi]), [0, 0, 1, 0], atol=1e-12)
-    np.testing.assert_array_equal(axis_angle_to_quat([0.0, 0, 0]), [0, 0, 0, 1])
-    np.testing.assert_allclose(axis_angle_to_quat([0, 2e-7, 0]), [0, 1e-7, 0, 1], rtol=1e-9, atol=1e-15)
 
 
 def test_euler_extrinsic_and_intrinsic_orders():
@@ -216,13 +201,6 @@ def test_rot6d_gram_schmidt():
     m = axis_angle_to_matrix(np.array([[0.3, -0.4, 1.2], [2.0, 0.1, -0.5]]))
     r6 = np.concatenate([m[..., :, 0] * 3.0, m[..., :, 1] + 0.5 * m[..., :, 0]], axis=-1)
     np.testing.assert_allclose(rot6d_to_matrix(r6), m, atol=1e-12)
-
-
-def test_rotate_vector_single_and_batched():
-    np.testing.assert_allclose(rotate_vector(RZ90, [1, 0, 0]), [0, 1, 0], atol=1e-12)
-    ms = np.stack([RX90, RY90])
-    np.testing.assert_allclose(rotate_vector(ms, [0, 0, 1]), [[0, -1, 0], [1, 0, 0]], atol=1e-12)
-    np.testing.assert_allclose(rotate_vector(ms, [[0, 1, 0], [1, 0, 0]]), [[0, 0, 1], [0, 0, -1]], atol=1e-12)
 
 
 def test_quat_multiply_composes_rotations_b_first():
