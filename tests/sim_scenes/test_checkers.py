@@ -25,7 +25,7 @@ from sim_scenes.checkers import (
     up_axis,
 )
 from sim_scenes.tabletop import TABLE_TOP_Z
-from steer_common.rotations import axis_angle_to_quat
+from steer_common.rotations import axis_angle_to_matrix, matrix_to_quat
 
 H, R = 0.12, 0.04  # the cup's height and radius: distinct, so a rule that mixes them up shows
 UPRIGHT_Z = TABLE_TOP_Z + H / 2
@@ -33,7 +33,7 @@ LYING_Z = TABLE_TOP_Z + R
 
 
 def _quat_tilted(deg: float, axis: tuple[float, float, float] = (1.0, 0.0, 0.0)) -> np.ndarray:
-    return axis_angle_to_quat(np.deg2rad(deg) * np.asarray(axis))
+    return matrix_to_quat(axis_angle_to_matrix(np.deg2rad(deg) * np.asarray(axis)))
 
 
 @dataclass

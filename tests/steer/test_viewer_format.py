@@ -53,15 +53,15 @@ def test_rollout_round_trip(recorded):
 
 def test_recorded_joints_reproduce_the_recorded_end_effector(recorded):
     """Forward kinematics of the recorded joint angles on the cached arm chain lands on the recorded eef pose."""
-    from steer.viewer.app import xyzw_to_wxyz
     from steer.viewer.geometry import arm_kinematics
+    from steer_common.rotations import quat_xyzw_to_wxyz
 
     path, _, geo = recorded
     ep = load_episode(path)
     poses = arm_kinematics(geo.arm, ep.joint_pos)
     assert poses.link_pos.shape == (ep.n_frames, 7, 3) and poses.link_wxyz.shape == (ep.n_frames, 7, 4)
     np.testing.assert_allclose(poses.grip_pos, ep.eef_pos, atol=2e-3)  # float32 joints: sub-mm
-    dots = np.abs(np.sum(poses.grip_wxyz * xyzw_to_wxyz(ep.eef_quat), axis=1))
+    dots = np.abs(np.sum(poses.grip_wxyz * quat_xyzw_to_wxyz(ep.eef_quat), axis=1))
     assert dots.min() > 0.9999, dots.min()
     # Link 1 turns about the base's vertical axis only; link 7 moves with the hand.
     assert np.ptp(poses.link_pos[:, 0], axis=0).max() < 1e-6
