@@ -47,9 +47,9 @@ from relabel.events import (
     segment_episodes,
 )
 from relabel.profiles import Profile, check_profile_fits, load_profile
-from relabel.templates import parse_original_task
 from steer_common.errors import DatasetIOError
 from steer_common.lerobot_io import DatasetLayout, episode_bounds, open_layout, read_columns
+from steer_common.tasks import parse_original_task
 
 STEER_DIR = "steer"
 SEGMENTS_FILE = "segments.jsonl"

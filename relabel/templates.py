@@ -1,8 +1,8 @@
 """Instruction templates: the one source of truth for the language the policy is trained on.
 
 The relabeler writes these strings into datasets, the policy is trained on them, and the skill API turns each
-call back into exactly the same string. Original (coarse, RT-1-style) task templates live here too, with a
-parser that recovers the object names from them.
+call back into exactly the same string. Original (coarse, RT-1-style) tasks are built here from the vocabulary
+in :mod:`steer_common.tasks` (which also parses them).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import re
 from dataclasses import dataclass
 
 from steer_common.rotations import SIDES
+from steer_common.tasks import ORIGINAL_TASKS
 
 #: Grasp approaches the API and the relabeler know, with the phrase used in instructions.
 APPROACH_PHRASES: dict[str, str] = {
@@ -105,30 +106,7 @@ def primitive_instruction(primitive: str, obj: str, arg: str | None = None, side
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Original (coarse) tasks, as in RT-1's data.
-
-ORIGINAL_TASKS: dict[str, str] = {
-    "pick": "pick {obj}",
-    "knock_over": "knock {obj} over",
-    "place_upright": "place {obj} upright",
-    "move_near": "move {obj} near {obj2}",
-}
-
-_ORIGINAL_PATTERNS: list[tuple[str, re.Pattern[str]]] = [
-    ("knock_over", re.compile(r"^knock (?:the )?(?P<obj>.+?) over$")),
-    ("place_upright", re.compile(r"^place (?:the )?(?P<obj>.+?) upright$")),
-    ("move_near", re.compile(r"^move (?:the )?(?P<obj>.+?) near (?:the )?(?P<obj2>.+)$")),
-    ("pick", re.compile(r"^pick(?: up)? (?:the )?(?P<obj>.+?)(?: from .+)?$")),
-]
-
-
-@dataclass(frozen=True)
-class ParsedTask:
-    """An original task string split into its kind and object names."""
-
-    kind: str
-    obj: str
-    obj2: str | None = None
+# Original (coarse) tasks, as in RT-1's data: the vocabulary and its parser are steer_common.tasks's.
 
 
 def original_task(kind: str, obj: str, obj2: str | None = None) -> str:
@@ -138,16 +116,6 @@ def original_task(kind: str, obj: str, obj2: str | None = None) -> str:
     if kind == "move_near" and not obj2:
         raise TemplateError("move_near needs a second object (obj2)")
     return ORIGINAL_TASKS[kind].format(obj=obj, obj2=obj2)
-
-
-def parse_original_task(task: str) -> ParsedTask | None:
-    """Recover kind and object names from a coarse task string, or ``None`` if it fits no template."""
-    text = " ".join(task.strip().lower().rstrip(".").split())
-    for kind, pattern in _ORIGINAL_PATTERNS:
-        m = pattern.match(text)
-        if m:
-            return ParsedTask(kind, m.group("obj"), m.groupdict().get("obj2"))
-    return None
 
 
 # ---------------------------------------------------------------------------------------------------------
