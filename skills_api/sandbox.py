@@ -266,6 +266,12 @@ class _Validator(ast.NodeVisitor):
             self.refuse(node, f"operator {type(node.op).__name__} is not allowed; allowed: + - * / // %")
         self.generic_visit(node)
 
+    def visit_AugAssign(self, node: ast.AugAssign) -> None:
+        # the guard rewrites ``x op= v`` as ``x = x op v``: the same operator rule, a plain name only
+        if type(node.op) not in _BINOPS:
+            self.refuse(node, f"operator {type(node.op).__name__} is not allowed; allowed: + - * / // %")
+        self.generic_visit(node)
+
     def visit_FormattedValue(self, node: ast.FormattedValue) -> None:
         if node.format_spec is not None:
             self.refuse(node, "format specifications in f-strings are not allowed: use round() or str()")
@@ -333,6 +339,10 @@ def validate(
             )
     if v.problems:
         raise ProgramRejected(sorted(set(v.problems), key=_line_key))
+    try:  # what only the compiler refuses ('break' outside a loop): refused here, not when run
+        compile(tree, FILENAME, "exec", dont_inherit=True)
+    except SyntaxError as err:
+        raise ProgramRejected([f"line {err.lineno}: syntax error: {err.msg}"]) from None
     return tree
 
 

@@ -550,3 +550,30 @@ def test_result_fields_are_readable_only_on_results(value: str, kind: str) -> No
     )
     run, _ = _run_default("o = objects()[0]\nprint(o.name, o.kind, o.upright)")
     assert run.output == ["pink cup cup True"]
+
+
+# What validation approves, execution runs: the compiler's own refusals and augmented assignment's operators
+# are refused before anything runs (before, `break` passed validation and failed at compile time, and
+# `x **= 3` passed and then failed inside the guard).
+@pytest.mark.parametrize(
+    ("program", "problem"),
+    [
+        ("break", "line 1: syntax error: 'break' outside loop"),
+        ("x = 1\nif x:\n    continue", "line 3: syntax error: 'continue' not properly in loop"),
+        ("x = 2\nx **= 3", "line 2: operator Pow is not allowed; allowed: + - * / // %"),
+        ("x = 2\nx <<= 3", "line 2: operator LShift is not allowed; allowed: + - * / // %"),
+        ("x = 2\nx @= 3", "line 2: operator MatMult is not allowed; allowed: + - * / // %"),
+    ],
+)
+def test_validation_refuses_what_execution_would(program: str, problem: str) -> None:
+    with pytest.raises(ProgramRejected) as info:
+        validate(program)
+    assert info.value.problems == [problem]
+    with pytest.raises(ProgramRejected):
+        run_program(program, {})
+
+
+@pytest.mark.parametrize("op", ["+", "-", "*", "/", "//", "%"])
+def test_allowed_augmented_assignments_validate_and_run(op: str) -> None:
+    run = run_program(f"x = 7\nx {op}= 2\nprint(x)", {})
+    assert run.completed and run.output == [str(eval(f"7 {op} 2"))]
