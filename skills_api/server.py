@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, FastAPI, Header, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, Field
 
@@ -49,6 +50,12 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 # --------------------------------------------------------------------------------------------------------
 # Models
+
+
+#: Longest object name (or other short word) and task text the server accepts: longer is a 422, never echoed.
+MAX_NAME_CHARS, MAX_TASK_CHARS = 100, 1000
+Name = Annotated[str, Field(max_length=MAX_NAME_CHARS)]
+TaskText = Annotated[str, Field(max_length=MAX_TASK_CHARS)]
 
 
 class ObjectModel(BaseModel):
@@ -89,33 +96,35 @@ class CallResultModel(BaseModel):
 
 
 class ResetRequest(BaseModel):
-    seed: int | None = 0
-    lying: list[str] = Field(default_factory=list, description="objects to lay on their side")
+    seed: int | None = Field(0, ge=0, le=2**32 - 1)
+    lying: list[Name] = Field(default_factory=list, max_length=16, description="objects to lay on their side")
 
 
 class GraspRequest(BaseModel):
-    object: str = Field(examples=["pink cup"])
-    approach: str = Field("top-down", examples=["side"])
-    side: str | None = Field(None, examples=["left"])
+    object: Name = Field(examples=["pink cup"])
+    approach: Name = Field("top-down", examples=["side"])
+    side: Name | None = Field(None, examples=["left"])
 
 
 class ObjectRequest(BaseModel):
-    object: str = Field(examples=["pink cup"])
+    object: Name = Field(examples=["pink cup"])
 
 
 class ReorientRequest(BaseModel):
-    object: str = Field(examples=["pink cup"])
-    to: str = Field(examples=["horizontal"])
+    object: Name = Field(examples=["pink cup"])
+    to: Name = Field(examples=["horizontal"])
 
 
 class PlaceRequest(BaseModel):
-    object: str = Field(examples=["pink cup"])
-    near: str | None = None
+    object: Name = Field(examples=["pink cup"])
+    near: Name | None = None
 
 
 class ProgramRequest(BaseModel):
     source: str = Field(description="program text (checked by the sandbox before anything runs)")
-    task: str | None = Field(None, description="task description, for the success check and the recording")
+    task: TaskText | None = Field(
+        None, description="task description, for the success check and the recording"
+    )
     stop_on_failure: bool = True
 
 
@@ -134,9 +143,9 @@ class ProgramResponse(BaseModel):
 
 
 class TaskRequest(BaseModel):
-    task: str = Field(examples=["pour the balls from the pink cup into the bowl"])
-    planner: str = Field("stub", description="stub or openai")
-    seed: int | None = 0
+    task: TaskText = Field(examples=["pour the balls from the pink cup into the bowl"])
+    planner: Name = Field("stub", description="stub or openai")
+    seed: int | None = Field(0, ge=0, le=2**32 - 1)
     record: bool = False
 
 
@@ -157,7 +166,7 @@ class RecordingStart(BaseModel):
     name: str = Field(
         description="rollout directory name under the server's record directory ([A-Za-z0-9_.-])"
     )
-    task: str | None = None
+    task: TaskText | None = None
 
 
 class RecordingStop(BaseModel):
@@ -285,7 +294,7 @@ class RobotService:
         try:
             return self._executor.submit(fn).result()
         except Exception as err:
-            self.last_error = f"{type(err).__name__}: {err}"
+            self.last_error = f"{type(err).__name__}: {err}"[:300]
             raise
         finally:
             self.command, self.since = None, None
@@ -322,7 +331,7 @@ def _call_model(result: Any) -> CallResultModel:
     return CallResultModel.model_validate(result.to_dict())
 
 
-_SAFE_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_.-]{1,100}")  # fullmatch: no trailing newline
 
 
 class _HTTPError(Exception):
@@ -364,6 +373,18 @@ async def _skills_error(request: Request, err: SkillsApiError) -> JSONResponse:
 
 async def _http_error(request: Request, err: _HTTPError) -> JSONResponse:
     return JSONResponse(ErrorModel(error=err.error, detail=err.detail).model_dump(), err.status)
+
+
+async def _invalid_request(request: Request, err: RequestValidationError) -> JSONResponse:
+    """A request the schema refuses: 422 with the documented error body, naming each field (the input itself
+    is not echoed: it may be megabytes)."""
+    problems = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in err.errors()]
+    return JSONResponse(
+        ErrorModel(
+            error="InvalidRequest", detail="; ".join(problems)[:1000], problems=problems[:20]
+        ).model_dump(),
+        422,
+    )
 
 
 @contextlib.asynccontextmanager
@@ -513,12 +534,23 @@ def task(req: TaskRequest, request: Request, service: ServiceDep) -> TaskRespons
 @robot_routes.post("/recording/start")
 def recording_start(req: RecordingStart, service: ServiceDep) -> RecordingResponse:
     """Record the following calls into ``<record_dir>/<name>``."""
-    if not _SAFE_NAME.match(req.name) or req.name in (".", ".."):
+    if not _SAFE_NAME.fullmatch(req.name) or not req.name.strip("."):
+        shown = req.name if len(req.name) <= MAX_NAME_CHARS else req.name[:MAX_NAME_CHARS] + "..."
         raise _HTTPError(
-            422, "InvalidName", f"recording name {req.name!r} must match [A-Za-z0-9_.-]{{1,100}}"
+            422,
+            "InvalidName",
+            f"recording name {shown!r} must be 1-100 of A-Z a-z 0-9 _ . - and not only dots",
         )
     path = service.record_dir / req.name
-    service.run("recording/start", lambda s: s.start_recording(path, task=req.task, planner="http"))
+    if path.exists():
+        raise _HTTPError(409, "RecordingExists", f"a rollout named {req.name!r} exists; pick another name")
+
+    def start(s: Session) -> None:
+        if s.recording:
+            raise _HTTPError(409, "AlreadyRecording", "a recording is running; POST /recording/stop first")
+        s.start_recording(path, task=req.task, planner="http")
+
+    service.run("recording/start", start)
     return RecordingResponse(recording=True)
 
 
@@ -585,6 +617,7 @@ def create_app(
     app.state.planner_kwargs = planner_kwargs or {}
     app.add_exception_handler(SkillsApiError, _skills_error)
     app.add_exception_handler(_HTTPError, _http_error)
+    app.add_exception_handler(RequestValidationError, _invalid_request)
     app.include_router(public_routes)
     app.include_router(robot_routes)
     return app

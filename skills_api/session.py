@@ -204,9 +204,13 @@ class Session:
 
         ``options``: ``{"lying": [names]}`` lays objects down, ``{"positions": {name: (x, y)}}`` pins them.
         """
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise InvalidCall(f"seed must be a non-negative whole number or None, got {seed!r}")
         if self._env is None:
             self._needs_reset = False
             _ = self.env
+        for name in (options or {}).get("lying", []):
+            self._check_object(name, "object to lay down")
         self._needs_reset = False
         self.seed = seed
         self._env.reset(seed=seed, options=options)
@@ -254,6 +258,9 @@ class Session:
     def image(self, camera: str | None = None, size: int | None = None) -> np.ndarray:
         """An RGB image (H, W, 3 uint8) of the scene from ``camera`` (default the config's)."""
         env = self.env
+        cameras = env.sim.model.camera_names
+        if camera is not None and camera not in cameras:
+            raise InvalidCall(f"unknown camera {camera!r}; cameras: {', '.join(cameras)}")
         if getattr(env.sim, "_render_context_offscreen", None) is None:
             from robosuite.utils.binding_utils import MjRenderContextOffscreen
 

@@ -256,3 +256,41 @@ def test_program_runs_through_the_sandbox(server: httpx.Client) -> None:
     assert body["output"] == ["4 pink cup"]
     assert body["calls"][0]["instruction"] == "place the pink cup near the blue bowl"
     assert body["calls"][0]["line"] == 3
+
+
+def test_bad_inputs_are_4xx_with_the_error_body(server: httpx.Client) -> None:
+    """Each of these answered 500 (or 200) before: bad seeds, unknown names, a path as a camera, recording
+    names the old pattern let through, a second recording, a rollout that would be overwritten."""
+
+    def refused(r: httpx.Response, status: int, error: str, fragment: str = "") -> None:
+        body = r.json()
+        assert (r.status_code, body["error"]) == (status, error), body
+        assert fragment in body["detail"], body["detail"]
+
+    refused(server.post("/reset", json={"seed": -1}), 422, "InvalidRequest", "seed: Input should be greater")
+    refused(server.post("/reset", json={"lying": ["unicorn"]}), 400, "UnknownObjectError", "'pink cup'")
+    path = server.get("/scene/image", params={"camera": "../../etc/passwd"})
+    refused(path, 400, "InvalidCall", "cameras: frontview, birdview, agentview")
+    for name in ("...", "rollout\n", "a" * 101, ""):
+        refused(server.post("/recording/start", json={"name": name}), 422, "InvalidName", "not only dots")
+    server.post("/reset", json={"seed": 0})
+    assert server.post("/recording/start", json={"name": "twice"}).status_code == 200
+    refused(server.post("/recording/start", json={"name": "other"}), 409, "AlreadyRecording", "/recording/stop")
+    server.post("/recording/stop", json={"success": None})
+    refused(server.post("/recording/start", json={"name": "twice"}), 409, "RecordingExists", "'twice' exists")
+
+
+def test_huge_strings_are_refused_before_work_and_never_echoed(server: httpx.Client) -> None:
+    huge = "x" * 5_000_000
+    for route, body in (
+        ("/grasp", {"object": huge}),
+        ("/task", {"task": huge}),
+        ("/program", {"source": "print(1)", "task": huge}),
+    ):
+        r = server.post(route, json=body)
+        assert r.status_code == 422 and r.json()["error"] == "InvalidRequest", route
+        assert len(r.content) < 2000, route
+    long_name = "y" * 100  # at the limit: accepted by the schema, refused as unknown, echoed in full
+    r = server.post("/grasp", json={"object": long_name})
+    assert r.status_code == 400 and long_name in r.json()["detail"]
+    assert len(server.get("/status").json()["last_error"]) <= 300
