@@ -178,7 +178,8 @@ class ProgramRun:
 
     Attributes:
         calls: results of the API calls that changed the robot (grasp, lift, reorient, place), in order.
-        output: lines the program printed.
+        output: lines the program printed, one per ``print`` call, control characters escaped
+            (:func:`printable`).
         completed: it ran to its end without error, budget stop or failure stop.
         error: why it stopped early (a budget, a failed call with ``stop_on_failure``, an API error, a
             Python error in the program), with the line; None when completed.
@@ -285,6 +286,15 @@ class _Validator(ast.NodeVisitor):
     def visit_Constant(self, node: ast.Constant) -> None:
         if isinstance(node.value, bytes):
             self.refuse(node, "bytes literals are not allowed")
+
+
+def printable(text: str) -> str:
+    """``text`` as one line with no control characters: newlines, escapes (ANSI colours, OSC 52 clipboard
+    writes) and other non-printing characters written as Python escapes (``\\n``, ``\\x1b``), so that a
+    program's output can never start a line of its own or drive the terminal."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def validate(
@@ -465,8 +475,8 @@ class _Runtime:
         return r
 
     def print_(self, *args: Any) -> None:
-        text = " ".join(str(a) for a in args)
-        self.run.output.append(text[: self.limits.max_len])
+        text = " ".join(str(a) for a in args)[: self.limits.max_len]
+        self.run.output.append(printable(text))
 
     def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         """``fn`` under the call budget, tagged with the calling program line, its results recorded."""

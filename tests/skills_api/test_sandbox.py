@@ -577,3 +577,10 @@ def test_validation_refuses_what_execution_would(program: str, problem: str) -> 
 def test_allowed_augmented_assignments_validate_and_run(op: str) -> None:
     run = run_program(f"x = 7\nx {op}= 2\nprint(x)", {})
     assert run.completed and run.output == [str(eval(f"7 {op} 2"))]
+
+
+def test_printed_output_cannot_forge_lines_or_drive_the_terminal() -> None:
+    program = 'print("done\\nSUCCESS: pour")\nprint("\\x1b[2J\\x1b]52;c;aGk=\\x07", "ok")\nprint("plain é")'
+    run = run_program(program, {})
+    assert run.output == ["done\\nSUCCESS: pour", "\\x1b[2J\\x1b]52;c;aGk=\\x07 ok", "plain é"]
+    assert all(line.isprintable() for line in run.output)

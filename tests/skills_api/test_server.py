@@ -275,7 +275,9 @@ def test_bad_inputs_are_4xx_with_the_error_body(server: httpx.Client) -> None:
         refused(server.post("/recording/start", json={"name": name}), 422, "InvalidName", "not only dots")
     server.post("/reset", json={"seed": 0})
     assert server.post("/recording/start", json={"name": "twice"}).status_code == 200
-    refused(server.post("/recording/start", json={"name": "other"}), 409, "AlreadyRecording", "/recording/stop")
+    refused(
+        server.post("/recording/start", json={"name": "other"}), 409, "AlreadyRecording", "/recording/stop"
+    )
     server.post("/recording/stop", json={"success": None})
     refused(server.post("/recording/start", json={"name": "twice"}), 409, "RecordingExists", "'twice' exists")
 
