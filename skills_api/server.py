@@ -588,6 +588,7 @@ def create_app(
     record_dir: str | Path = "rollouts",
     planner_kwargs: dict[str, Any] | None = None,
     locomotion_factory: Callable[[str], LocomotionSkill] | None = None,
+    allowed_hosts: tuple[str, ...] | None = None,
 ) -> FastAPI:
     """The FastAPI app over one robot session.
 
@@ -598,6 +599,9 @@ def create_app(
         planner_kwargs: keyword arguments for planners made by ``/task`` (e.g. an OpenAI config).
         locomotion_factory: builds the :class:`LocomotionSkill` of a suite for ``/locomotion/*`` (once per
             suite, on first use; default ``LocomotionSkill(suite)``, the shipped behaviors).
+        allowed_hosts: host names requests may address (the ``Host`` header, port aside); others get a 400.
+            Default: without a token only the loopback names (:data:`LOOPBACK_HOSTS`), so a web page
+            cannot reach a token-less server by DNS rebinding; with a token any host.
     """
     if isinstance(session_factory, Session):
         existing = session_factory
@@ -618,9 +622,34 @@ def create_app(
     app.add_exception_handler(SkillsApiError, _skills_error)
     app.add_exception_handler(_HTTPError, _http_error)
     app.add_exception_handler(RequestValidationError, _invalid_request)
+    if allowed_hosts is None and token is None:
+        allowed_hosts = LOOPBACK_HOSTS
+    if allowed_hosts is not None:
+        app.middleware("http")(_host_check(frozenset(allowed_hosts)))
     app.include_router(public_routes)
     app.include_router(robot_routes)
     return app
+
+
+def _host_name(host: str) -> str:
+    """``[::1]:8765`` -> ``::1``, ``localhost:8765`` -> ``localhost``."""
+    if host.startswith("["):
+        return host[1 : host.find("]")]
+    return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+def _host_check(allowed: frozenset[str]) -> Callable[..., Any]:
+    async def check(request: Request, call_next: Callable[..., Any]) -> Any:
+        name = _host_name(request.headers.get("host", ""))
+        if name not in allowed:
+            shown = name[:MAX_NAME_CHARS]
+            detail = (
+                f"host {shown!r} is not served here; address the server as {' or '.join(sorted(allowed))}"
+            )
+            return JSONResponse(ErrorModel(error="UntrustedHost", detail=detail).model_dump(), 400)
+        return await call_next(request)
+
+    return check
 
 
 def check_bind(host: str, token: str | None) -> None:

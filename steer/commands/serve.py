@@ -32,6 +32,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8765, help="port (default 8765)")
     p.add_argument("--token", default=None, help="bearer token clients must send (default: STEER_TOKEN)")
+    p.add_argument(
+        "--allowed-host",
+        action="append",
+        metavar="NAME",
+        help="a host name clients may address the server by (repeatable; default: without a token only "
+        "127.0.0.1, localhost and ::1, against DNS rebinding; with a token any)",
+    )
     p.add_argument("--scene", default="tabletop", help="scene preset (default tabletop)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first reset (default 0)")
     add_backend_arguments(p)
@@ -51,7 +58,10 @@ def run(args: argparse.Namespace) -> int:
         config = SessionConfig(
             scene=args.scene, seed=args.seed, backend=args.backend, checkpoint=args.checkpoint
         )
-        app = create_app(lambda: Session(config), token=token, record_dir=args.record_dir)
+        hosts = tuple(args.allowed_host) if args.allowed_host else None
+        app = create_app(
+            lambda: Session(config), token=token, record_dir=args.record_dir, allowed_hosts=hosts
+        )
     except SkillsApiError as err:
         print(f"steer serve: {err}", file=sys.stderr)
         return 2

@@ -296,3 +296,28 @@ def test_huge_strings_are_refused_before_work_and_never_echoed(server: httpx.Cli
     r = server.post("/grasp", json={"object": long_name})
     assert r.status_code == 400 and long_name in r.json()["detail"]
     assert len(server.get("/status").json()["last_error"]) <= 300
+
+
+def test_a_token_less_server_answers_only_its_loopback_names() -> None:
+    """DNS rebinding: a page on evil.example resolved to 127.0.0.1 sends ``Host: evil.example``."""
+    with BackgroundServer(create_app(_no_session)) as url:
+        port = url.rsplit(":", 1)[1]
+        for host, status in (
+            (f"127.0.0.1:{port}", 200),
+            (f"localhost:{port}", 200),
+            (f"[::1]:{port}", 200),
+            ("localhost", 200),
+            (f"evil.example:{port}", 400),
+            ("127.0.0.1.evil.example", 400),
+            ("", 400),
+        ):
+            r = httpx.get(f"{url}/health", headers={"Host": host})
+            assert r.status_code == status, host
+            if status == 400:
+                assert r.json()["error"] == "UntrustedHost" and "127.0.0.1" in r.json()["detail"]
+    # with a token, or with hosts named, the names are the caller's to choose
+    with BackgroundServer(create_app(_no_session, token=TOKEN)) as url:
+        assert httpx.get(f"{url}/health", headers={"Host": "robot.lab"}).status_code == 200
+    with BackgroundServer(create_app(_no_session, allowed_hosts=("robot.lab",))) as url:
+        assert httpx.get(f"{url}/health", headers={"Host": "robot.lab:80"}).status_code == 200
+        assert httpx.get(f"{url}/health").status_code == 400
