@@ -50,6 +50,8 @@ SAFE_BUILTIN_NAMES: tuple[str, ...] = (
     "bool",
 )
 CONSTANT_NAMES = ("True", "False", "None")
+#: The most digits ``round`` may round to, either way.
+MAX_ROUND_DIGITS = 100
 
 _FORBIDDEN_CALLS = {
     "exec": "running code from strings",
@@ -390,6 +392,16 @@ class _Guard(ast.NodeTransformer):
         call = ast.Call(ast.Name("_sb_getattr", ast.Load()), [node.value, ast.Constant(node.attr)], [])
         return ast.copy_location(call, node)
 
+    def visit_FormattedValue(self, node: ast.FormattedValue) -> ast.AST:
+        # an f-string's value is checked for its printed size before Python formats it
+        self.generic_visit(node)
+        node.value = ast.copy_location(ast.Call(ast.Name("_sb_text", ast.Load()), [node.value], []), node)
+        return node
+
+    def visit_JoinedStr(self, node: ast.JoinedStr) -> ast.AST:
+        self.generic_visit(node)
+        return ast.copy_location(ast.Call(ast.Name("_sb_size", ast.Load()), [node], []), node)
+
     def _tick(self, node: ast.For | ast.While) -> ast.AST:
         self.generic_visit(node)
         tick = ast.Expr(ast.Call(ast.Name("_sb_tick", ast.Load()), [], []))
@@ -445,8 +457,46 @@ class _Runtime:
             self.refuse_long()
         return value
 
+    def text(self, value: Any) -> Any:
+        """``value`` unchanged if its printed form fits :attr:`SandboxLimits.max_len`, measured before it is
+        built (a list of lists of lists is cheap to make and huge to print) from below: brackets,
+        separators, quotes and each scalar's own text."""
+        budget = [self.limits.max_len]
+
+        def spend(v: Any, nested: bool) -> None:
+            if isinstance(v, list | tuple | dict):
+                budget[0] -= 2 + 2 * max(len(v) - 1, 0)
+            elif isinstance(v, str):
+                budget[0] -= len(v) + 2 * nested
+            else:
+                budget[0] -= len(repr(v)) if isinstance(v, int | float | None) else 1
+            if budget[0] < 0:
+                self.refuse_long()
+            if isinstance(v, list | tuple):
+                for item in v:
+                    spend(item, True)
+            elif isinstance(v, dict):
+                for k, item in v.items():
+                    spend(k, True)
+                    spend(item, True)
+
+        spend(value, False)
+        return value
+
+    def str_(self, value: Any = "") -> str:
+        return str(self.text(value))
+
+    def round_(self, number: Any, ndigits: Any = None) -> Any:
+        # int rounding to -10**9 digits computes 10**(10**9): refused before it starts
+        if ndigits is not None and isinstance(ndigits, int) and abs(ndigits) > MAX_ROUND_DIGITS:
+            raise ProgramBudgetExceeded(f"round() to more than {MAX_ROUND_DIGITS} digits refused")
+        return round(number, ndigits)
+
     def binop(self, op: str, a: Any, b: Any) -> Any:
         fn = _BINOPS[getattr(ast, op)]
+        if op == "Mod" and isinstance(a, str):
+            # "%0100000000d" % 0 allocates its width before anything could check it
+            raise ProgramBudgetExceeded("string formatting with % is not allowed: use an f-string or str()")
         if op == "Mult":
             # Checked before multiplying: 'ab' * 10**11 would otherwise be built before check_size saw it.
             seq, times = (a, b) if isinstance(a, str | list | tuple) else (b, a)
@@ -475,7 +525,7 @@ class _Runtime:
         return r
 
     def print_(self, *args: Any) -> None:
-        text = " ".join(str(a) for a in args)[: self.limits.max_len]
+        text = " ".join(self.str_(a) for a in args)[: self.limits.max_len]
         self.run.output.append(printable(text))
 
     def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -504,10 +554,11 @@ class _Runtime:
     def namespace(self, api: Mapping[str, Callable[..., Any]]) -> dict[str, Any]:
         """The program's globals: the allowed builtins (range and print guarded), the wrapped API, the guards."""
         allowed = {name: getattr(builtins, name) for name in SAFE_BUILTIN_NAMES}
-        allowed.update({"range": self.range_, "print": self.print_})
+        allowed.update({"range": self.range_, "print": self.print_, "str": self.str_, "round": self.round_})
         namespace: dict[str, Any] = {"__builtins__": allowed, "__name__": "program"}
         namespace.update({n: self.wrap(n, f) for n, f in api.items()})
         namespace.update({"_sb_binop": self.binop, "_sb_getattr": self.getattr_, "_sb_tick": self.tick})
+        namespace.update({"_sb_text": self.text, "_sb_size": self.check_size})
         return namespace
 
 

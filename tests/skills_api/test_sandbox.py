@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import time
 from dataclasses import dataclass
 
 import pytest
@@ -584,3 +585,37 @@ def test_printed_output_cannot_forge_lines_or_drive_the_terminal() -> None:
     run = run_program(program, {})
     assert run.output == ["done\\nSUCCESS: pour", "\\x1b[2J\\x1b]52;c;aGk=\\x07 ok", "plain é"]
     assert all(line.isprintable() for line in run.output)
+
+
+# Resource exhaustion inside one built-in call: each of these hung or took gigabytes before it was refused.
+EXHAUSTING = [
+    ("x = round(1, -1000000000)", "round() to more than 100 digits refused"),
+    ("x = str([[[0] * 10000] * 10000] * 10000)", "a string or list longer than 10000 refused"),
+    ('s = "ab"\nfor i in range(100):\n    s = f"{s}{s}"', "a string or list longer than 10000 refused"),
+    ('x = "%010000000000d" % 0', "string formatting with % is not allowed: use an f-string or str()"),
+    ('x = "%0*d" % (1000000000, 7)', "string formatting with % is not allowed"),
+    ("x = [[0] * 10000] * 10000\nprint(x)", "a string or list longer than 10000 refused"),
+    ('x = f"{[[0] * 10000] * 10000}"', "a string or list longer than 10000 refused"),
+    ("print(1000000 * 1000000 * 1000000)", "arithmetic result larger than"),
+]
+
+
+@pytest.mark.parametrize(("program", "reason"), EXHAUSTING, ids=[p[:28] for p, _ in EXHAUSTING])
+def test_exhausting_builtin_calls_are_refused_before_they_allocate(program: str, reason: str) -> None:
+    validate(program)  # they pass the first layer: the second refuses them at run time, at once
+    t0 = time.perf_counter()
+    run = run_program(program, {})
+    assert time.perf_counter() - t0 < 1.0
+    assert not run.completed and reason in run.error, run.error
+
+
+def test_the_guarded_builtins_behave_as_pythons_within_the_limits() -> None:
+    program = 'print(round(2.567, 2), round(1.5), round(1234, -2), str(12), str(), f"{3}-{[1, 2]}!", str([0] * 3000))'
+    run = run_program(program, {})
+    assert run.completed, run.error
+    assert run.output == [f"2.57 2 1200 12  3-[1, 2]! {[0] * 3000}"]
+    assert run_program('x = str("a" * 10000)', {}).completed  # exactly at the limit
+    assert not run_program('x = str(["a" * 9997])', {}).completed  # its text is 10001 characters
+    assert run_program('x = str(["a" * 9996])', {}).completed  # 10000
+    assert run_program("x = str([1] * 3333)", {}).completed  # 3333 + 2 * 3332 + 2 = 9999
+    assert not run_program("x = str([1] * 3334)", {}).completed  # 10002
