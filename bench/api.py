@@ -1,11 +1,12 @@
-"""Benchmark: per-call overhead of the skill API over HTTP (loopback) versus in-process, and sandbox validation.
+"""Benchmark: per-call overhead of the skill API over HTTP (loopback) versus in-process, of a program's own
+process versus running it in this one, and sandbox validation.
 
     python bench/api.py [--calls 300]
 
 The call measured is ``objects()`` / ``GET /scene`` (the cheapest real call: the same work in both paths), so
 the difference is the HTTP, JSON, pydantic and worker-thread overhead a primitive call also pays once.
 Primitive calls themselves take hundreds of control steps (seconds). Prints the machine it ran on.
-Target: overhead at most 3 ms per call.
+Targets: HTTP overhead at most 3 ms per call; a program's own process at most 2 ms more per call.
 """
 
 from __future__ import annotations
@@ -65,6 +66,22 @@ def main() -> int:
     )
     print(
         f"HTTP overhead per call: {(mh - mi) * 1e3:.3f} ms (target <= 3 ms); ratio HTTP / in-process = {mh / mi:.1f}x"
+    )
+    # A program of 40 objects() calls in its own process (the shipped path) against the same program in this
+    # process (the engine the child runs): the difference per call is the pipe and JSON round trip.
+    from skills_api.program_process import run_isolated
+    from skills_api.sandbox import run_program
+
+    program = "o = objects()\n" * 40
+    api = {"objects": session.objects}
+    here = timed(lambda: run_program(program, api), 20)
+    child = timed(lambda: run_isolated(session, program, api_names=("objects",)), 20)
+    start = timed(lambda: run_isolated(session, "x = 1", api_names=("objects",)), 20)
+    mh_, mc, ms = statistics.median(here), statistics.median(child), statistics.median(start)
+    print(f"program of 40 objects() calls: in-process {mh_ * 1e3:.1f} ms, own process {mc * 1e3:.1f} ms")
+    print(
+        f"own process: start {ms * 1e3:.1f} ms per program; per call {(mc - ms - mh_) / 40 * 1e3:.3f} ms more "
+        f"(target <= 2 ms); ratio own / in-process per program = {mc / mh_:.1f}x"
     )
     big = POUR * 40
     for name, src in (("pour (5 calls)", POUR), (f"200 calls, {len(big)} chars", big)):

@@ -8,8 +8,8 @@ them, and :mod:`skills_api.server` serves the same API over HTTP (``steer serve`
 walks the quadruped (``walk_forward``, ROAM behavior selection); its API is listed in the planner's system
 prompt too.
 
-Import is light: numpy and the standard library; robosuite loads when a session first builds its scene, and
-FastAPI only with :mod:`skills_api.server`.
+Import is light: the names below load their submodule on first use (numpy and the standard library with
+most); robosuite loads when a session first builds its scene, and FastAPI only with :mod:`skills_api.server`.
 
 Example::
 
@@ -19,7 +19,9 @@ Example::
     print(outcome.success)
 """
 
-from skills_api.backends import BACKEND_NAMES, PolicyBackend, make_backend
+import importlib
+from typing import Any
+
 from skills_api.errors import (
     BackendUnavailable,
     InvalidCall,
@@ -35,30 +37,55 @@ from skills_api.errors import (
     UnknownObjectError,
     WorkspaceError,
 )
-from skills_api.locomotion import (
-    LOCOMOTION_API,
-    LOCOMOTION_SUITES,
-    LocomotionSkill,
-    WalkResult,
-    locomotion_api_description,
-)
-from skills_api.orchestrate import TaskOutcome, format_call, run_task
-from skills_api.planners import (
-    PLANNER_NAMES,
-    HumanPlanner,
-    OpenAIConfig,
-    OpenAIPlanner,
-    Plan,
-    PlanContext,
-    Planner,
-    StubPlanner,
-    extract_code,
-    make_planner,
-)
-from skills_api.recording import load_rollout
-from skills_api.sandbox import ProgramRun, SandboxLimits, run_in_session, run_program, validate
-from skills_api.session import PROGRAM_API, CallResult, SceneObject, Session, SessionConfig, api_description
-from skills_api.tasks import TASK_KINDS, TaskSpec, parse_task
+
+#: Public name -> the submodule that defines it, imported when the name is first read (so that
+#: ``skills_api.sandbox`` and ``skills_api.errors`` load without the rest: a program's process needs only them).
+_LAZY: dict[str, str] = {
+    **dict.fromkeys(("BACKEND_NAMES", "PolicyBackend", "make_backend"), "backends"),
+    **dict.fromkeys(
+        (
+            "LOCOMOTION_API",
+            "LOCOMOTION_SUITES",
+            "LocomotionSkill",
+            "WalkResult",
+            "locomotion_api_description",
+        ),
+        "locomotion",
+    ),
+    **dict.fromkeys(("TaskOutcome", "format_call", "run_task"), "orchestrate"),
+    **dict.fromkeys(
+        (
+            "PLANNER_NAMES",
+            "HumanPlanner",
+            "OpenAIConfig",
+            "OpenAIPlanner",
+            "Plan",
+            "PlanContext",
+            "Planner",
+            "StubPlanner",
+            "extract_code",
+            "make_planner",
+        ),
+        "planners",
+    ),
+    **dict.fromkeys(("load_rollout",), "recording"),
+    **dict.fromkeys(("ProgramRun", "SandboxLimits", "run_in_session", "run_program", "validate"), "sandbox"),
+    **dict.fromkeys(
+        ("PROGRAM_API", "CallResult", "SceneObject", "Session", "SessionConfig", "api_description"), "session"
+    ),
+    **dict.fromkeys(("TASK_KINDS", "TaskSpec", "parse_task"), "tasks"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "BACKEND_NAMES",

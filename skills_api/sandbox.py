@@ -163,6 +163,9 @@ class SandboxLimits:
         max_nodes: largest accepted syntax tree.
         max_int: largest integer magnitude arithmetic may produce.
         max_len: longest string or list arithmetic or ``range`` may produce.
+        max_memory_mb: memory (address space) the program's own process may map
+            (:mod:`skills_api.program_process`; Python itself takes about 30 MiB of it).
+        max_cpu_seconds: CPU time the program's own process may use (waiting for the robot costs none).
     """
 
     max_seconds: float = 300.0
@@ -172,6 +175,8 @@ class SandboxLimits:
     max_nodes: int = 5_000
     max_int: int = 10**12
     max_len: int = 10_000
+    max_memory_mb: int = 512
+    max_cpu_seconds: int = 10
 
 
 @dataclass
@@ -311,11 +316,13 @@ def validate(
         api_names: callable API functions (default: :data:`skills_api.session.PROGRAM_API`).
         attributes: readable result fields (default: :data:`skills_api.session.RESULT_ATTRIBUTES`).
     """
-    from skills_api.session import PROGRAM_API, RESULT_ATTRIBUTES
+    if api_names is None or attributes is None:
+        from skills_api.session import PROGRAM_API, RESULT_ATTRIBUTES
 
+        api_names = PROGRAM_API if api_names is None else api_names
+        attributes = RESULT_ATTRIBUTES if attributes is None else attributes
     limits = limits or SandboxLimits()
-    api = set(PROGRAM_API if api_names is None else api_names)
-    attributes = RESULT_ATTRIBUTES if attributes is None else attributes
+    api = set(api_names)
     if not isinstance(source, str):
         raise ProgramRejected([f"a program must be text, got {type(source).__name__}"])
     if len(source) > limits.max_source_chars:
@@ -570,8 +577,9 @@ def run_program(
     stop_on_failure: bool = True,
     result_types: tuple[type, ...] | None = None,
     on_result: Callable[[Any], None] | None = None,
+    attributes: frozenset[str] | None = None,
 ) -> ProgramRun:
-    """Validate and run ``source`` with ``api`` as its only functions.
+    """Validate and run ``source`` with ``api`` as its only functions, in this process.
 
     Args:
         api: name -> callable exposed to the program (calls returning an object with ``success`` are the
@@ -580,17 +588,20 @@ def run_program(
         stop_on_failure: end the program at the first call whose result has ``success`` False.
         result_types: types whose documented fields programs may read (default: the session's result types).
         on_result: called with each robot call's result as soon as it returns (for live printing).
+        attributes: the result fields programs may read (default: the session's).
 
     Raises:
         ProgramRejected: validation refused the program (nothing ran).
     """
-    from skills_api.session import RESULT_ATTRIBUTES, RESULT_TYPES
+    if result_types is None or attributes is None:
+        from skills_api.session import RESULT_ATTRIBUTES, RESULT_TYPES
 
+        result_types = RESULT_TYPES if result_types is None else result_types
+        attributes = RESULT_ATTRIBUTES if attributes is None else attributes
     limits = limits or SandboxLimits()
-    tree = validate(source, tuple(api), RESULT_ATTRIBUTES, limits)
+    tree = validate(source, tuple(api), attributes, limits)
     code = compile(ast.fix_missing_locations(_Guard().visit(tree)), FILENAME, "exec")
-    result_types = RESULT_TYPES if result_types is None else result_types
-    rt = _Runtime(limits, result_types, RESULT_ATTRIBUTES, line_hook, stop_on_failure, on_result)
+    rt = _Runtime(limits, result_types, attributes, line_hook, stop_on_failure, on_result)
     run = rt.run
     try:
         exec(code, rt.namespace(api))  # the tree was validated and guarded above
@@ -625,12 +636,12 @@ def run_in_session(
     stop_on_failure: bool = True,
     on_result: Callable[[Any], None] | None = None,
 ) -> ProgramRun:
-    """Run ``source`` against a :class:`skills_api.session.Session` (calls are tagged with their line)."""
-    from skills_api.session import PROGRAM_API
+    """Run ``source`` against a :class:`skills_api.session.Session` in a process of its own, under OS limits
+    (:func:`skills_api.program_process.run_isolated`); calls are tagged with their program line.
 
-    api = {name: getattr(session, name) for name in PROGRAM_API}
+    Raises:
+        ProgramRejected: validation refused the program (nothing ran).
+    """
+    from skills_api.program_process import run_isolated
 
-    def hook(line: int | None) -> None:
-        session.current_line = line
-
-    return run_program(source, api, limits, hook, stop_on_failure, on_result=on_result)
+    return run_isolated(session, source, limits, stop_on_failure, on_result)

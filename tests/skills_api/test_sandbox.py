@@ -415,6 +415,13 @@ def _run_default(source: str, session: _FakeSession | None = None):
     return run_in_session(session, source), session
 
 
+def _run_default_here(source: str, session: _FakeSession | None = None):
+    """In this process, the engine the program's process runs: for the tests that fake its clock."""
+    session = session or _FakeSession()
+    api = {n: getattr(session, n) for n in ("grasp", "lift", "reorient", "place", "objects")}
+    return run_program(source, api, line_hook=lambda line: setattr(session, "current_line", line)), session
+
+
 def test_the_shipped_defaults() -> None:
     assert SandboxLimits() == SandboxLimits(
         max_seconds=300.0,
@@ -424,6 +431,8 @@ def test_the_shipped_defaults() -> None:
         max_nodes=5_000,
         max_int=10**12,
         max_len=10_000,
+        max_memory_mb=512,
+        max_cpu_seconds=10,
     )
 
 
@@ -467,7 +476,7 @@ def test_default_time_budget_is_300_s_checked_before_each_call(monkeypatch) -> N
         def slow_call(clock=clock, spent=spent) -> None:
             clock.now += spent
 
-        run, session = _run_default("lift('pink cup')\nlift('pink cup')", _FakeSession(slow_call))
+        run, session = _run_default_here("lift('pink cup')\nlift('pink cup')", _FakeSession(slow_call))
         assert run.completed is completed
         assert len(session.log) == (2 if completed else 1)
         if not completed:
@@ -476,7 +485,7 @@ def test_default_time_budget_is_300_s_checked_before_each_call(monkeypatch) -> N
 
 def test_default_time_budget_is_checked_each_loop_iteration(monkeypatch) -> None:
     monkeypatch.setattr(sandbox, "time", _Clock(auto=1.0))  # every clock reading is one second later
-    run, _ = _run_default("n = 0\nwhile True:\n    n += 1\n    print(n)")
+    run, _ = _run_default_here("n = 0\nwhile True:\n    n += 1\n    print(n)")
     assert run.error == "line 2: budget exceeded: time budget of 300 s used up"
     assert run.output[-1] == "300"  # iteration k starts k s in: the 300th runs, the 301st is refused
 
