@@ -53,19 +53,102 @@ def near(env: TabletopEnv, name: str, other: str, max_gap: float = 0.10) -> bool
     return footprint_gap(env, name, other) < max_gap
 
 
-def balls_in_cup(env: TabletopEnv, cup: str) -> int:
-    """How many balls are inside the cup's cylinder."""
-    pose = env.object_pose(cup)
+def balls_in(env: TabletopEnv, container: str) -> int:
+    """How many balls are inside the container's cylinder (a cup or a bowl), in its own frame."""
+    pose = env.object_pose(container)
     rot = quat_to_matrix(pose[3:])
-    geom = env.geometry[cup]
+    geom = env.geometry[container]
     local = (env.ball_positions() - pose[:3]) @ rot  # ball positions in the cup frame
     inside = (np.linalg.norm(local[:, :2], axis=1) < geom.radius) & (np.abs(local[:, 2]) < geom.height / 2)
     return int(inside.sum())
 
 
 def poured(env: TabletopEnv, cup: str) -> bool:
-    """The pouring goal: no ball left in the cup and the cup upright on the table."""
-    return balls_in_cup(env, cup) == 0 and is_upright(env, cup) and on_table(env, cup)
+    """The cup emptied and standing: no ball left in it and upright on the table (however it got there)."""
+    return balls_in(env, cup) == 0 and is_upright(env, cup) and on_table(env, cup)
+
+
+def lying_on_table(env: TabletopEnv, name: str, tol: float = 0.02) -> bool:
+    """On its side at the table: lying, its centre at its lying resting height (held or not)."""
+    rest = TABLE_TOP_Z + env.geometry[name].radius
+    return bool(is_lying(env, name) and abs(env.object_pose(name)[2] - rest) < tol)
+
+
+#: A pour "into the bowl" needs at least this share of the balls in the bowl.
+INTO_BOWL_SHARE = 0.75
+#: Consecutive resting steps after a carry that make a put-down (not a grasp's contact flicker).
+PUT_DOWN_STEPS = 5
+
+
+class PourJudge:
+    """Scores a pour the way the STEER paper does, watching it step by step.
+
+    The paper (thesis ch. 8) counts a pour as a full success only if the cup is poured out and set back
+    upright without being knocked over; emptying it by knocking it onto the table and standing it up again is
+    half a success, "since knocking the cup onto the table is not a desirable pouring motion". Here a pour
+    is *clean* when, from the reset to the end, the cup never lay on the table on its side
+    (:func:`lying_on_table`) and, between the first time it was carried (held off the table) and its final
+    place, it was never set down (resting released on the table for :data:`PUT_DOWN_STEPS` steps, then
+    carried again). :meth:`score` then gives
+
+    - ``full``: :func:`poured` and clean; ``half``: :func:`poured` but not clean; ``credit`` 1, 0.5 or 0;
+    - with a bowl, ``into_bowl``: at least :data:`INTO_BOWL_SHARE` of the balls in the bowl, the cup upright
+      on the table, and clean.
+
+    Build it after the reset; call it once per control step with the environment.
+
+    Args:
+        cup: the cup poured from.
+        bowl: the container poured into, or None.
+    """
+
+    def __init__(self, cup: str, bowl: str | None = None):
+        self.cup, self.bowl = cup, bowl
+        self.carried = False  # held off the table at some step
+        self.knocked = False  # lay on the table on its side at some step
+        self.set_down = False  # rested on the table after a carry, then was carried again
+        self._resting = 0  # consecutive resting steps since the last carry
+
+    def __call__(self, env: TabletopEnv) -> None:
+        cup = self.cup
+        if lying_on_table(env, cup):
+            self.knocked = True
+        if on_table(env, cup):
+            self._resting += self.carried
+        elif env.is_grasped(cup) and self._off_table(env):
+            if self._resting >= PUT_DOWN_STEPS:
+                self.set_down = True
+            self.carried, self._resting = True, 0
+
+    def _off_table(self, env: TabletopEnv) -> bool:
+        geom, z = env.geometry[self.cup], env.object_pose(self.cup)[2]
+        return bool(z - TABLE_TOP_Z > max(geom.height / 2, geom.radius) + 0.02)
+
+    @property
+    def clean(self) -> bool:
+        """Never knocked onto its side, never set down between the first carry and the final place."""
+        return not (self.knocked or self.set_down)
+
+    def score(self, env: TabletopEnv) -> dict[str, object]:
+        """The outcome now: ``full``, ``half``, ``credit``, ``knocked``, ``set_down``, ``balls_left``,
+        ``balls`` (in the scene) and, with a bowl, ``balls_in_bowl`` and ``into_bowl``."""
+        done = poured(env, self.cup)
+        out: dict[str, object] = {
+            "full": bool(done and self.clean),
+            "half": bool(done and not self.clean),
+            "credit": 1.0 if done and self.clean else 0.5 if done else 0.0,
+            "knocked": self.knocked,
+            "set_down": self.set_down,
+            "balls_left": balls_in(env, self.cup),
+            "balls": len(env.ball_positions()),
+        }
+        if self.bowl is not None:
+            n_in = balls_in(env, self.bowl)
+            standing = is_upright(env, self.cup) and on_table(env, self.cup)
+            enough = n_in >= INTO_BOWL_SHARE * len(env.ball_positions()) and n_in > 0
+            out["balls_in_bowl"] = n_in
+            out["into_bowl"] = bool(enough and standing and self.clean)
+        return out
 
 
 def moved(env: TabletopEnv, name: str) -> float:

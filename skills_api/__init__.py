@@ -42,7 +42,7 @@ from skills_api.locomotion import (
     WalkResult,
     locomotion_api_description,
 )
-from skills_api.orchestrate import TaskOutcome, format_call, run_task
+from skills_api.orchestrate import TaskOutcome, format_call, format_checks, run_task
 from skills_api.planners import (
     PLANNER_NAMES,
     HumanPlanner,
@@ -58,7 +58,7 @@ from skills_api.planners import (
 from skills_api.recording import load_rollout
 from skills_api.sandbox import ProgramRun, SandboxLimits, run_in_session, run_program, validate
 from skills_api.session import PROGRAM_API, CallResult, SceneObject, Session, SessionConfig, api_description
-from skills_api.tasks import TASK_KINDS, TaskSpec, parse_task
+from skills_api.tasks import TASK_KINDS, TaskJudge, TaskSpec, parse_task
 
 __all__ = [
     "BACKEND_NAMES",
@@ -94,6 +94,7 @@ __all__ = [
     "StepBudgetExceeded",
     "StubPlanner",
     "TaskOutcome",
+    "TaskJudge",
     "TaskSpec",
     "UnknownApproachError",
     "UnknownObjectError",
@@ -101,6 +102,7 @@ __all__ = [
     "api_description",
     "extract_code",
     "format_call",
+    "format_checks",
     "load_rollout",
     "locomotion_api_description",
     "make_backend",

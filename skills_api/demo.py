@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from skills_api.orchestrate import TaskOutcome, format_call, run_task
+from skills_api.orchestrate import TaskOutcome, format_call, format_checks, run_task
 from skills_api.planners import make_planner
 from skills_api.session import Session
 from steer_common.files import atomic_write_text, slug
@@ -83,6 +83,8 @@ def run_demo(
             )
             if outcome.run and outcome.run.error:
                 echo(f"   stopped: {outcome.run.error}")
+            if outcome.checks:
+                echo(f"   checked: {format_checks(outcome.checks)}")
             echo(f"   {'SUCCESS' if outcome.success else 'FAILURE'} in {outcome.duration_s:.1f} s")
             result.outcomes.append(outcome)
     result.duration_s = time.perf_counter() - t0

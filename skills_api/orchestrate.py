@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +15,7 @@ from skills_api.errors import PlannerError
 from skills_api.planners import Plan, PlanContext, Planner
 from skills_api.sandbox import ProgramRun, SandboxLimits, run_in_session, validate
 from skills_api.session import Session
-from skills_api.tasks import TaskSpec, parse_task
+from skills_api.tasks import TaskJudge, TaskSpec, parse_task
 
 
 @dataclass
@@ -26,9 +26,11 @@ class TaskOutcome:
         task: the description (None for a bare program).
         planner: the planner's name, or ``program`` for a hand-written program.
         program: the program that ran (or would have).
-        spec: the parsed task when it could be parsed (its checker decides ``success``).
+        spec: the parsed task when it could be parsed (its judge decides ``success``).
         run: what the sandbox did (None when not run: declined at confirmation).
-        success: task success from the simulator check, else whether every call succeeded.
+        success: task success from the simulator check of every part (:class:`~skills_api.tasks.TaskJudge`),
+            else whether every call succeeded.
+        checks: the judge's report, one entry per part (empty without a parsed task).
         steps: control steps used.
         duration_s: wall time, planning included.
         record: manifest path of the recorded rollout, if recorded.
@@ -45,15 +47,15 @@ class TaskOutcome:
     duration_s: float = 0.0
     record: str | None = None
     raw_reply: str | None = None
+    checks: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "task": self.task,
             "planner": self.planner,
             "program": self.program,
-            "spec": None
-            if self.spec is None
-            else {"kind": self.spec.kind, "obj": self.spec.obj, "obj2": self.spec.obj2},
+            "spec": None if self.spec is None else self.spec.to_dict(),
+            "checks": self.checks,
             "completed": bool(self.run and self.run.completed),
             "error": self.run.error if self.run else "not run",
             "calls": [c.to_dict() for c in self.run.calls] if self.run else [],
@@ -126,10 +128,17 @@ def run_task(
         return outcome
     if record is not None:
         session.start_recording(record, task=task, planner=name, program=program)
+    judge = TaskJudge(spec) if spec else None
+    if judge is not None:
+        session.watch(judge)
     run = run_in_session(session, program, limits, stop_on_failure, on_result=on_result)
     outcome.run = run
     outcome.steps = session.total_steps
-    outcome.success = bool(spec.success(session.env)) if spec else run.all_succeeded
+    if judge is not None:
+        outcome.checks = judge.report(session.env)
+        outcome.success = all(c["success"] for c in outcome.checks)
+    else:
+        outcome.success = run.all_succeeded
     if record is not None:
         path = session.stop_recording(success=outcome.success, raw_reply=raw, error=run.error)
         outcome.record = str(path) if path else None
@@ -137,6 +146,28 @@ def run_task(
         store.add(task, program, planner=name, seed=seed)
     outcome.duration_s = time.perf_counter() - t0
     return outcome
+
+
+def format_checks(checks: list[dict[str, Any]]) -> str:
+    """The judge's report in a line: ``pour pink cup: no (full 0, half 1, 0/3 balls in the blue bowl)``."""
+    out = []
+    for c in checks:
+        head = f"{c['kind'].replace('_', ' ')} {c['obj']}" + (f" -> {c['obj2']}" if c.get("obj2") else "")
+        text = f"{head}: {'yes' if c['success'] else 'no'}"
+        if c["kind"] == "pour":
+            how = (
+                "clean"
+                if not (c["knocked"] or c["set_down"])
+                else "knocked over"
+                if c["knocked"]
+                else "set down"
+            )
+            text += f" (emptied {'yes' if c['full'] or c['half'] else 'no'}, {how}"
+            if "balls_in_bowl" in c:
+                text += f", {c['balls_in_bowl']}/{c['balls']} balls in the {c['obj2']}"
+            text += ")"
+        out.append(text)
+    return "; ".join(out)
 
 
 def format_call(result: Any) -> str:

@@ -78,15 +78,27 @@ def _q(s: str) -> str:
     return json.dumps(s)
 
 
-def program_for(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None = None) -> str:
-    """The stub planner's program for a parsed task (``kinds``: object name -> kind; ``pour_side``: the
-    side to name in the pour's grasp, or None for the plain "side")."""
+def program_for(spec: TaskSpec, kinds: dict[str, str], sides: dict[str, str | None] | None = None) -> str:
+    """The stub planner's program for a parsed task, every part in order (``kinds``: object name -> kind;
+    ``sides``: per object, the side to name in a pour's grasp, or None for the plain "side")."""
+    lines = [f"# task: {spec.text or spec.kind}"]
+    for i, part in enumerate(spec.parts, 1):
+        if len(spec.parts) > 1:
+            lines.append(
+                f"# part {i}: {part.kind.replace('_', ' ')} {part.obj}"
+                + (f", {part.obj2}" if part.obj2 else "")
+            )
+        lines += _part_program(part, kinds, (sides or {}).get(part.obj))
+    return "\n".join(lines) + "\n"
+
+
+def _part_program(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None) -> list[str]:
     from sim_scenes.objects import default_grasp
 
     o = _q(spec.obj)
     kind = kinds.get(spec.obj, "")
     grip = _q(default_grasp(kind))
-    lines = [f"# task: {spec.text or spec.kind}"]
+    lines: list[str] = []
     if spec.kind == "pour":
         side = f", side={_q(pour_side)}" if pour_side else ""
         lines += [
@@ -106,7 +118,7 @@ def program_for(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None = N
         lines += [f"grasp({o}, {grip})", f"lift({o})", f"place({o}, near={_q(spec.obj2 or '')})"]
     else:
         raise PlannerError(f"no stub program for task kind {spec.kind!r}")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 class StubPlanner:
@@ -120,8 +132,7 @@ class StubPlanner:
         # where the backend follows a named side, say the one with room: a learned policy left to choose
         # sometimes comes in on a neighbour's side and stalls there (docs/experiments.md)
         rooms = {o["name"]: o.get("side_room") for o in context.objects}
-        pour_side = rooms.get(spec.obj) if context.named_sides else None
-        return Plan(program_for(spec, kinds, pour_side), self.name, spec=spec)
+        return Plan(program_for(spec, kinds, rooms if context.named_sides else None), self.name, spec=spec)
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -456,17 +456,23 @@ def validate_program(req: ProgramRequest) -> ValidateResponse:
 def program(req: ProgramRequest, service: ServiceDep) -> ProgramResponse:
     """Run a program through the sandbox on the current scene (400 with the refusals if refused)."""
     from skills_api.sandbox import run_in_session, validate
-    from skills_api.tasks import parse_task
+    from skills_api.tasks import TaskJudge, parse_task
 
     validate(req.source)
 
     def fn(s: Session) -> ProgramResponse:
-        run = run_in_session(s, req.source, stop_on_failure=req.stop_on_failure)
-        success = run.all_succeeded
+        judge, unwatch = None, None
         if req.task:
             kinds = {n: s.env.specs[n].kind for n in s.env.object_names}
             with contextlib.suppress(SkillsApiError):
-                success = bool(parse_task(req.task, kinds).success(s.env))
+                judge = TaskJudge(parse_task(req.task, kinds))
+                unwatch = s.watch(judge)
+        try:
+            run = run_in_session(s, req.source, stop_on_failure=req.stop_on_failure)
+        finally:
+            if unwatch is not None:
+                unwatch()
+        success = judge.success(s.env) if judge is not None else run.all_succeeded
         return ProgramResponse(
             completed=run.completed,
             error=run.error,

@@ -18,6 +18,7 @@ from __future__ import annotations
 import inspect
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -180,6 +181,7 @@ class Session:
         self.current_line: int | None = None
         self.seed: int | None = self.config.seed
         self._recorder: Recorder | None = None
+        self._watchers: list[Callable[[Any], None]] = []
         self._needs_reset = env is None or env.last_obs is None
 
     # ------------------------------------------------------------------------------------------------
@@ -212,7 +214,15 @@ class Session:
         self._env.reset(seed=seed, options=options)
         self.total_steps = 0
         self.history = []
+        self._watchers = []
         return self.objects()
+
+    def watch(self, watcher: Callable[[Any], None]) -> Callable[[], None]:
+        """Call ``watcher(env)`` after every control step from now until the next :meth:`reset` or until the
+        returned function is called (a task's judge, :class:`~skills_api.tasks.TaskJudge`, follows a run
+        this way)."""
+        self._watchers.append(watcher)
+        return lambda: self._watchers.remove(watcher) if watcher in self._watchers else None
 
     def objects(self) -> list[SceneObject]:
         """Every object in the scene with its name, kind, position, orientation and whether it is held."""
@@ -414,6 +424,8 @@ class Session:
             self.total_steps += 1
             if self._recorder is not None:
                 self._recorder.add_step(obs, action, index, line, instruction)
+            for watcher in self._watchers:
+                watcher(env)
             if not self._eef_in_workspace(obs["eef_pos"]):
                 raise StopCall("the gripper left the workspace; the call was stopped")
             return obs

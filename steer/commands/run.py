@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         SessionConfig,
         SkillsApiError,
         format_call,
+        format_checks,
         make_planner,
         run_task,
         validate,
@@ -157,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     if outcome.run.error:
         print(f"stopped: {outcome.run.error}")
     what = outcome.task or args.program
-    check = f"{outcome.spec.kind} check" if outcome.spec else "all calls succeeded"
+    check = f"checked: {format_checks(outcome.checks)}" if outcome.checks else "all calls succeeded"
     verdict = "SUCCESS" if outcome.success else "FAILURE"
     print(
         f"{verdict}: {what} ({check}; {len(outcome.run.calls)} calls, {outcome.steps} steps, {outcome.duration_s:.1f} s)"

@@ -21,7 +21,11 @@ Suites:
 - ``new_objects`` (scene ``tabletop_novel``): kettle from the top (lifted), potted plant from the side
   (lifted, plant untouched), apple in clutter (lifted, the blocks undisturbed); partial success = the object
   was grasped at some point.
-- ``pouring``: success = no ball left in the pink cup and the cup upright on the table. With
+- ``pouring``: scored as the paper scores it (:class:`sim_scenes.checkers.PourJudge`): success = the cup
+  emptied and back upright on the table without ever lying on its side or being set down between the
+  carry and the final place; emptied and upright after a knock-over (the baseline's program) is a half
+  success; the paper's score is full + half/2. Also: balls in the blue bowl, and ``into_bowl`` (at least
+  3/4 of the balls in the bowl, the cup upright, clean). With
   ``pour_side="named"`` the first command names the side to grasp from ("grasp the pink cup from the left
   side"), the side a person looking at the table would say: the one the scripted demonstrator takes
   (from the robot's midline outwards, unless a neighbour stands in that corridor), read after the reset.
@@ -83,6 +87,7 @@ class EpisodeLog:
         close_approach: approach vector (gripper +z in the world) at the first frame the gripper was
             commanded closed, or None if it never closed.
         grasped: objects that were held (both finger pads in contact) at some step.
+        judge: the trial's step-by-step judge (:attr:`Trial.judge`), fed every step, or None.
         seconds: wall time.
     """
 
@@ -90,6 +95,7 @@ class EpisodeLog:
     commands: list[dict[str, Any]] = field(default_factory=list)
     close_approach: np.ndarray | None = None
     grasped: set[str] = field(default_factory=set)
+    judge: Any = None
     seconds: float = 0.0
 
 
@@ -110,6 +116,8 @@ class Trial:
         scorer: outcomes from the final state and the log.
         options: reset options (``{"lying": [...]}``).
         watch: objects whose grasps are tracked in :attr:`EpisodeLog.grasped`.
+        judge: makes, after the reset, a callable fed the environment after every step (it lands in
+            :attr:`EpisodeLog.judge` for the scorer: the pour's :class:`~sim_scenes.checkers.PourJudge`).
     """
 
     suite: str
@@ -120,13 +128,14 @@ class Trial:
     scorer: Scorer
     options: dict[str, Any] = field(default_factory=dict)
     watch: tuple[str, ...] = ()
+    judge: Callable[[], Callable[[Any], None]] | None = None
 
 
 def run_episode(env: Any, executor: Executor, trial: Trial, language: str) -> tuple[EpisodeLog, dict]:
     """Reset ``env`` for ``trial``, send its program in ``language``, and score the result."""
     t0 = time.perf_counter()
     env.reset(seed=trial.seed, options=trial.options or None)
-    log = EpisodeLog()
+    log = EpisodeLog(judge=trial.judge() if trial.judge else None)
     last_grip = [-1.0]
 
     def step(action: np.ndarray) -> dict[str, Any]:
@@ -140,6 +149,8 @@ def run_episode(env: Any, executor: Executor, trial: Trial, language: str) -> tu
         for name in trial.watch:
             if name not in log.grasped and env.is_grasped(name):
                 log.grasped.add(name)
+        if log.judge is not None:
+            log.judge(env)
         return obs
 
     program = trial.programs[language]
@@ -316,14 +327,24 @@ def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[T
     def score(env: Any, log: EpisodeLog) -> dict[str, Any]:
         from sim_scenes import checkers
 
-        left = checkers.balls_in_cup(env, "pink cup")
-        upright = checkers.is_upright(env, "pink cup") and checkers.on_table(env, "pink cup")
+        s = log.judge.score(env)
         return {
-            "success": bool(left == 0 and upright),
-            "partial": bool(left < len(env.ball_positions())),
-            "balls_left": int(left),
-            "cup_upright": bool(upright),
+            "success": s["full"],
+            "half": s["half"],
+            "credit": s["credit"],
+            "partial": bool(s["balls_left"] < s["balls"]),
+            "balls_left": int(s["balls_left"]),
+            "balls_in_bowl": int(s["balls_in_bowl"]),
+            "into_bowl": s["into_bowl"],
+            "knocked": s["knocked"],
+            "set_down": s["set_down"],
+            "cup_upright": bool(checkers.is_upright(env, "pink cup") and checkers.on_table(env, "pink cup")),
         }
+
+    def judge() -> Any:
+        from sim_scenes.checkers import PourJudge
+
+        return PourJudge("pink cup", "blue bowl")
 
     programs: dict[str, Any] = pouring_program()
     if pour_side == "named":
@@ -340,6 +361,7 @@ def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[T
         programs=programs,
         scorer=score,
         watch=("pink cup",),
+        judge=judge,
     )
 
 

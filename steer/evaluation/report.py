@@ -86,6 +86,21 @@ def summarize_outcomes(rows: list[dict]) -> dict[str, Any]:
     return out
 
 
+def summarize_pouring(rows: list[dict]) -> dict[str, Any]:
+    """:func:`summarize_outcomes` plus the paper's scoring: full and half successes, the paper score
+    (full + half/2, ``paper_score``), pours into the bowl and the balls that landed there."""
+    out = summarize_outcomes(rows)
+    n = len(rows)
+    out["full"] = sum(r["success"] for r in rows)
+    out["half"] = sum(r["half"] for r in rows)
+    out["half_rate"] = _rate(rows, "half")
+    out["paper_score"] = round(sum(r["credit"] for r in rows) / n, 4) if n else 0.0
+    out["into_bowl_rate"] = _rate(rows, "into_bowl")
+    out["knocked_rate"] = _rate(rows, "knocked")
+    out["mean_balls_in_bowl"] = round(sum(r["balls_in_bowl"] for r in rows) / n, 3) if n else 0.0
+    return out
+
+
 def summarize_naming(rows: list[dict]) -> dict[str, Any]:
     """Success per name form (canonical, short, synonym, overspecified, generic) and the drop from canonical."""
     base = summarize_outcomes(rows)
@@ -104,7 +119,7 @@ def summarize_naming(rows: list[dict]) -> dict[str, Any]:
 SUMMARIZERS = {
     "steerability": summarize_steerability,
     "new_objects": summarize_outcomes,
-    "pouring": summarize_outcomes,
+    "pouring": summarize_pouring,
     "naming": summarize_naming,
     "sides": summarize_steerability,
     "move_near": summarize_outcomes,
@@ -187,6 +202,10 @@ def format_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
                 row("gap to the bowl, cm (mean)", [str(d.get("mean_gap_cm", "-")) for d in get])
                 row("distance moved, cm (mean)", [str(d.get("mean_moved_cm", "-")) for d in get])
             if suite == "pouring":
+                row("half success (knocked over, stood up)", [pct(d, "half_rate") for d in get])
+                row("paper score (full + half/2)", [pct(d, "paper_score") for d in get])
+                row("into the bowl (>= 3/4 of the balls)", [pct(d, "into_bowl_rate") for d in get])
+                row("balls in the bowl (mean)", [str(d.get("mean_balls_in_bowl", "-")) for d in get])
                 row("balls left in the cup (mean)", [str(d.get("mean_balls_left", "-")) for d in get])
                 for c in sorted({c for d in get for c in d.get("per_case", {})}):
                     _stage_rows(

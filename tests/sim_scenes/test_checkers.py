@@ -12,7 +12,7 @@ import pytest
 from sim_scenes.checkers import (
     DETECTED_PRIMITIVES,
     PrimitiveDetector,
-    balls_in_cup,
+    balls_in,
     footprint_gap,
     is_lying,
     is_upright,
@@ -171,24 +171,24 @@ def test_moved_is_the_distance_since_reset_in_position_only():
 
 
 # ---------------------------------------------------------------------- balls and pouring
-def test_balls_in_cup_counts_inside_the_cylinder_in_the_cups_frame():
+def test_balls_in_counts_inside_the_cylinder_in_the_cups_frame():
     s = _scene()
     c = np.array([0.0, 0.0, UPRIGHT_Z])
     inside = [(R - 0.001, 0, 0), (0, -(R - 0.001), 0), (0, 0, H / 2 - 0.001), (0, 0, -(H / 2 - 0.001))]
     outside = [(R + 0.001, 0, 0), (0, R + 0.001, 0), (0, 0, H / 2 + 0.001), (0, 0, -(H / 2 + 0.001))]
     s.balls = c + np.array(inside)
-    assert balls_in_cup(s, "cup") == 4
+    assert balls_in(s, "cup") == 4
     s.balls = c + np.array(outside)
-    assert balls_in_cup(s, "cup") == 0
+    assert balls_in(s, "cup") == 0
     s.balls = c + np.array([*inside[:3], *outside])
-    assert balls_in_cup(s, "cup") == 3
+    assert balls_in(s, "cup") == 3
     # lying along the world's -y axis (90 degrees about x): its height now runs along y
     s = _scene(90.0, LYING_Z)
     c = np.array([0.0, 0.0, LYING_Z])
     s.balls = c + np.array([(0, -(H / 2 - 0.001), 0), (0, H / 2 - 0.001, 0), (0, 0, H / 2 - 0.001)])
-    assert balls_in_cup(s, "cup") == 2
+    assert balls_in(s, "cup") == 2
     s.balls = np.zeros((0, 3))
-    assert balls_in_cup(s, "cup") == 0
+    assert balls_in(s, "cup") == 0
 
 
 def test_poured_needs_an_empty_cup_upright_on_the_table():
@@ -327,7 +327,7 @@ def test_each_tolerance_is_strict_at_its_exact_value():
     s.put("cup", (0.0, 0.0, 0.0))
     s.geometry["cup"].height = 0.12
     s.balls = np.array([[0.04, 0.0, 0.0], [0.0, 0.0, 0.06], [0.0, 0.0, -0.06], [0.0, 0.03, 0.0]])
-    assert balls_in_cup(s, "cup") == 1  # on the wall, on the rim, on the bottom: not inside
+    assert balls_in(s, "cup") == 1  # on the wall, on the rim, on the bottom: not inside
     z = s.poses["cup"][2]
     assert not on_table(s, "cup", tol=abs(z - (TABLE_TOP_Z + H / 2)))
     s.grasped.add("cup")

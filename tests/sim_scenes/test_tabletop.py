@@ -26,9 +26,9 @@ def test_reset_places_every_named_object_on_the_table(env):
         assert pose[2] == pytest.approx(TABLE_TOP_Z + env.geometry[name].height / 2, abs=0.01), name
     # The balls start inside the cup.
     assert obs["balls"].shape == (3, 3)
-    from sim_scenes.checkers import balls_in_cup
+    from sim_scenes.checkers import balls_in
 
-    assert balls_in_cup(env, "pink cup") == 3
+    assert balls_in(env, "pink cup") == 3
 
 
 def test_same_seed_same_layout_and_different_seed_differs(env):
