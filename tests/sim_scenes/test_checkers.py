@@ -3,20 +3,22 @@ its tolerance, objects tilted between upright and lying, and the detector's hold
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
+from stand_in_scene import LYING_Z, UPRIGHT_Z, FakeScene, H, R
 
 from sim_scenes.checkers import (
     DETECTED_PRIMITIVES,
+    INTO_BOWL_SHARE,
+    PUT_DOWN_STEPS,
+    PourJudge,
     PrimitiveDetector,
     balls_in,
     footprint_gap,
     is_lying,
     is_upright,
     lifted,
+    lying_on_table,
     moved,
     near,
     on_table,
@@ -25,45 +27,6 @@ from sim_scenes.checkers import (
     up_axis,
 )
 from sim_scenes.tabletop import TABLE_TOP_Z
-from steer_common.rotations import axis_angle_to_matrix, matrix_to_quat
-
-H, R = 0.12, 0.04  # the cup's height and radius: distinct, so a rule that mixes them up shows
-UPRIGHT_Z = TABLE_TOP_Z + H / 2
-LYING_Z = TABLE_TOP_Z + R
-
-
-def _quat_tilted(deg: float, axis: tuple[float, float, float] = (1.0, 0.0, 0.0)) -> np.ndarray:
-    return matrix_to_quat(axis_angle_to_matrix(np.deg2rad(deg) * np.asarray(axis)))
-
-
-@dataclass
-class FakeScene:
-    """What the checkers read from a :class:`~sim_scenes.tabletop.TabletopEnv`, set by hand."""
-
-    poses: dict[str, np.ndarray] = field(default_factory=dict)
-    geometry: dict[str, SimpleNamespace] = field(default_factory=dict)
-    grasped: set[str] = field(default_factory=set)
-    balls: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    eef: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.5]))
-    initial_poses: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def put(self, name: str, xyz, tilt_deg: float = 0.0, axis=(1.0, 0.0, 0.0), radius: float = R) -> None:
-        self.geometry.setdefault(name, SimpleNamespace(height=H, radius=radius))
-        self.poses[name] = np.concatenate([np.asarray(xyz, float), _quat_tilted(tilt_deg, axis)])
-        self.initial_poses.setdefault(name, self.poses[name].copy())
-
-    def object_pose(self, name: str) -> np.ndarray:
-        return self.poses[name].copy()
-
-    def is_grasped(self, name: str) -> bool:
-        return name in self.grasped
-
-    def ball_positions(self) -> np.ndarray:
-        return self.balls
-
-    @property
-    def last_obs(self) -> dict:
-        return {"eef_pos": self.eef}
 
 
 def _scene(tilt_deg: float = 0.0, z: float | None = None) -> FakeScene:
@@ -201,6 +164,109 @@ def test_poured_needs_an_empty_cup_upright_on_the_table():
     s = _scene()
     s.grasped.add("cup")
     assert not poured(s, "cup")
+
+
+# ---------------------------------------------------------------------- the paper's pouring rule
+CARRY_Z = UPRIGHT_Z + 0.10  # held 10 cm up
+
+
+def _pour_scene(n_balls: int = 4) -> FakeScene:
+    s = _scene()
+    s.put("bowl", (0.3, 0.0, TABLE_TOP_Z + H / 2), radius=0.08)
+    s.balls = np.tile([0.0, 0.0, UPRIGHT_Z], (n_balls, 1))  # in the cup
+    return s
+
+
+def _play(judge: PourJudge, s: FakeScene, frames: list[tuple[float, float, bool]]) -> None:
+    """Feed the judge one step per ``(z, tilt_deg, held)``, the cup at the origin."""
+    for z, tilt, held in frames:
+        s.put("cup", (0.0, 0.0, z), tilt)
+        s.grasped.discard("cup")
+        if held:
+            s.grasped.add("cup")
+        judge(s)
+
+
+def _clean_pour() -> list[tuple[float, float, bool]]:
+    return (
+        [(UPRIGHT_Z, 0.0, False)] * 3  # standing
+        + [
+            (UPRIGHT_Z, 0.0, True),
+            (UPRIGHT_Z, 0.0, False),
+            (UPRIGHT_Z, 0.0, True),
+        ]  # the grasp's contacts flicker
+        + [(CARRY_Z, 0.0, True)] * 3
+        + [(CARRY_Z, 110.0, True)] * 5  # tipped while held: lying, but in the air
+        + [(CARRY_Z, 0.0, True)] * 3
+        + [(UPRIGHT_Z, 0.0, False)] * 10  # the final place
+    )
+
+
+def test_a_clean_pour_is_a_full_success():
+    s, judge = _pour_scene(), PourJudge("cup", "bowl")
+    _play(judge, s, _clean_pour())
+    s.balls = np.array([[0.3, 0.0, TABLE_TOP_Z + 0.02]] * 3 + [[0.6, 0.0, TABLE_TOP_Z]])  # 3 of 4 in the bowl
+    score = judge.score(s)
+    assert score["full"] and not score["half"] and score["credit"] == 1.0
+    assert not score["knocked"] and not score["set_down"] and judge.clean
+    assert score["balls_left"] == 0 and score["balls"] == 4
+    assert score["balls_in_bowl"] == 3 and score["into_bowl"]  # exactly 3/4: enough
+
+
+def test_into_the_bowl_needs_three_quarters_of_the_balls_and_a_standing_cup():
+    s, judge = _pour_scene(), PourJudge("cup", "bowl")
+    _play(judge, s, _clean_pour())
+    in_bowl, floor = [0.3, 0.0, TABLE_TOP_Z + 0.02], [0.6, 0.0, TABLE_TOP_Z]
+    s.balls = np.array([in_bowl] * 2 + [floor] * 2)  # 2 of 4: under 3/4
+    assert INTO_BOWL_SHARE == 0.75
+    assert judge.score(s)["full"] and not judge.score(s)["into_bowl"]
+    s.balls = np.array([in_bowl] * 3 + [[0.0, 0.0, UPRIGHT_Z]])  # 3 in the bowl, one still in the cup
+    assert not judge.score(s)["full"] and judge.score(s)["into_bowl"]
+    s.balls = np.array([in_bowl] * 4)
+    s.put("cup", (0.0, 0.0, LYING_Z), 90.0)  # fell over at the very end
+    assert not judge.score(s)["into_bowl"]
+    assert "into_bowl" not in PourJudge("cup").score(s)  # no bowl named: no bowl figures
+
+
+def test_knocking_the_cup_over_and_standing_it_up_is_half_a_success():
+    s, judge = _pour_scene(), PourJudge("cup", "bowl")
+    frames = (
+        [(UPRIGHT_Z, 0.0, False)] * 3
+        + [(UPRIGHT_Z, 50.0, False), (LYING_Z, 90.0, False)]  # knocked onto its side
+        + [(LYING_Z, 90.0, True), (CARRY_Z, 0.0, True)]  # picked up and stood up
+        + [(UPRIGHT_Z, 0.0, False)] * 10
+    )
+    _play(judge, s, frames)
+    s.balls = np.zeros((4, 3)) + [0.6, 0.0, TABLE_TOP_Z]
+    score = judge.score(s)
+    assert score["knocked"] and not score["full"] and score["half"] and score["credit"] == 0.5
+    assert not score["into_bowl"]
+    # lying a centimetre above the table, held, counts as on its side as well (within 2 cm)
+    s.put("cup", (0.0, 0.0, LYING_Z + 0.019), 90.0)
+    s.grasped.add("cup")
+    assert lying_on_table(s, "cup")
+    s.put("cup", (0.0, 0.0, LYING_Z + 0.021), 90.0)
+    assert not lying_on_table(s, "cup")
+
+
+def test_setting_the_cup_down_between_the_carry_and_the_final_place_is_half_a_success():
+    frames = _clean_pour()
+    mid = 9  # after the first carry
+    for rest, set_down in ((PUT_DOWN_STEPS, True), (PUT_DOWN_STEPS - 1, False)):
+        s, judge = _pour_scene(), PourJudge("cup")
+        put_down = [(UPRIGHT_Z, 0.0, False)] * rest + [(UPRIGHT_Z, 0.0, True)]
+        _play(judge, s, frames[:mid] + put_down + frames[mid:])
+        s.balls = np.zeros((0, 3))
+        score = judge.score(s)
+        assert score["set_down"] is set_down, rest
+        assert score["full"] is not set_down and score["half"] is set_down, rest
+
+
+def test_a_cup_not_emptied_scores_nothing():
+    s, judge = _pour_scene(), PourJudge("cup", "bowl")
+    _play(judge, s, _clean_pour())
+    score = judge.score(s)  # the balls never left the cup
+    assert (score["full"], score["half"], score["credit"], score["balls_left"]) == (False, False, 0.0, 4)
 
 
 # ---------------------------------------------------------------------- task_success per kind

@@ -53,7 +53,7 @@ def test_run_stub_task_prints_calls_and_a_final_line(tmp_path, capsys) -> None:
         '[1] line 2: grasp("red can", "side") -> \'grasp the red can from the side\': FAILED (step limit (30) reached)'
         in text
     )
-    assert "FAILURE: pick up the red can (pick check" in text
+    assert "FAILURE: pick up the red can (checked: pick red can: no;" in text
     data = json.loads(out.read_text())
     assert data["program"].splitlines()[1:] == ['grasp("red can", "side")', 'lift("red can")']
     assert (tmp_path / "rec" / "manifest.json").exists()

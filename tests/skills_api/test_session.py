@@ -219,9 +219,12 @@ def test_pour_translates_each_call_and_records_the_rollout(session: Session, tmp
     assert calls[0].instruction == "grasp the pink cup from the left side" and calls[0].side == "left"
     assert [c.line for c in calls] == [2, 3, 4, 5, 6]
     assert all(c.success for c in calls), [c.reason for c in calls]
-    assert outcome.success, "scripted pour on seed 1 should empty the cup"
+    (check,) = outcome.checks
+    assert check["full"] and not check["knocked"], "the scripted pour on seed 1 empties the cup cleanly"
+    # ... but the five commands tip the cup where it was lifted, not over the bowl
+    assert check["balls_in_bowl"] == 0 and not outcome.success
     manifest, arrays = load_rollout(out)
-    assert manifest["format"] == "steer-rollout" and manifest["success"] is True
+    assert manifest["format"] == "steer-rollout" and manifest["success"] is False
     assert (
         manifest["task"] == POUR_TASK and manifest["planner"] == "stub" and manifest["backend"] == "reference"
     )

@@ -101,7 +101,12 @@ def test_pouring_report_says_where_each_program_breaks():
         return {
             "suite": "pouring",
             "case": "pink cup",
-            "success": all(finished),
+            "success": all(finished) and program == "dense",
+            "half": all(finished) and program == "original",
+            "credit": 1.0 if all(finished) and program == "dense" else 0.5 if all(finished) else 0.0,
+            "into_bowl": False,
+            "knocked": program == "original",
+            "balls_in_bowl": 1,
             "partial": True,
             "balls_left": 0,
             "commands": commands,
@@ -112,8 +117,12 @@ def test_pouring_report_says_where_each_program_breaks():
     # a command after one that ran to its cap is not reached, even if it then "finished"
     assert [(s["reached"], s["finished"]) for s in stages] == [(3, 2), (2, 2), (2, 2), (2, 1), (1, 1)]
     assert [s["instruction"] for s in stages] == POUR_TEXTS
-    baseline = [row([True, False], "original"), row([False, True], "original")]
+    baseline = [row([True, False], "original"), row([False, True], "original"), row([True, True], "original")]
+    assert summarize(steer)["pouring"]["paper_score"] == pytest.approx(1 / 3, abs=1e-4)
+    assert (summarize(baseline)["pouring"]["full"], summarize(baseline)["pouring"]["half"]) == (0, 1)
+    assert summarize(baseline)["pouring"]["paper_score"] == pytest.approx(0.5 / 3, abs=1e-4)
     table = format_table({"steer": summarize(steer), "baseline": summarize(baseline)})
+    assert "paper score (full + half/2)" in table and "into the bowl" in table
     assert "4. reorient the pink cup to be ver" in table and "1/2" in table
     # the coarse program gets its own block, not the dense program's labels
     assert "1. knock pink cup over" in table and table.count("where the program breaks") == 2
@@ -235,7 +244,13 @@ def test_named_pouring_program_says_the_side_the_oracle_grasps_from():
         env.reset(seed=seed)
         side = side_with_room(env, "pink cup")
         grasp_only = Trial(
-            "pouring", "pink cup", "tabletop", seed, {"dense": trial.programs["dense"](env)[:1]}, trial.scorer
+            "pouring",
+            "pink cup",
+            "tabletop",
+            seed,
+            {"dense": trial.programs["dense"](env)[:1]},
+            trial.scorer,
+            judge=trial.judge,
         )
         log, _ = run_episode(env, OracleExecutor(), grasp_only, "dense")
         assert log.commands[0]["instruction"] == grasp_instruction("pink cup", "side", side)
