@@ -52,7 +52,7 @@ _LAZY: dict[str, str] = {
         ),
         "locomotion",
     ),
-    **dict.fromkeys(("TaskOutcome", "format_call", "run_task"), "orchestrate"),
+    **dict.fromkeys(("TaskOutcome", "format_call", "format_checks", "run_task"), "orchestrate"),
     **dict.fromkeys(
         (
             "PLANNER_NAMES",
@@ -73,7 +73,7 @@ _LAZY: dict[str, str] = {
     **dict.fromkeys(
         ("PROGRAM_API", "CallResult", "SceneObject", "Session", "SessionConfig", "api_description"), "session"
     ),
-    **dict.fromkeys(("TASK_KINDS", "TaskSpec", "parse_task"), "tasks"),
+    **dict.fromkeys(("TASK_KINDS", "TaskJudge", "TaskSpec", "parse_task"), "tasks"),
 }
 
 
@@ -121,6 +121,7 @@ __all__ = [
     "StepBudgetExceeded",
     "StubPlanner",
     "TaskOutcome",
+    "TaskJudge",
     "TaskSpec",
     "UnknownApproachError",
     "UnknownObjectError",
@@ -128,6 +129,7 @@ __all__ = [
     "api_description",
     "extract_code",
     "format_call",
+    "format_checks",
     "load_rollout",
     "locomotion_api_description",
     "make_backend",
