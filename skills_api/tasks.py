@@ -180,6 +180,8 @@ def find_objects(text: str, objects: dict[str, str]) -> list[str]:
     return ordered
 
 
+#: The longest task description parsed.
+MAX_TASK_CHARS = 1000
 #: Where a task's parts split: "..., then ...", "... and then ...", "...; ...".
 _THEN = re.compile(r"\s*(?:[,;]\s*(?:and\s+)?then\b|\band then\b|;|\bthen\b)\s*")
 _IT = re.compile(r"\bit\b")
@@ -193,6 +195,8 @@ def parse_task(text: str, objects: dict[str, str]) -> TaskSpec:
         PlannerError: the kind or the objects of a part cannot be recognised; the message lists the
             supported tasks and the scene's objects.
     """
+    if len(text) > MAX_TASK_CHARS:  # the patterns are linear in the text only up to a bounded length
+        raise PlannerError(f"the task is {len(text)} characters; describe it in at most {MAX_TASK_CHARS}")
     pieces = [p for p in _THEN.split(text.strip()) if p.strip()]
     parts: list[TaskSpec] = []
     for piece in pieces or [text]:

@@ -3,6 +3,8 @@ judge that checks each part (on a stand-in scene, no simulator)."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from stand_in_scene import LYING_Z, UPRIGHT_Z, FakeScene
@@ -136,3 +138,12 @@ def test_a_part_on_another_object_must_still_hold_at_the_end():
     s.grasped.add("cup")
     judge(s)
     assert [r["success"] for r in judge.report(s)] == [False, True]
+
+
+def test_a_task_over_1000_characters_is_refused_at_once():
+    long = "pick up the can " + "and the cup " * 100
+    t0 = time.perf_counter()
+    with pytest.raises(PlannerError, match=r"the task is 1216 characters; describe it in at most 1000"):
+        parse_task(long, KINDS)
+    assert time.perf_counter() - t0 < 0.01
+    parse_task(("pick up the can" + " " * 1000)[:1000], KINDS)  # at the limit
