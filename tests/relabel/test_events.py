@@ -407,3 +407,73 @@ def test_grasp_instruction_takes_the_nearest_anchor_of_the_grasp_frame(elevation
     ep = segment_one(state=cycle_state(5, 25), approach=vectors, height=np.zeros(30))
     assert ep.grasps[0].approach == approach
     assert ep.segments[0].instruction == templates.grasp_instruction("pink cup", approach)
+
+
+def test_the_sidecar_record_has_exactly_these_fields():
+    """``to_dict`` is what ``labels.jsonl`` holds: every key and value pinned, optional fields only when set."""
+    from relabel.events import EpisodeLabels, GraspInfo, Segment
+
+    grasp = Segment("grasp", 0, 10, "grasp the pink cup from the side", approach="side")
+    turn = Segment("reorient", 12, 20, "reorient the pink cup to be horizontal", direction="horizontal")
+    lift = Segment("lift", 10, 12, "lift the pink cup")
+    assert grasp.to_dict() == {
+        "label": "grasp",
+        "start": 0,
+        "end": 10,
+        "instruction": "grasp the pink cup from the side",
+        "approach": "side",
+    }
+    assert turn.to_dict() == {
+        "label": "reorient",
+        "start": 12,
+        "end": 20,
+        "instruction": "reorient the pink cup to be horizontal",
+        "direction": "horizontal",
+    }
+    assert lift.to_dict() == {"label": "lift", "start": 10, "end": 12, "instruction": "lift the pink cup"}
+    ep = EpisodeLabels(
+        episode_index=3,
+        length=25,
+        task="pick pink cup",
+        object="pink cup",
+        segments=[grasp, lift, turn],
+        grasps=[GraspInfo(9, [1.0, 0.0, 0.0], "+x", "side")],
+        release_frames=[22],
+        reorientations=[{"start": 12, "end": 20, "direction": "horizontal"}],
+        skipped=None,
+        warnings=["w"],
+    )
+    assert ep.to_dict() == {
+        "episode_index": 3,
+        "length": 25,
+        "task": "pick pink cup",
+        "object": "pink cup",
+        "segments": [grasp.to_dict(), lift.to_dict(), turn.to_dict()],
+        "grasp_frames": [9],
+        "release_frames": [22],
+        "grasps": [{"frame": 9, "vector": [1.0, 0.0, 0.0], "anchor": "+x", "approach": "side"}],
+        "reorientations": [{"start": 12, "end": 20, "direction": "horizontal"}],
+        "skipped": None,
+        "warnings": ["w"],
+    }
+    frames = ep.frame_instructions()
+    assert frames[:10] == [grasp.instruction] * 10 and frames[10:12] == [lift.instruction] * 2
+    assert frames[12:20] == [turn.instruction] * 8 and frames[20:] == ["pick pink cup"] * 5
+
+
+def test_gripper_state_starts_open_on_an_undecided_first_frame_and_holds_through_nan():
+    starts, stops = np.array([0, 5]), np.array([5, 10])
+    # episode 1 begins between the thresholds (undecided: open), episode 2 begins closed
+    c = np.array([0.5, 0.9, np.nan, 0.5, 0.1, 0.9, 0.5, np.nan, 0.1, 0.1])
+    state = gripper_state(c, starts, stops, close_threshold=0.8, open_threshold=0.2, min_run=1)
+    assert state.dtype == np.int8
+    np.testing.assert_array_equal(state, [0, 1, 1, 1, 0, 1, 1, 1, 0, 0])
+    # at the thresholds exactly: closed at close_threshold, open at open_threshold
+    at = gripper_state(np.array([0.8, 0.2, 0.8]), np.array([0]), np.array([3]), 0.8, 0.2, 1)
+    np.testing.assert_array_equal(at, [1, 0, 1])
+    # min_run 1 flips nothing; min_run 2 flips the lone closed frame inside the episode, not at its ends
+    c2 = np.array([0.1, 0.9, 0.1, 0.1, 0.9])
+    one = np.array([0])
+    np.testing.assert_array_equal(gripper_state(c2, one, np.array([5]), 0.8, 0.2, 1), [0, 1, 0, 0, 1])
+    np.testing.assert_array_equal(gripper_state(c2, one, np.array([5]), 0.8, 0.2, 2), [0, 0, 0, 0, 1])
+    assert gripper_state(np.zeros(0), np.zeros(0, int), np.zeros(0, int), 0.8, 0.2, 3).size == 0
