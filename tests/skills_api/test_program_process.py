@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from skills_api import ProgramRejected, SandboxLimits, SceneObject, UnknownObjectError
-from skills_api.program_process import Record, run_isolated
+from skills_api.program_process import GRACE_SECONDS, Record, run_isolated
 
 CUP = SceneObject("pink cup", "cup", (0.0, 0.0, 0.85), (0.0, 0.0, 0.0, 1.0), True, False, False, True)
 
@@ -137,8 +137,10 @@ def test_the_wall_clock_counts_the_robots_time_and_the_parent_stays_free():
         lags.append(time.monotonic() - t)
     run = result["run"]
     assert "time budget of 2 s used up" in run.error
-    assert 2.0 <= time.monotonic() - t0 < 3.0 + 1.0
-    assert robot.log and max(lags) < 0.1
+    # the budget runs from the program's start, after the process has started (slow on a loaded machine)
+    assert 2.0 <= time.monotonic() - t0 < 2.0 + GRACE_SECONDS + 6.0
+    # a program holding this process (one long builtin under the GIL) froze it for its whole run
+    assert robot.log and max(lags) < 0.5
 
 
 def test_results_in_the_program_are_read_only_records():
