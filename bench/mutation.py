@@ -60,7 +60,12 @@ TARGETS: dict[str, Target] = {
     "relabel_events": Target("relabel/events.py", ("tests/relabel/test_events.py",)),
     "relabel_anchors": Target("relabel/anchors.py", ("tests/relabel/test_anchors.py",)),
     "relabel_templates": Target(
-        "relabel/templates.py", ("tests/relabel/test_language.py", "tests/relabel/test_parse_instruction.py")
+        "relabel/templates.py",
+        (
+            "tests/relabel/test_templates.py",
+            "tests/relabel/test_language.py",
+            "tests/relabel/test_parse_instruction.py",
+        ),
     ),
     "sandbox": Target("skills_api/sandbox.py", ("tests/skills_api/test_sandbox.py",)),
     "server_auth": Target("skills_api/server.py", ("tests/skills_api/test_server.py",)),
