@@ -73,8 +73,15 @@ class SessionConfig:
     image_size: int = 256
 
     def __post_init__(self) -> None:
+        from sim_scenes.tabletop import SCENE_NAMES
+
+        if self.scene not in SCENE_NAMES:
+            raise InvalidCall(f"unknown scene {self.scene!r}; scenes: {', '.join(SCENE_NAMES)}")
         if self.max_steps_per_call < 1 or self.max_total_steps < 1:
-            raise ValueError("max_steps_per_call and max_total_steps must be >= 1")
+            raise InvalidCall(
+                f"max steps per call and per session must be at least 1, got {self.max_steps_per_call} and "
+                f"{self.max_total_steps}"
+            )
 
 
 @dataclass

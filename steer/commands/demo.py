@@ -44,10 +44,13 @@ def run(args: argparse.Namespace) -> int:
     from skills_api import Session, SessionConfig, SkillsApiError
     from skills_api.demo import DEMO_TASKS, run_demo
 
-    config = SessionConfig(
-        scene=args.scene, backend=args.backend, checkpoint=args.checkpoint, max_steps_per_call=args.max_steps
-    )
     try:
+        config = SessionConfig(
+            scene=args.scene,
+            backend=args.backend,
+            checkpoint=args.checkpoint,
+            max_steps_per_call=args.max_steps,
+        )
         session = Session(config)
         print(f"steer demo: scene {args.scene}, backend {session.backend.name}, planner stub", flush=True)
         result = run_demo(

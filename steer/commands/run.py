@@ -120,14 +120,14 @@ def run(args: argparse.Namespace) -> int:
             print(f"    {line}")
         return True
 
-    config = SessionConfig(
-        scene=args.scene,
-        seed=args.seed,
-        backend=args.backend,
-        checkpoint=args.checkpoint,
-        max_steps_per_call=args.max_steps,
-    )
     try:
+        config = SessionConfig(
+            scene=args.scene,
+            seed=args.seed,
+            backend=args.backend,
+            checkpoint=args.checkpoint,
+            max_steps_per_call=args.max_steps,
+        )
         session = Session(config)
         print(f"scene {args.scene}, seed {args.seed}, backend {session.backend.name}")
         outcome = run_task(

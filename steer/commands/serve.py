@@ -19,7 +19,7 @@ import argparse
 import os
 import sys
 
-from steer.commands import add_backend_arguments
+from steer.commands import add_backend_arguments, port, port_in_use
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -30,7 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8765, help="port (default 8765)")
+    p.add_argument("--port", type=port, default=8765, help="port (default 8765)")
     p.add_argument("--token", default=None, help="bearer token clients must send (default: STEER_TOKEN)")
     p.add_argument(
         "--allowed-host",
@@ -64,6 +64,12 @@ def run(args: argparse.Namespace) -> int:
         )
     except SkillsApiError as err:
         print(f"steer serve: {err}", file=sys.stderr)
+        return 2
+    if port_in_use(args.host, args.port):
+        print(
+            f"steer serve: port {args.port} on {args.host} is in use; pick another with --port",
+            file=sys.stderr,
+        )
         return 2
     print(f"serving the skill API on http://{args.host}:{args.port} (docs at /docs)", flush=True)
     serve(app, args.host, args.port, token)

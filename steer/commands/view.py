@@ -26,6 +26,8 @@ import argparse
 import sys
 import time
 
+from steer.commands import port
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -38,7 +40,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "path", metavar="PATH", help="rollout dir, demo dir, LeRobot dataset root, or a .viser file"
     )
     p.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1; viser has no auth)")
-    p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    p.add_argument("--port", type=port, default=8080, help="port (default 8080)")
     p.add_argument(
         "--episode", type=int, default=0, help="episode of a dataset or demo directory (default 0)"
     )
