@@ -410,6 +410,13 @@ class Session:
             self._check_object(arg, "object to place near")
             if arg == obj:
                 raise InvalidCall(f"cannot place the {obj} near itself; name another object or omit near")
+        # the state each call needs, checked after its arguments and before any motion
+        held = [n for n in env.object_names if env.is_grasped(n)]
+        if primitive == "grasp" and held:
+            raise InvalidCall(f"the gripper already holds the {held[0]}; place it before grasping the {obj}")
+        if primitive != "grasp" and obj not in held:
+            holding = f"the gripper holds the {held[0]}" if held else "the gripper is empty"
+            raise InvalidCall(f"the {obj} is not held ({holding}); grasp it first: grasp({obj!r}, ...)")
 
     def _call(self, primitive: str, obj: str, arg: str | None, side: str | None = None) -> CallResult:
         from sim_scenes.errors import SceneError

@@ -237,25 +237,33 @@ def test_primitive_call_lock_and_recording(server: httpx.Client) -> None:
     assert results["grasp"].status_code == 200
     assert call["instruction"] == "grasp the red can from the side" and call["steps"] > 0
     assert call["state"]["name"] == "red can"
-    lift = server.post("/lift", json={"object": "red can"}).json()
-    assert lift["instruction"] == "lift the red can" and lift["index"] == 1
-    stop = server.post("/recording/stop", json={"success": lift["success"]}).json()
+    lift = server.post("/lift", json={"object": "red can"})
+    if call["success"]:
+        assert lift.json()["instruction"] == "lift the red can" and lift.json()["index"] == 1
+    else:  # the grasp was cut off by the 300-step limit: lifting an empty hand is refused before it moves
+        assert lift.status_code == 400 and "the red can is not held" in lift.json()["detail"]
+    stop = server.post("/recording/stop", json={"success": call["success"]}).json()
     assert stop["manifest"].endswith("http-grasp/manifest.json")
     status = server.get("/status").json()
-    assert status["busy"] is False and status["calls"] == 2 and status["recording"] is False
+    calls = 2 if call["success"] else 1
+    assert status["busy"] is False and status["calls"] == calls and status["recording"] is False
 
 
 def test_program_runs_through_the_sandbox(server: httpx.Client) -> None:
     server.post("/reset", json={"seed": 0})
     r = server.post(
         "/program",
-        json={"source": 'x = objects()\nprint(len(x), x[0].name)\nplace("pink cup", near="blue bowl")'},
+        json={"source": 'x = objects()\nprint(len(x), x[0].name)\ngrasp("red can", "side")\nlift("red can")'},
     )
     body = r.json()
     assert r.status_code == 200
     assert body["output"] == ["4 pink cup"]
-    assert body["calls"][0]["instruction"] == "place the pink cup near the blue bowl"
+    assert body["calls"][0]["instruction"] == "grasp the red can from the side"
     assert body["calls"][0]["line"] == 3
+    # a call whose precondition fails stops the program on its line, naming the state
+    r = server.post("/program", json={"source": 'x = 1\nplace("pink cup", near="blue bowl")'})
+    assert r.status_code == 200 and r.json()["calls"] == []
+    assert r.json()["error"].startswith("line 2: InvalidCall: the pink cup is not held")
 
 
 def test_bad_inputs_are_4xx_with_the_error_body(server: httpx.Client) -> None:

@@ -66,6 +66,26 @@ def test_objects_and_api_errors_list_the_valid_choices(session: Session) -> None
     assert session.history == [] and session.total_steps == 0
 
 
+def test_each_primitive_needs_the_state_its_docstring_states(session: Session, monkeypatch) -> None:
+    """Before: place of an object not held returned success=True, grasp while holding moved anyway (dropping
+    what it held), lift before a grasp moved an empty hand and returned only a reason."""
+    session.reset(0)
+    for call in (session.lift, session.place):
+        with pytest.raises(
+            InvalidCall, match=r"the red can is not held \(the gripper is empty\); grasp it first"
+        ):
+            call("red can")
+    with pytest.raises(InvalidCall, match="the pink cup is not held"):
+        session.reorient("pink cup", "horizontal")
+    assert session.history == [] and session.total_steps == 0  # refused before any motion
+    monkeypatch.setattr(session.env, "is_grasped", lambda name: name == "red can")  # as if the can were held
+    with pytest.raises(InvalidCall, match="already holds the red can; place it before grasping the pink cup"):
+        session.grasp("pink cup", "side")
+    with pytest.raises(InvalidCall, match=r"the pink cup is not held \(the gripper holds the red can\)"):
+        session.lift("pink cup")
+    assert session.total_steps == 0
+
+
 def test_workspace_and_step_limits(env) -> None:
     narrow = Session(SessionConfig(backend="reference", workspace_x=(0.5, 0.6)), env=env)
     narrow.reset(0)
@@ -142,6 +162,7 @@ def test_policy_backend_refuses_place_near_for_a_checkpoint_that_never_saw_it(
     (tmp_path / "old").mkdir()
     s = Session(SessionConfig(), env=env, backend=PolicyBackend(tmp_path / "old"))
     s.reset(0)
+    monkeypatch.setattr(env, "is_grasped", lambda name: name == "pink cup")  # as if the cup were held
     with pytest.raises(BackendUnavailable, match="trained without targeted place"):
         s.place("pink cup", near="blue bowl")
 
