@@ -158,7 +158,12 @@ def run(args: argparse.Namespace) -> int:
     if outcome.run.error:
         print(f"stopped: {outcome.run.error}")
     what = outcome.task or args.program
-    check = f"checked: {format_checks(outcome.checks)}" if outcome.checks else "all calls succeeded"
+    if outcome.checks:
+        check = f"checked: {format_checks(outcome.checks)}"
+    elif outcome.run.completed:  # no task to check: the calls decide
+        check = "every call succeeded" if outcome.success else "a call failed"
+    else:
+        check = "the program stopped"
     verdict = "SUCCESS" if outcome.success else "FAILURE"
     print(
         f"{verdict}: {what} ({check}; {len(outcome.run.calls)} calls, {outcome.steps} steps, {outcome.duration_s:.1f} s)"

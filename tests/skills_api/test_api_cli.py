@@ -90,3 +90,12 @@ def test_bad_scenes_steps_and_ports_are_one_line_and_exit_2(capsys) -> None:
         out = capsys.readouterr()
         assert f"port {number} on 127.0.0.1 is in use; pick another with --port" in out.err
         assert "serving" not in out.out
+
+
+def test_a_stopped_program_without_a_task_says_it_stopped(tmp_path, capsys) -> None:
+    prog = tmp_path / "p.py"
+    prog.write_text('grasp("unicorn", "side")\n')
+    assert main(["run", "--program", str(prog), "--backend", "reference"]) == 1
+    out = capsys.readouterr().out
+    assert "stopped: line 1: UnknownObjectError: unknown object 'unicorn'" in out
+    assert "FAILURE: " in out and "(the program stopped; 0 calls" in out and "succeeded" not in out
