@@ -155,3 +155,15 @@ def test_label_map_from_clusters_overrides_and_file_errors(tmp_path):
         with pytest.raises(LabelMapError, match=re.escape(message)):
             LabelMap.load(bad)
     assert LabelMap.load(y).label(np.array([[1.0, 0, 0]]))[0] == "push"
+
+
+def test_cluster_centroids_are_compared_by_direction_not_length(tmp_path):
+    # a long centroid near +x and a short one at -z: every anchor goes to the nearer direction
+    lm = LabelMap.from_clusters(
+        [{"centroid": [10.0, 0.0, -1.0], "name": "side"}, {"centroid": [0.0, 0.0, -0.1], "name": "top-down"}]
+    )
+    assert lm.mapping["0,0,-1"] == "top-down" and lm.mapping["1,0,0"] == "side"
+    assert lm.mapping["1,0,-1"] == "side"  # cos 0.77 to (10, 0, -1) against 0.71 to (0, 0, -1)
+    yml = tmp_path / "map.yml"
+    yml.write_text("anchors:\n  '0,1,0': slide\n")
+    assert LabelMap.load(yml).mapping["0,1,0"] == "slide"
