@@ -620,7 +620,8 @@ def create_app(
         version="1",
         description="Steer a robot through language-steerable skills: grasp, lift, reorient, place; and a "
         "quadruped: walk_forward.",
-        responses={400: {"model": ErrorModel}, 401: {"model": ErrorModel}, 409: {"model": ErrorModel}},
+        # every refusal has the one error body, the schema's own 422 included (see _invalid_request)
+        responses={code: {"model": ErrorModel} for code in (400, 401, 409, 422, 503)},
     )
     app.state.service = RobotService(factory, record_dir, locomotion_factory)
     app.state.token = token

@@ -177,6 +177,13 @@ def test_openapi_schema_and_auth(server: httpx.Client) -> None:
     # Each primitive endpoint documents itself with the Session method's docstring.
     assert "approach" in schema["paths"]["/grasp"]["post"]["description"]
     assert "typed result" in schema["paths"]["/place"]["post"]["description"]
+    # every operation documents the one error body for each refusal it can give, the 422 included
+    for path, ops in schema["paths"].items():
+        for op in ops.values():
+            for code in ("400", "401", "409", "422", "503"):
+                ref = op["responses"][code]["content"]["application/json"]["schema"]["$ref"]
+                assert ref == "#/components/schemas/ErrorModel", (path, code)
+    assert "HTTPValidationError" not in schema["components"]["schemas"]
     assert server.get("/health").json() == {"ok": True}
     assert server.base_url.host == "127.0.0.1"
     anon = httpx.get(f"{server.base_url}/scene")
