@@ -148,10 +148,14 @@ def _answer(
 
 
 def _plain(value: Any) -> Any:
-    """A result as JSON-ready data: dataclasses as ``{"__record__": fields}``, tuples as lists."""
+    """A result as JSON-ready data: dataclasses as ``{"__record__": fields}``, tuples as
+    ``{"__tuple__": items}`` (a program adds lists to lists, and indexes positions as tuples)."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {"__record__": {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}}
-    if isinstance(value, list | tuple):
+        fields = {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {"__record__": fields, "type": type(value).__name__}
+    if isinstance(value, tuple):
+        return {"__tuple__": [_plain(v) for v in value]}
+    if isinstance(value, list):
         return [_plain(v) for v in value]
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
@@ -207,23 +211,26 @@ def _death(child: subprocess.Popen, deadline: float, limits: SandboxLimits) -> s
 class Record:
     """A read-only result the parent sent: its fields as attributes (what a program reads, ``r.success``)."""
 
-    def __init__(self, fields: dict[str, Any]):
+    def __init__(self, fields: dict[str, Any], type_name: str = "Record"):
         object.__setattr__(self, "_fields", fields)
+        object.__setattr__(self, "_type", type_name)
         for name, value in fields.items():
             object.__setattr__(self, name, value)
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("API results are read-only")
 
-    def __repr__(self) -> str:
-        return "Record(" + ", ".join(f"{k}={v!r}" for k, v in self._fields.items()) + ")"
+    def __repr__(self) -> str:  # as the dataclass it stands for prints
+        return f"{self._type}(" + ", ".join(f"{k}={v!r}" for k, v in self._fields.items()) + ")"
 
 
 def _rebuild(value: Any) -> Any:
     if isinstance(value, dict) and "__record__" in value:
-        return Record({k: _rebuild(v) for k, v in value["__record__"].items()})
+        return Record({k: _rebuild(v) for k, v in value["__record__"].items()}, value.get("type", "Record"))
+    if isinstance(value, dict) and "__tuple__" in value:
+        return tuple(_rebuild(v) for v in value["__tuple__"])
     if isinstance(value, list):
-        return tuple(_rebuild(v) for v in value)
+        return [_rebuild(v) for v in value]
     return value
 
 

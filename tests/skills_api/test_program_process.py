@@ -73,7 +73,7 @@ def test_calls_reach_the_robot_with_their_lines_and_results_read_as_in_process()
         ("lift", "pink cup", 5),
         ("place", "pink cup", None, 6),
     ]
-    assert run.output == ["pink cup (0.0, 0.0, 0.85) True", "True cup 3"]
+    assert run.output == ["pink cup (0.0, 0.0, 0.85) True", "True cup 3"]  # positions stay tuples
     assert run.calls == seen and all(isinstance(c, Result) for c in run.calls)  # the session's own results
     assert run.error == "line 6: place() failed; program stopped" and not run.completed
     assert robot.current_line is None
@@ -148,3 +148,9 @@ def test_results_in_the_program_are_read_only_records():
     assert r.success and r.state.name == "cup"
     with pytest.raises(AttributeError, match="read-only"):
         r.success = False
+
+
+def test_lists_stay_lists_and_tuples_tuples():
+    run = run_isolated(Robot(), "o = objects()\nprint(o + [1], o[0].quat + (5,), len(o))")
+    assert run.completed, run.error
+    assert run.output == [f"{[CUP, 1]} (0.0, 0.0, 0.0, 1.0, 5) 1"]  # printed as in-process
