@@ -57,7 +57,10 @@ TARGETS: dict[str, Target] = {
         "steer/roam/finetune.py", ("tests/steer/roam/test_finetune.py",), isolation="forkserver"
     ),
     "sac": Target("steer/rl/sac.py", ("tests/steer/rl/test_sac.py",), isolation="forkserver"),
-    "relabel_events": Target("relabel/events.py", ("tests/relabel/test_events.py",)),
+    "relabel_events": Target(
+        "relabel/events.py",
+        ("tests/relabel/test_events.py", "tests/relabel/test_sides.py", "tests/relabel/test_fast_paths.py"),
+    ),
     "relabel_anchors": Target("relabel/anchors.py", ("tests/relabel/test_anchors.py",)),
     "relabel_templates": Target(
         "relabel/templates.py",
