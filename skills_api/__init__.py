@@ -19,8 +19,7 @@ Example::
     print(outcome.success)
 """
 
-import importlib
-from typing import Any
+from __future__ import annotations
 
 from skills_api.errors import (
     BackendUnavailable,
@@ -37,6 +36,7 @@ from skills_api.errors import (
     UnknownObjectError,
     WorkspaceError,
 )
+from steer_common.lazy import lazy_exports
 
 #: Public name -> the submodule that defines it, imported when the name is first read (so that
 #: ``skills_api.sandbox`` and ``skills_api.errors`` load without the rest: a program's process needs only them).
@@ -75,16 +75,6 @@ _LAZY: dict[str, str] = {
     ),
     **dict.fromkeys(("TASK_KINDS", "TaskJudge", "TaskSpec", "parse_task"), "tasks"),
 }
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
 
 
 __all__ = [
@@ -140,3 +130,5 @@ __all__ = [
     "run_task",
     "validate",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, __all__)

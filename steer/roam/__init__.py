@@ -21,10 +21,8 @@ name other than the errors loads its submodule (and torch with most of them) on 
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 from steer.roam.errors import BehaviorSetError, ReportError, RoamError
+from steer_common.lazy import lazy_exports
 
 #: Public name -> the submodule that defines it (imported when the name is first read).
 _LAZY: dict[str, str] = {
@@ -42,14 +40,6 @@ _LAZY: dict[str, str] = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
-
-
 __all__ = ["BehaviorSetError", "ReportError", "RoamError", *_LAZY]
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, __all__)

@@ -121,7 +121,7 @@ def test_the_os_limits_end_what_the_budgets_do_not_see(limits, reason):
 
 def test_the_wall_clock_counts_the_robots_time_and_the_parent_stays_free():
     robot = Robot(seconds_per_call=0.4)
-    source = 'x = 0\nwhile True:\n    x = x + 1\n    if x % 200000 == 0:\n        lift("pink cup")\n'
+    source = 'x = 0\nwhile True:\n    x = x + 1\n    if x % 2000 == 0:\n        lift("pink cup")\n'
     result: dict = {}
     worker = threading.Thread(
         target=lambda: result.update(
