@@ -116,7 +116,7 @@ def test_the_os_limits_end_what_the_budgets_do_not_see(limits, reason):
     t0 = time.monotonic()
     run = run_isolated(Robot(), source, limits)
     assert run.error == reason and not run.completed
-    assert time.monotonic() - t0 < limits.max_cpu_seconds + 5
+    assert time.monotonic() - t0 < 60  # CPU seconds, not wall: slower on a loaded machine, but it ends
 
 
 def test_the_wall_clock_counts_the_robots_time_and_the_parent_stays_free():
