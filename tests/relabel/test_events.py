@@ -477,3 +477,23 @@ def test_gripper_state_starts_open_on_an_undecided_first_frame_and_holds_through
     np.testing.assert_array_equal(gripper_state(c2, one, np.array([5]), 0.8, 0.2, 1), [0, 1, 0, 0, 1])
     np.testing.assert_array_equal(gripper_state(c2, one, np.array([5]), 0.8, 0.2, 2), [0, 0, 0, 0, 1])
     assert gripper_state(np.zeros(0), np.zeros(0, int), np.zeros(0, int), 0.8, 0.2, 3).size == 0
+
+
+def test_mode_runs_merge_short_runs_and_equal_neighbours_at_the_boundary():
+    from relabel.events import _merge_mode_runs
+
+    def merge(runs, min_len=3):
+        return _merge_mode_runs([list(r) for r in runs], min_len)
+
+    # a run of exactly min_len frames stands; one frame shorter joins its predecessor
+    assert merge([(0, 0, 5), (1, 5, 8), (0, 8, 12)]) == [[0, 0, 5], [1, 5, 8], [0, 8, 12]]
+    assert merge([(0, 0, 5), (1, 5, 7), (0, 7, 12)]) == [[0, 0, 12]]
+    # equal neighbours join whatever their length
+    assert merge([(2, 0, 4), (2, 4, 10)]) == [[2, 0, 10]]
+    # a short first run joins its successor (which keeps its own code), at min_len it stands
+    assert merge([(1, 0, 2), (0, 2, 9)]) == [[0, 0, 9]]
+    assert merge([(1, 0, 3), (0, 3, 9)]) == [[1, 0, 3], [0, 3, 9]]
+    # ... and that can make the new first run equal to the next: they join too
+    assert merge([(1, 0, 2), (0, 2, 6), (1, 6, 7), (0, 7, 12)]) == [[0, 0, 12]]
+    assert merge([(1, 0, 2), (0, 2, 6), (0, 6, 12)]) == [[0, 0, 12]]
+    assert merge([(4, 0, 1)]) == [[4, 0, 1]] and merge([]) == []
