@@ -190,7 +190,7 @@ def test_bellman_target_without_the_entropy_backup():
     agent = nets.install(SAC(2, 1, _cfg(n_critics=2, n_min=2, gamma=0.5, backup_entropy=False)))
     loss, _ = agent.bellman_loss(_batch(2, rew=[1.0, 0.0], terminal=[0.0, 0.0]))
     y = torch.tensor([1.5, -1.0])  # r + 0.5 * min Q
-    assert float(loss) == pytest.approx(float((y**2).mean()), rel=1e-6)
+    assert float(loss.detach()) == pytest.approx(float((y**2).mean()), rel=1e-6)
 
 
 def test_the_target_takes_the_min_over_a_random_subset_of_n_min_critics():
@@ -198,7 +198,9 @@ def test_the_target_takes_the_min_over_a_random_subset_of_n_min_critics():
     nets = _FakeNets(target_q=[[1.0], [2.0], [3.0]], q=[[0.0]] * 3, next_lp=[0.0])
     agent = nets.install(SAC(2, 1, _cfg(n_critics=3, n_min=2, gamma=0.5, backup_entropy=False)))
     batch = _batch(1, rew=[0.0], terminal=[0.0])
-    ys = [round(2 * float(agent.bellman_loss(batch)[0]) ** 0.5, 6) for _ in range(600)]  # y = 0.5 min Q
+    ys = [
+        round(2 * float(agent.bellman_loss(batch)[0].detach()) ** 0.5, 6) for _ in range(600)
+    ]  # y = 0.5 min Q
     freq = {v: ys.count(v) / len(ys) for v in set(ys)}
     assert set(freq) == {1.0, 2.0}
     assert freq[1.0] == pytest.approx(2 / 3, abs=0.06), freq
