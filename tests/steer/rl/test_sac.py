@@ -205,7 +205,7 @@ def test_the_target_takes_the_min_over_a_random_subset_of_n_min_critics():
     assert set(freq) == {1.0, 2.0}
     assert freq[1.0] == pytest.approx(2 / 3, abs=0.06), freq
     single = nets.install(SAC(2, 1, _cfg(n_critics=3, n_min=1, gamma=0.5, backup_entropy=False)))
-    ys = [round(2 * float(single.bellman_loss(batch)[0]) ** 0.5, 6) for _ in range(600)]
+    ys = [round(2 * float(single.bellman_loss(batch)[0].detach()) ** 0.5, 6) for _ in range(600)]
     for v in (1.0, 2.0, 3.0):
         assert ys.count(v) / len(ys) == pytest.approx(1 / 3, abs=0.06)
 
@@ -224,7 +224,7 @@ def test_bellman_loss_on_the_real_networks_matches_a_hand_computation():
     tq = twin.critic_target(torch.cat([t["next_obs"], na], -1))[..., 0][sub].min(0).values - 0.3 * nlp
     y = t["rew"] + 0.8 * (1 - t["terminal"]) * tq
     q = twin.critic(torch.cat([t["obs"], t["act"]], -1))[..., 0]
-    assert float(loss) == pytest.approx(float(((q - y) ** 2).mean()), rel=1e-5)
+    assert float(loss.detach()) == pytest.approx(float(((q - y) ** 2).mean().detach()), rel=1e-5)
     assert q_mean == pytest.approx(float(q.mean()), rel=1e-5)
 
 
@@ -272,7 +272,7 @@ def test_update_scales_the_bellman_term_adds_the_extra_loss_and_averages_the_log
     losses, qs = [], []
     for b in batches:
         loss, qm = twin.bellman_loss(b)
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
         qs.append(qm)
         twin.critic_opt.zero_grad(set_to_none=True)
         (0.25 * loss).backward()
