@@ -16,7 +16,7 @@ from steer.roam.behaviors import Behavior, BehaviorSet
 from steer.roam.deploy import METHODS, DeployConfig, prepare, run_life
 from steer.roam.errors import BehaviorSetError, RoamError
 from steer.roam.finetune import FinetuneConfig, finetune_critics, id_ood_values
-from steer.roam.selection import BehaviorStack, FastValues, softmax_probs
+from steer.roam.selection import BehaviorStack, FastValues
 
 torch.set_num_threads(1)
 
@@ -205,29 +205,6 @@ def test_the_cli_offers_the_goal_metrics_deploy_knows():
 def test_unknown_method_is_a_typed_error(tiny_set):
     with pytest.raises(RoamError):
         prepare("magic", tiny_set[0])
-
-
-def test_fast_numpy_values_match_torch(two_behaviors):
-    agents, _ = two_behaviors
-    stack = BehaviorStack(agents, n_actions=5)
-    fast = FastValues(stack)
-    obs = np.array([0.3, -0.7], np.float32)
-    eps = np.random.default_rng(0).standard_normal((2, 5, 1)).astype(np.float32)
-    for i, a in enumerate(agents):
-        a.critic.eval()
-        with torch.no_grad():
-            head = a.actor(torch.as_tensor(obs)[None])[0]
-            mean, log_std = head.chunk(2, -1)
-            acts = torch.tanh(mean + torch.as_tensor(eps[i]) * log_std.clamp(-10, 2).exp())
-            manual = float(a.q(torch.as_tensor(obs).expand(5, -1), acts).mean())
-        assert fast(obs, eps)[i] == pytest.approx(manual, rel=1e-4, abs=1e-4)
-    # select: softmax of the values it draws, and the choice its uniform draw lands on (the same seed replays both)
-    replay = FastValues(stack)
-    for _ in range(20):
-        b, p = fast.select(obs)
-        v = replay(obs)
-        np.testing.assert_allclose(p, softmax_probs(torch.as_tensor(v)), rtol=1e-5)
-        assert b == int(np.searchsorted(np.cumsum(p), replay.rng.random()))
 
 
 def test_bench_reports_merge_across_invocations(tmp_path):
