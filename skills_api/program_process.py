@@ -129,6 +129,10 @@ def _serve(
             run.error = f"budget exceeded: call budget of {limits.max_calls} API calls used up"
             return
         _send(child, _answer(session, message, run, on_result))
+        # A call that ran past the budget is the robot's time: the child, not this deadline, refuses what
+        # comes next (its own check before each call and loop turn), as in-process; this kill stays the net
+        # for a child stuck in one builtin, GRACE_SECONDS after the last answer at the latest.
+        deadline = max(deadline, time.monotonic() + GRACE_SECONDS)
 
 
 def _answer(

@@ -154,3 +154,13 @@ def test_lists_stay_lists_and_tuples_tuples():
     run = run_isolated(Robot(), "o = objects()\nprint(o + [1], o[0].quat + (5,), len(o))")
     assert run.completed, run.error
     assert run.output == [f"{[CUP, 1]} (0.0, 0.0, 0.0, 1.0, 5) 1"]  # printed as in-process
+
+
+def test_a_last_call_that_ends_past_the_budget_completes_the_program():
+    """In-process the budget is checked before each call, so a program whose last call ends late completes;
+    its own process must not kill it while it reports."""
+    robot = Robot(seconds_per_call=1.5)
+    run = run_isolated(robot, 'lift("pink cup")\n', SandboxLimits(max_seconds=0.5))
+    assert run.completed, run.error
+    run = run_isolated(robot, 'lift("pink cup")\nlift("pink cup")\n', SandboxLimits(max_seconds=0.5))
+    assert run.error == "line 2: budget exceeded: time budget of 0.5 s used up" and len(run.calls) == 1
