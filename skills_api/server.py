@@ -44,6 +44,7 @@ from skills_api.errors import (
 )
 from skills_api.locomotion import LOCOMOTION_SUITES, LocomotionSkill, WalkResult
 from skills_api.session import Session
+from skills_api.tasks import MAX_TASK_CHARS
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 
@@ -52,8 +53,9 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 # Models
 
 
-#: Longest object name (or other short word) and task text the server accepts: longer is a 422, never echoed.
-MAX_NAME_CHARS, MAX_TASK_CHARS = 100, 1000
+#: Longest object name (or other short word) the server accepts; a longer one, or a task over
+#: :data:`skills_api.tasks.MAX_TASK_CHARS`, is a 422, never echoed.
+MAX_NAME_CHARS = 100
 Name = Annotated[str, Field(max_length=MAX_NAME_CHARS)]
 TaskText = Annotated[str, Field(max_length=MAX_TASK_CHARS)]
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from relabel.templates import APPROACH_PHRASES, REORIENT_TARGETS, SIDE_PHRASES, primitive_instruction
-from sim_scenes.tabletop import TABLE_TOP_Z
+from sim_scenes.tabletop import SCENE_NAMES, TABLE_TOP_Z
 from skills_api.backends import StopCall, make_backend
 from skills_api.errors import (
     InvalidCall,
@@ -73,8 +73,6 @@ class SessionConfig:
     image_size: int = 256
 
     def __post_init__(self) -> None:
-        from sim_scenes.tabletop import SCENE_NAMES
-
         if self.scene not in SCENE_NAMES:
             raise InvalidCall(f"unknown scene {self.scene!r}; scenes: {', '.join(SCENE_NAMES)}")
         if self.max_steps_per_call < 1 or self.max_total_steps < 1:
