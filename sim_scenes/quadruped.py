@@ -42,8 +42,11 @@ import numpy as np
 
 from sim_scenes.errors import SceneError
 from sim_scenes.quadruped_model import (
+    AUTHORS,
     JOINT_NAMES,
     LEGS,
+    PROJECT,
+    Go1Params,
     build_spec,
     finalize_spec,
     joint_limits,
@@ -51,6 +54,7 @@ from sim_scenes.quadruped_model import (
     standing_height,
     torque_limits,
 )
+from sim_scenes.quadruped_reward import AuthorsReward
 
 OBS_DIM = 44
 ACT_DIM = 12
@@ -177,6 +181,90 @@ def get_suite(name: str) -> Suite:
 
 
 @dataclass(frozen=True)
+class Setup:
+    """How the scene turns actions into torques and states into observations, rewards and falls.
+
+    ``model``: the robot's physical parameters. ``action_map``: "asymmetric" maps ``a`` in [-1, 1] to 30% of
+    the way from the standing pose to each joint limit (the authors' ``RescaleActionAsymmetric``),
+    "symmetric" to ±30% of the half-range about it. ``interpolate_from``: the PD target ramps to the new one
+    from the previous "target" (the authors' code) or the "measured" joint positions. ``obs_delay_substeps``:
+    observation, reward and fall checks read the state this many physics steps before the control step ends
+    (the authors' 10-deep observation queue leaves it 9 substeps, 18 ms, old). ``foot_force_scale``: foot
+    contact forces are divided by these (N, FR FL RR RL), or by the robot's weight and clipped to [0, 2]
+    when ``None``. ``pitch_limits``: a fall is a pitch below the first or above the second (radians).
+    """
+
+    name: str
+    model: Go1Params
+    action_map: str
+    interpolate_from: str
+    obs_delay_substeps: int
+    foot_force_scale: tuple[float, float, float, float] | None
+    reward: str
+    velocity_noise: float
+    roll_limit: float
+    pitch_limits: tuple[float, float]
+    reset_noise: float
+    prior_episode_steps: int
+
+
+#: The ROAM authors' simulated Go1 (gchada/ROAM ``sim/``; docs/roam.md lists what still differs).
+AUTHORS_SETUP = Setup(
+    name="authors",
+    model=AUTHORS,
+    action_map="asymmetric",
+    interpolate_from="target",
+    obs_delay_substeps=9,
+    foot_force_scale=(100.0, 100.0, 60.0, 60.0),
+    reward="authors",
+    velocity_noise=0.05,
+    roll_limit=float(np.deg2rad(30.0)),
+    pitch_limits=(float(np.deg2rad(-25.0)), float(np.deg2rad(20.0))),
+    reset_noise=0.0,
+    prior_episode_steps=600,
+)
+#: The set-up the first shipped behaviors trained on (kept to run them).
+PROJECT_SETUP = Setup(
+    name="project",
+    model=PROJECT,
+    action_map="symmetric",
+    interpolate_from="measured",
+    obs_delay_substeps=0,
+    foot_force_scale=None,
+    reward="project",
+    velocity_noise=0.0,
+    roll_limit=float(np.deg2rad(30.0)),
+    pitch_limits=(float(np.deg2rad(-30.0)), float(np.deg2rad(30.0))),
+    reset_noise=0.05,
+    prior_episode_steps=400,
+)
+SETUPS: dict[str, Setup] = {"authors": AUTHORS_SETUP, "project": PROJECT_SETUP}
+
+
+def get_setup(name: str) -> Setup:
+    """The set-up called ``name``; raises :class:`SceneError` listing them otherwise."""
+    if name not in SETUPS:
+        raise SceneError(f"unknown quadruped set-up {name!r}; choose from {', '.join(SETUPS)}")
+    return SETUPS[name]
+
+
+@dataclass
+class RobotState:
+    """What observation, reward and fall checks read, captured at one physics step."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    touch: np.ndarray
+    rot: np.ndarray  # trunk orientation, world from body
+    lin_vel: np.ndarray  # trunk linear velocity, world frame
+    ang_vel: np.ndarray  # trunk angular velocity, body frame
+    roll: float
+    pitch: float
+    yaw: float
+
+
+@dataclass(frozen=True)
 class RewardWeights:
     """ROAM's simulated reward parameters (table 4); penalties are rates times the control period."""
 
@@ -192,32 +280,36 @@ class RewardWeights:
 
 @dataclass
 class QuadrupedConfig:
-    """Scene options. ``xml_path``: a user-supplied Go1 MJCF (menagerie names) instead of our own model."""
+    """Scene options. ``setup``: a name in :data:`SETUPS` ("authors", the default, or "project").
 
+    ``foot_friction`` and ``reset_noise`` left ``None`` take the set-up's values (0.8 and none for the
+    authors'). ``xml_path``: a user-supplied Go1 MJCF (menagerie names) instead of our own model; the
+    set-up's contacts and motor limits still apply to it.
+    """
+
+    setup: str = "authors"
     xml_path: str | Path | None = None
     kp: float = 40.0
     kd: float = 5.0
     control_dt: float = 0.05
     physics_dt: float = 0.002
     action_fraction: float = 0.3
-    foot_friction: float = 1.0
+    foot_friction: float | None = None
     reward: RewardWeights = field(default_factory=RewardWeights)
-    max_roll: float = float(np.deg2rad(30.0))
-    max_pitch: float = float(np.deg2rad(30.0))
     min_height: float | None = None
     max_episode_steps: int = 1000
-    reset_noise: float = 0.05
+    reset_noise: float | None = None
     perturbation: Perturbation | None = None
     schedule: PerturbationSchedule | None = None
     # "zero": a stiff joint's spring pulls toward the joint's zero (thigh and calf straight), MuJoCo's default
     # spring reference and what the ROAM authors' code gets by setting only the stiffness; at the standing
-    # pose a thigh spring of 15 N·m/rad then pulls with 13.5 N·m and a calf spring of 10 with 18 N·m, which
-    # the paper calls a frozen joint. "stand": toward the standing pose (behavior sets trained before
-    # 2026-12-18), which only adds to the PD's stiffness about the same pose and barely slows the walking
-    # policy (583 steps to 10 m on the stiffness schedule, seed 0, against 943 with "zero"; docs/roam.md).
+    # pose a thigh spring of 15 N·m/rad then pulls with 11.8 N·m and a calf spring of 10 with 16.7 N·m, which
+    # the paper calls a frozen joint. "stand": toward the standing pose, which only adds to the PD's stiffness
+    # about the same pose (the first shipped behavior sets trained with it).
     spring_reference: str = "zero"
 
     def __post_init__(self) -> None:
+        get_setup(self.setup)
         if self.spring_reference not in SPRING_REFERENCES:
             raise SceneError(
                 f"spring_reference must be one of {', '.join(SPRING_REFERENCES)}, got {self.spring_reference!r}"
@@ -260,9 +352,11 @@ class QuadrupedEnv:
 
         self._mj = mujoco
         self.config = cfg = config or QuadrupedConfig()
-        spec = build_spec(cfg.xml_path)
+        self.setup = setup = get_setup(cfg.setup)
+        params = setup.model
+        spec = build_spec(cfg.xml_path, params)
         spec.option.timestep = cfg.physics_dt
-        self.model, names = finalize_spec(spec, cfg.kp, cfg.kd)
+        self.model, names = finalize_spec(spec, cfg.kp, cfg.kd, params)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.n_sub = int(round(cfg.control_dt / cfg.physics_dt))
@@ -285,15 +379,27 @@ class QuadrupedEnv:
         self._root_q = int(m.jnt_qposadr[root[0]])
         self._root_d = int(m.jnt_dofadr[root[0]])
         self._trunk = int(m.jnt_bodyid[root[0]])
-        self.q_stand = stand_pose()
-        self.q_lo, self.q_hi = joint_limits()
-        self.tau_max = torque_limits()
-        self.action_scale = cfg.action_fraction * (self.q_hi - self.q_lo) / 2.0
+        self.q_stand = stand_pose(params)
+        self.q_lo, self.q_hi = joint_limits(params)
+        self.tau_max = torque_limits(params)
+        if (
+            setup.action_map == "asymmetric"
+        ):  # a = +1 / -1: this fraction of the way to the upper / lower limit
+            self.action_up = cfg.action_fraction * (self.q_hi - self.q_stand)
+            self.action_down = cfg.action_fraction * (self.q_stand - self.q_lo)
+        else:
+            self.action_up = self.action_down = cfg.action_fraction * (self.q_hi - self.q_lo) / 2.0
         self._qpos_margin = (self.q_hi - self.q_lo) / 2.0
         self.weight = float(np.sum(m.body_mass) * 9.81)
         self._base_friction = m.geom_friction[self._foot_geoms].copy()
-        self._base_friction[:, 0] = cfg.foot_friction
-        self.stand_height = standing_height() + 0.005
+        self._base_friction[:, 0] = params.foot_friction if cfg.foot_friction is None else cfg.foot_friction
+        self.reset_noise = setup.reset_noise if cfg.reset_noise is None else cfg.reset_noise
+        self.stand_height = standing_height(params) + 0.005
+        self._authors_reward = (
+            AuthorsReward(self.q_stand, cfg.control_dt) if setup.reward == "authors" else None
+        )
+        self._prev_target = self.q_stand.copy()
+        self._state: RobotState | None = None
         self.action_space = Box(-np.ones(ACT_DIM, np.float32), np.ones(ACT_DIM, np.float32))
         self.observation_space = Box(
             -np.full(OBS_DIM, np.inf, np.float32), np.full(OBS_DIM, np.inf, np.float32)
@@ -343,17 +449,21 @@ class QuadrupedEnv:
             self.apply_perturbation(sched.conditions[c])
 
     # ----------------------------------------------------------------- state
-    def _place_standing(self, x: float, y: float, noise: float) -> None:
+    def _place_standing(self, x: float, y: float, noise: float, yaw: float = 0.0) -> None:
         d = self.data
         d.qpos[:] = self.model.qpos0
         d.qvel[:] = 0.0
         d.qpos[self._root_q : self._root_q + 3] = (x, y, self.stand_height)
-        d.qpos[self._root_q + 3 : self._root_q + 7] = (1.0, 0.0, 0.0, 0.0)
+        d.qpos[self._root_q + 3 : self._root_q + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
         q = self.q_stand + (self._rng.uniform(-noise, noise, ACT_DIM) if noise > 0 else 0.0)
         d.qpos[self._qadr] = np.clip(q, self.q_lo, self.q_hi)
         d.ctrl[:] = self.q_stand
         self._mj.mj_forward(self.model, d)
         self._tau_prev = np.zeros(ACT_DIM)
+        self._prev_target = self.q_stand.copy()
+        self._state = self._read_state()
+        if self._authors_reward is not None:
+            self._authors_reward.reset(self._state.tau, self._state.yaw)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Start a new life: standing at the origin (joint noise ``reset_noise``), life counter 0."""
@@ -366,19 +476,22 @@ class QuadrupedEnv:
             self._update_schedule()
         else:
             self.apply_perturbation(self.config.perturbation)
-        self._place_standing(0.0, 0.0, self.config.reset_noise)
+        self._place_standing(0.0, 0.0, self.reset_noise)
         self._x0 = 0.0
-        return self._obs(), self._info()
+        return self._obs(self._state), self._info()
 
     def recover(self) -> np.ndarray:
-        """After a fall in a single life: stand up again where the trunk is, facing +x (a get-up controller).
+        """After a fall in a single life: stand up again where the trunk is (a get-up controller).
 
-        The life counter, the schedule and the distance covered are kept; the episode counter restarts.
+        The authors' set-up keeps the heading (their resetter restores the last position and yaw); the
+        project's faces +x again. The life counter, the schedule and the distance covered are kept; the
+        episode counter restarts.
         """
         x, y = self.data.qpos[self._root_q], self.data.qpos[self._root_q + 1]
+        yaw = self.heading if self.setup.name == "authors" else 0.0
         self.episode_step = 0
-        self._place_standing(float(x), float(y), 0.0)
-        return self._obs()
+        self._place_standing(float(x), float(y), 0.0, yaw)
+        return self._obs(self._state)
 
     @property
     def x_position(self) -> float:
@@ -423,19 +536,29 @@ class QuadrupedEnv:
         w, x, y, z = self.data.qpos[self._root_q + 3 : self._root_q + 7]
         return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
-    def _obs(self) -> np.ndarray:
+    def _read_state(self) -> RobotState:
         d = self.data
+        rot = np.empty(9)
+        self._mj.mju_quat2Mat(rot, d.qpos[self._root_q + 3 : self._root_q + 7])
         roll, pitch = self.roll_pitch()
-        w = d.qvel[self._root_d + 3 : self._root_d + 6]  # body-frame angular velocity
-        feet = np.clip(d.sensordata[self._touch_adr] / self.weight, 0.0, 2.0)
+        return RobotState(
+            q=d.qpos[self._qadr].copy(),
+            qd=d.qvel[self._dadr].copy(),
+            tau=d.actuator_force.copy(),
+            touch=d.sensordata[self._touch_adr].copy(),
+            rot=rot.reshape(3, 3),
+            lin_vel=d.qvel[self._root_d : self._root_d + 3].copy(),
+            ang_vel=d.qvel[self._root_d + 3 : self._root_d + 6].copy(),
+            roll=roll,
+            pitch=pitch,
+            yaw=self.heading,
+        )
+
+    def _obs(self, s: RobotState) -> np.ndarray:
+        scale = self.setup.foot_force_scale
+        feet = s.touch / np.array(scale) if scale else np.clip(s.touch / self.weight, 0.0, 2.0)
         return np.concatenate(
-            [
-                d.qpos[self._qadr],
-                d.qvel[self._dadr],
-                d.actuator_force / self.tau_max,
-                (roll, pitch, w[0], w[1]),
-                feet,
-            ]
+            [s.q, s.qd, s.tau / self.tau_max, (s.roll, s.pitch, s.ang_vel[0], s.ang_vel[1]), feet]
         ).astype(np.float32)
 
     def _info(self) -> dict:
@@ -451,7 +574,8 @@ class QuadrupedEnv:
     def targets(self, action: np.ndarray) -> np.ndarray:
         """Joint position targets for ``action`` (clipped to [-1, 1], then to the joint limits)."""
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACT_DIM), -1.0, 1.0)
-        return np.clip(self.q_stand + a * self.action_scale, self.q_lo, self.q_hi)
+        delta = np.where(a >= 0, a * self.action_up, a * self.action_down)
+        return np.clip(self.q_stand + delta, self.q_lo, self.q_hi)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """One 20 Hz control step; returns ``(obs, reward, terminated, truncated, info)``.
@@ -465,44 +589,56 @@ class QuadrupedEnv:
         self._update_schedule()
         m, d, mj = self.model, self.data, self._mj
         target = self.targets(a)
-        q0 = d.qpos[self._qadr].copy()
+        setup = self.setup
+        start = self._prev_target if setup.interpolate_from == "target" else d.qpos[self._qadr].copy()
         n = self.n_sub
+        read_at = max(n - setup.obs_delay_substeps, 1)
         for k in range(1, n + 1):
-            d.ctrl[:] = q0 + (target - q0) * (k / n)
+            d.ctrl[:] = start + (target - start) * (k / n)
             mj.mj_step(m, d)
+            if k == read_at:
+                self._state = s = self._read_state()
+        self._prev_target = target
         self.life_step += 1
         self.episode_step += 1
-        reward, terms = self._reward()
-        roll, pitch = self.roll_pitch()
+        reward, terms = self._reward(s, target)
         cfg = self.config
-        terminated = abs(roll) > cfg.max_roll or abs(pitch) > cfg.max_pitch
+        down, up = setup.pitch_limits
+        terminated = abs(s.roll) > setup.roll_limit or not down <= s.pitch <= up
         if cfg.min_height is not None and d.qpos[self._root_q + 2] < cfg.min_height:
             terminated = True
         truncated = bool(cfg.max_episode_steps and self.episode_step >= cfg.max_episode_steps)
         info = self._info()
         info["reward_terms"] = terms
-        return self._obs(), float(reward), bool(terminated), truncated and not terminated, info
+        return self._obs(s), float(reward), bool(terminated), truncated and not terminated, info
 
     def reward_terms(self) -> dict[str, float]:
-        """The reward's terms at the current state (what :meth:`step` adds into ``info``)."""
-        return self._reward(update=False)[1]
+        """The reward's terms at the current state, without velocity noise (:meth:`step` puts the terms of
+        each step in ``info["reward_terms"]``)."""
+        return self._reward(self._read_state(), self._prev_target, update=False)[1]
 
-    def _reward(self, update: bool = True) -> tuple[float, dict[str, float]]:
-        d, w, dt = self.data, self.config.reward, self.config.control_dt
-        R = d.xmat[self._trunk].reshape(3, 3)
-        v_local = R.T @ d.qvel[self._root_d : self._root_d + 3]
-        _, pitch = self.roll_pitch()
-        vx = float(v_local[0] * np.cos(pitch))
+    def _reward(
+        self, s: RobotState, target: np.ndarray, update: bool = True
+    ) -> tuple[float, dict[str, float]]:
+        v_local = s.rot.T @ s.lin_vel
+        vx = float(v_local[0] * np.cos(s.pitch))
+        if self._authors_reward is not None:
+            if update and self.setup.velocity_noise > 0:
+                vx += float(self._rng.normal(0.0, self.setup.velocity_noise))
+            return self._authors_reward(s, target, vx, update)
+        return self._project_reward(s, vx, update)
+
+    def _project_reward(self, s: RobotState, vx: float, update: bool) -> tuple[float, dict[str, float]]:
+        w, dt = self.config.reward, self.config.control_dt
+        R = s.rot
         vt = w.target_velocity
         r_v = 1.0 - abs((vx - vt) / vt) ** 1.6
         cos_up = float(R[2, 2])
         r_ori = (0.5 * cos_up + 0.5) ** 2
-        q = d.qpos[self._qadr]
-        qd = d.qvel[self._dadr]
-        tau = d.actuator_force.copy()
+        q, qd, tau = s.q, s.qd, s.tau
         close = np.clip(1.0 - ((q - self.q_stand) / self._qpos_margin) ** 2, 0.0, 1.0)
         qpos_pen = 1.0 - float(np.prod(close))
-        ang = d.qvel[self._root_d + 3 : self._root_d + 6]
+        ang = s.ang_vel
         qq = q.reshape(4, 3)  # FR FL RR RL x hip thigh calf
         diag = float(np.sum((qq[0, 1:] - qq[3, 1:]) ** 2) + np.sum((qq[1, 1:] - qq[2, 1:]) ** 2))
         shoulder = float(np.sum((qq[:, 0] - self.q_stand[0]) ** 2))

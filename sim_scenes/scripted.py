@@ -519,6 +519,25 @@ def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Ite
     yield from servo(env, target, rot, 1.0, style, pos_tol=0.01)
 
 
+def carry_over(
+    env: TabletopEnv, name: str, over: str, style: Style, back: float = 0.0, clearance: float = 0.03
+) -> Iterator[np.ndarray]:
+    """Carry the held object until it hangs over ``over``: centred above it, its bottom ``clearance`` above.
+
+    ``back`` shifts the spot that far towards the robot's midline side of ``over`` (a horizontal reorientation
+    tips the top outwards, so a cup's mouth then comes over ``over``'s middle). Keeps the gripper's orientation.
+    """
+    obs = env.last_obs
+    rot = _current_rot(env)
+    held = obs["objects"][name][:3]
+    offset = obs["eef_pos"] - held
+    spot = obs["objects"][over][:2] - pour_direction(env, name) * back
+    bottom = held[2] - env.geometry[name].height / 2
+    z = obs["eef_pos"][2] - bottom + object_top(env, over) + clearance
+    target = np.array([spot[0] + offset[0], spot[1] + offset[1], z])
+    yield from servo(env, target, rot, 1.0, style, pos_tol=0.01)
+
+
 #: A "horizontal" reorientation tips the object's top this far below the horizon, so that a cup pours out.
 POUR_TILT = np.deg2rad(20.0)
 
@@ -528,6 +547,35 @@ def _signed_angle(u: np.ndarray, v: np.ndarray, k: np.ndarray) -> float:
     u = u - np.dot(u, k) * k
     v = v - np.dot(v, k) * k
     return float(np.arctan2(np.dot(k, np.cross(u, v)), np.dot(u, v)))
+
+
+def _tip_rotation(env: TabletopEnv, name: str) -> np.ndarray:
+    """The world rotation a "horizontal" reorientation applies to the held object, about the finger axis.
+
+    Of the two ways to tip the top to ``POUR_TILT`` below the horizon, the one whose top goes outwards (away
+    from the robot's base) and never points the hand upwards.
+    """
+    rot = _current_rot(env)
+    finger = rot[:, 1]
+    axis = object_axis(env, name)
+    across = np.cross(finger, Z)
+    across /= np.linalg.norm(across)
+    outward = np.append(env.last_obs["eef_pos"][:2] - ROBOT_BASE_XY, 0.0)
+    outward = outward / np.linalg.norm(outward)
+    best = None
+    for d in (across, -across):
+        goal = np.cos(POUR_TILT) * d - np.sin(POUR_TILT) * Z
+        r = axis_angle_to_matrix(finger * _signed_angle(axis, goal, finger))
+        score = np.dot(r @ axis, outward) - 2 * max(0.0, (r @ rot[:, 2])[2])
+        if best is None or score > best[0]:
+            best = (score, r)
+    return best[1]
+
+
+def pour_direction(env: TabletopEnv, name: str) -> np.ndarray:
+    """Unit ground-plane direction the held object's top will point after a "horizontal" reorientation."""
+    top = _tip_rotation(env, name) @ object_axis(env, name)
+    return top[:2] / max(np.linalg.norm(top[:2]), 1e-6)
 
 
 def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.ndarray]:
@@ -545,19 +593,7 @@ def reorient(env: TabletopEnv, name: str, to: str, style: Style) -> Iterator[np.
     finger = rot[:, 1]
     axis = object_axis(env, name)
     if to == "horizontal":
-        across = np.cross(finger, Z)
-        across /= np.linalg.norm(across)
-        outward = np.append(env.last_obs["eef_pos"][:2] - ROBOT_BASE_XY, 0.0)
-        outward = outward / np.linalg.norm(outward)
-        best = None
-        for d in (across, -across):
-            goal = np.cos(POUR_TILT) * d - np.sin(POUR_TILT) * Z
-            r = axis_angle_to_matrix(finger * _signed_angle(axis, goal, finger))
-            # Prefer the top going outwards and never a hand pointing upwards.
-            score = np.dot(r @ axis, outward) - 2 * max(0.0, (r @ rot[:, 2])[2])
-            if best is None or score > best[0]:
-                best = (score, r)
-        r = best[1]
+        r = _tip_rotation(env, name)
     else:
         r = axis_angle_to_matrix(finger * _signed_angle(axis, Z, finger))
     geom = env.geometry[name]

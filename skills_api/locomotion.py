@@ -102,7 +102,7 @@ class LocomotionSkill:
         from steer.roam.selection import BehaviorStack
 
         prepared = self._prepare()
-        env = make_life_env(get_suite(self.suite), prepared.spring_reference)
+        env = make_life_env(get_suite(self.suite), prepared.spring_reference, prepared.setup)
         obs, _ = env.reset(seed=seed)
         v = BehaviorStack(prepared.agents, seed=seed).values(obs)[:, 0]
         return {name: round(float(x), 4) for name, x in zip(prepared.names, v.tolist(), strict=True)}

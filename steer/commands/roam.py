@@ -8,11 +8,12 @@ Subcommands::
     steer roam deploy --suite friction --seed 0 --record runs/roam_friction     # one single life with ROAM
     steer roam report a.json b.json --plot lives.png    # bench reports (split by seed or method) as one table
 
-``pretrain`` trains the base walking policy from scratch, then fine-tunes one behavior per prior condition from
-it, keeping each behavior's last transitions as its buffer, and caches ROAM's cross-entropy fine-tuned critics
-(beta 0.5) beside the set. Runs checkpoint under ``<out>/runs`` and resume by default, so a budget can be spread
-over several invocations (``--only`` trains some behaviors now, the rest later). Budgets default to what 2
-CPU cores allow, far below the paper's 250k (stiffness) / 50k (friction) steps per behavior at UTD 20.
+``pretrain`` trains walking and one behavior per prior condition, each from scratch under its own condition
+on the ROAM authors' quadruped set-up, two at a time (``--workers``), keeping each behavior's best snapshot and
+its last transitions as its buffer, then caches ROAM's cross-entropy fine-tuned critics beside the set. Runs
+checkpoint under ``<out>/runs`` and resume after a kill, so a budget can be spread over several invocations
+(``--only`` trains some behaviors now, the rest later). Budgets default to what 2 CPU cores allow, far below
+the paper's 250k (stiffness) / 50k (friction) steps per behavior at UTD 20.
 
 ``bench`` and ``deploy`` use the shipped behaviors (``steer/assets/roam/<suite>``) unless ``--behaviors DIR``.
 A life ends at the goal distance or the step cap; falls trigger a get-up and the life goes on. ``report``
@@ -92,24 +93,26 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     pre = sub.add_parser("pretrain", help="train walking and the suite's prior behaviors")
     pre.add_argument("--suite", required=True, choices=("stiffness", "friction"))
     pre.add_argument("--out", default=None, help="output directory (default outputs/roam/<suite>)")
-    pre.add_argument("--walk-steps", type=int, default=150_000, help="walking steps (default 150000)")
     pre.add_argument(
-        "--walk-select-every",
-        type=int,
-        default=4_000,
-        help="score walking every N steps from --walk-select-from on and keep the best (0: the last; default 4000)",
+        "--steps", type=int, default=150_000, help="steps per behavior, each from scratch (default 150000)"
     )
-    pre.add_argument("--walk-select-from", type=int, default=100_000, help="(default 100000)")
-    pre.add_argument("--behavior-steps", type=int, default=4_000, help="steps per behavior (default 4000)")
-    pre.add_argument("--keep", type=int, default=2_000, help="transitions kept per behavior (default 2000)")
+    pre.add_argument(
+        "--select-every",
+        type=int,
+        default=10_000,
+        help="score each run every N steps from --select-from on and keep its best snapshot (default 10000)",
+    )
+    pre.add_argument("--select-from", type=int, default=50_000, help="(default 50000)")
+    pre.add_argument("--keep", type=int, default=5_000, help="transitions kept per behavior (default 5000)")
     pre.add_argument(
         "--walk-run",
         default=None,
-        help="start from this walking policy: a finished walking run directory, or a behavior set "
-        "holding one (e.g. steer/assets/roam/friction)",
+        help="reuse this walking run (e.g. outputs/roam/stiffness/runs/walk) instead of training walking here",
     )
-    pre.add_argument("--only", default=None, help="comma-separated behavior indices to train now")
-    pre.add_argument("--no-resume", action="store_true", help="start over instead of resuming")
+    pre.add_argument(
+        "--only", default=None, help="comma-separated behavior indices to train now (-1: walking)"
+    )
+    pre.add_argument("--workers", type=int, default=2, help="behaviors trained at once (default 2)")
     pre.add_argument(
         "--export", default=None, help="also write a float16 copy here (e.g. steer/assets/roam/<suite>)"
     )
@@ -119,13 +122,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         type=int,
         default=500,
         help="transitions per behavior in the --export copy (default 500)",
-    )
-    pre.add_argument(
-        "--spring-reference",
-        choices=("zero", "stand"),
-        default="zero",
-        help="where a stiff joint's spring pulls: the joint's zero, the leg straight (default; MuJoCo's "
-        "default and the ROAM authors' code), or the standing pose (the behavior sets before 2026-12-18)",
     )
     pre.add_argument("--seed", type=int, default=0)
     pre.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
@@ -198,16 +194,14 @@ def _pretrain(args: argparse.Namespace) -> int:
 
     out = Path(args.out or f"outputs/roam/{args.suite}")
     cfg = PretrainConfig(
-        walk_steps=args.walk_steps,
-        behavior_steps=args.behavior_steps,
+        steps=args.steps,
         keep=args.keep,
         seed=args.seed,
-        walk_select_every=args.walk_select_every,
-        walk_select_from=args.walk_select_from,
-        spring_reference=args.spring_reference,
+        select_every=args.select_every,
+        select_from=args.select_from,
     )
     only = [int(x) for x in args.only.split(",")] if args.only else None
-    bset = pretrain(args.suite, out, cfg, args.walk_run, resume=not args.no_resume, only=only)
+    bset = pretrain(args.suite, out, cfg, args.walk_run, only=only, workers=args.workers)
     if bset is None:
         print("steer roam pretrain: some behaviors are still to train; run again (without --only) to finish")
         return 0

@@ -65,6 +65,14 @@ class BehaviorSet:
         """
         return str(self.info.get("spring_reference", "stand"))
 
+    @property
+    def setup(self) -> str:
+        """The quadruped set-up these behaviors trained on (``QuadrupedConfig.setup``).
+
+        Sets saved before the manifest recorded it trained on the project's first set-up.
+        """
+        return str(self.info.get("setup", "project"))
+
     def save(self, directory: str | Path, half: bool = False, keep: int | None = None) -> Path:
         """Write the set.
 

@@ -62,6 +62,7 @@ def run_bench(
         "finetune": asdict(ft),
         "pretrain_budget": bset.info.get("budget"),
         "spring_reference": bset.spring_reference,
+        "setup": bset.setup,
         "first_seed": first_seed,
         "methods": {},
     }

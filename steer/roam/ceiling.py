@@ -78,6 +78,7 @@ def probe_behaviors(bset: BehaviorSet, steps: int = 400, seeds: tuple[int, ...] 
                     schedule=PerturbationSchedule((cond,), every=steps + 1),
                     max_episode_steps=0,
                     spring_reference=bset.spring_reference,
+                    setup=bset.setup,
                 )
             )
             for b, beh in enumerate(bset.behaviors):

@@ -165,6 +165,7 @@ class Prepared:
     prep_s: float = 0.0
     names: list[str] = field(default_factory=list)
     spring_reference: str = "zero"  # the behavior set's, so a life runs the dynamics the behaviors knew
+    setup: str = "authors"  # likewise
 
 
 def prepare(
@@ -211,6 +212,7 @@ def prepare(
     p.prep_s = time.perf_counter() - t0
     p.names = ["walking"] if p.select == "single" else bset.names
     p.spring_reference = bset.spring_reference
+    p.setup = bset.setup
     return p
 
 
@@ -241,10 +243,13 @@ def online_update(
     return agent.update(batches, critic_extra_loss=ce_term, critic_weight=1.0 - ce_beta)
 
 
-def make_life_env(suite: Suite, spring_reference: str = "zero") -> QuadrupedEnv:
-    """The suite's single-life env: its test schedule, no time limit, springs toward ``spring_reference``."""
+def make_life_env(suite: Suite, spring_reference: str = "zero", setup: str = "authors") -> QuadrupedEnv:
+    """The suite's single-life env on ``setup``: its test schedule, no time limit, springs toward
+    ``spring_reference``."""
     return QuadrupedEnv(
-        QuadrupedConfig(schedule=suite.test, max_episode_steps=0, spring_reference=spring_reference)
+        QuadrupedConfig(
+            setup=setup, schedule=suite.test, max_episode_steps=0, spring_reference=spring_reference
+        )
     )
 
 
@@ -287,7 +292,7 @@ def _run_life(
     stack = BehaviorStack(agents, seed=cfg.seed) if prepared.select == "values" else None
     fast = FastValues(stack, seed=cfg.seed) if stack is not None else None  # shares the stack's weights
     rng = np.random.default_rng(cfg.seed)
-    env = make_life_env(suite, prepared.spring_reference)
+    env = make_life_env(suite, prepared.spring_reference, prepared.setup)
     keep_freed_memory()  # online fine-tuning frees and allocates the same tensors every step: keep them mapped
     obs, _ = env.reset(seed=cfg.seed)
     res = LifeResult(prepared.method, suite_name, cfg.seed, cfg.cap, False, 0, 0.0, 0.0)

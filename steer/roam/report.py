@@ -25,7 +25,7 @@ from steer.roam.errors import ReportError
 BASELINES: tuple[str, ...] = ("roam_noft", "hlc", "rlpd", "walking")
 
 # Report keys that must agree for two reports' lives to be pooled into one table.
-MATCHING_KEYS: tuple[str, ...] = ("suite", "behaviors", "deploy", "finetune", "spring_reference")
+MATCHING_KEYS: tuple[str, ...] = ("suite", "behaviors", "deploy", "finetune", "spring_reference", "setup")
 
 TURNED_DEG = 90.0  # a life "turned" when the robot faced more than this away from the goal at some step
 

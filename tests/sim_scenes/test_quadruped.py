@@ -47,14 +47,54 @@ def test_reset_step_shapes_and_standing():
     assert np.isfinite(r)
 
 
-def test_actions_map_to_thirty_percent_of_range():
+def test_authors_actions_go_thirty_percent_of_the_way_to_each_limit():
     env = QuadrupedEnv()
+    lo, hi, stand = env.q_lo, env.q_hi, env.q_stand
+    np.testing.assert_allclose(env.targets(np.ones(12)), stand + 0.3 * (hi - stand))
+    np.testing.assert_allclose(env.targets(-np.ones(12)), stand - 0.3 * (stand - lo))
+    np.testing.assert_allclose(env.targets(0.5 * np.ones(12)), stand + 0.15 * (hi - stand))
+    np.testing.assert_allclose(env.targets(np.zeros(12)), stand)
+    np.testing.assert_allclose(env.targets(5 * np.ones(12)), env.targets(np.ones(12)))  # clipped to [-1, 1]
+    # the authors' stand pose: legs splayed 0.1 rad outwards, thigh 45°, calf -90° - 0.1
+    np.testing.assert_allclose(stand[:6], [-0.1, 0.7854, -1.6708, 0.1, 0.7854, -1.6708])
+
+
+def test_project_actions_span_thirty_percent_of_the_range_about_standing():
+    env = QuadrupedEnv(QuadrupedConfig(setup="project"))
     lo, hi = env.q_lo, env.q_hi
     width = env.targets(np.ones(12)) - env.targets(-np.ones(12))
-    clipped = (env.q_stand + env.action_scale > hi) | (env.q_stand - env.action_scale < lo)
+    half = 0.3 * (hi - lo) / 2
+    clipped = (env.q_stand + half > hi) | (env.q_stand - half < lo)
     np.testing.assert_allclose(width[~clipped], 0.3 * (hi - lo)[~clipped])
     np.testing.assert_allclose(env.targets(np.zeros(12)), env.q_stand)
-    np.testing.assert_allclose(env.targets(5 * np.ones(12)), env.targets(np.ones(12)))  # clipped to [-1, 1]
+
+
+def test_setups_differ_where_the_authors_code_does():
+    authors, project = QuadrupedEnv(), QuadrupedEnv(QuadrupedConfig(setup="project"))
+    assert np.all(authors.tau_max == pytest.approx(20.1))  # 0.6 x 33.5 N·m on every motor
+    assert authors.model.actuator_forcerange[:, 1] == pytest.approx(20.1)
+    assert project.model.actuator_forcerange[2, 1] == pytest.approx(35.55)
+    assert list(authors.model.dof_damping[6:9]) == [1.0, 2.0, 2.0]
+    assert authors.model.geom_condim[authors._foot_geoms].tolist() == [6] * 4
+    assert authors.model.geom_friction[authors._foot_geoms, 0] == pytest.approx(0.8)
+    assert authors.model.opt.impratio == 100.0
+    assert float(np.sum(authors.model.body_mass)) == pytest.approx(11.985, abs=1e-3)
+    with pytest.raises(SceneError, match="choose from authors, project"):
+        QuadrupedConfig(setup="real")
+
+
+def test_authors_targets_ramp_from_the_previous_target():
+    env = QuadrupedEnv()
+    env.reset(seed=0)
+    a = np.zeros(12)
+    a[1] = 1.0
+    env.step(a)
+    # the last substep's command is the new target itself; the next step ramps from it, not from the joint
+    assert env.data.ctrl[1] == pytest.approx(env.targets(a)[1])
+    env.step(np.zeros(12))
+    assert env.data.ctrl[1] == pytest.approx(env.q_stand[1])
+    first = env.q_stand[1] + (env.targets(a)[1] - env.q_stand[1]) * (1 - 1 / env.n_sub)
+    assert env._prev_target[1] == pytest.approx(env.q_stand[1]) and first != pytest.approx(env.data.ctrl[1])
 
 
 def test_stiff_joint_moves_less_under_same_target():
@@ -76,8 +116,8 @@ def test_spring_reference_sets_where_a_stiff_joint_is_pulled():
     free = _settle_then(None, np.zeros(12)).joint_positions()[j]
     to_zero = _settle_then(p, np.zeros(12), spring_reference="zero").joint_positions()[j]
     to_stand = _settle_then(p, np.zeros(12), spring_reference="stand").joint_positions()[j]
-    assert free > 0.6  # the standing thigh angle (0.9 rad), sagging a little under load
-    assert to_zero < free - 0.1  # pulled toward 0 by ~15 * 0.9 N·m against the PD's 40 N·m/rad
+    assert free > 0.6  # the standing thigh angle (0.785 rad), sagging a little under load
+    assert to_zero < free - 0.1  # pulled toward 0 by ~15 * 0.785 N·m against the PD's 40 N·m/rad
     assert abs(to_stand - free) < 0.05
     with pytest.raises(SceneError, match="spring_reference must be one of zero, stand"):
         QuadrupedConfig(spring_reference="standing")
@@ -94,8 +134,8 @@ def test_low_friction_foot_slips_more():
     assert slippery.model.geom_friction[slippery._foot_geoms[0], 0] == pytest.approx(0.01)
 
 
-def test_reward_terms():
-    env = QuadrupedEnv(QuadrupedConfig(reset_noise=0.0))
+def test_project_reward_terms():
+    env = QuadrupedEnv(QuadrupedConfig(setup="project", reset_noise=0.0))
     env.reset(seed=0)
     _, r, _, _, info = env.step(np.zeros(12))
     t = info["reward_terms"]
@@ -140,8 +180,8 @@ def test_schedule_cycles_conditions_and_survives_recover():
     assert env.model.geom_friction[fl, 0] == pytest.approx(0.01)
 
 
-def test_heading_is_the_trunk_yaw_and_a_get_up_faces_the_goal_again():
-    env = QuadrupedEnv(QuadrupedConfig(reset_noise=0.0))
+def test_heading_is_the_trunk_yaw_and_a_project_get_up_faces_the_goal_again():
+    env = QuadrupedEnv(QuadrupedConfig(setup="project", reset_noise=0.0))
     env.reset(seed=0)
     assert env.heading == pytest.approx(0.0, abs=1e-9)
     q = env._root_q + 3
@@ -151,6 +191,11 @@ def test_heading_is_the_trunk_yaw_and_a_get_up_faces_the_goal_again():
         assert env.roll_pitch() == pytest.approx((0.0, 0.0), abs=1e-6)  # yaw is not roll or pitch
     env.recover()
     assert env.heading == pytest.approx(0.0, abs=1e-9)
+    authors = QuadrupedEnv()
+    authors.reset(seed=0)
+    authors.data.qpos[q : q + 4] = (np.cos(1.0), 0.0, 0.0, np.sin(1.0))
+    authors.recover()  # the authors' resetter keeps the heading
+    assert authors.heading == pytest.approx(2.0, abs=1e-6)
 
 
 def test_radial_distance_is_the_straight_line_from_the_start_and_survives_a_get_up():
@@ -210,3 +255,41 @@ def test_user_supplied_model_with_menagerie_names(tmp_path):
     bad.write_text(xml.replace("FR_calf_joint", "FR_knee_joint_x"))
     with pytest.raises(SceneError, match="FR_calf"):
         QuadrupedEnv(QuadrupedConfig(xml_path=bad))
+
+
+def test_authors_reward_terms():
+    """The authors' reward: 15 x the velocity term at 1 m/s, offsets that pay a still robot, a yaw term."""
+    import mujoco
+
+    env = QuadrupedEnv()
+    env.reset(seed=0)
+    _, r, _, _, info = env.step(np.zeros(12))
+    t = info["reward_terms"]
+    rest = [k for k in t if k not in ("forward_velocity", "velocity", "upright")]
+    assert r == pytest.approx(t["velocity"] * t["upright"] + sum(t[k] for k in rest))
+    assert t["yaw"] == pytest.approx(5.5, abs=1e-6)  # no turning: the bound's top, 1.1 x 5
+    assert t["roll_rate"] == pytest.approx(0.5, abs=0.05) and t["pitch_rate"] == pytest.approx(0.5, abs=0.05)
+    d = env.data
+    d.qvel[:] = 0
+    d.qvel[0] = 1.0
+    mujoco.mj_forward(env.model, d)
+    terms = env.reward_terms()
+    assert terms["velocity"] == pytest.approx(15.0, abs=0.5)
+    assert terms["smooth_torque"] == pytest.approx(0.75, abs=0.2)  # little torque change
+    d.qvel[0] = 3.0  # past the target: clipped, never negative
+    assert env.reward_terms()["velocity"] == pytest.approx(0.0, abs=1e-6)
+    d.qvel[0] = 0.0
+    d.qvel[5] = 2.0  # turning at 2 rad/s (100 mrad per step, past the 45°/s margin)
+    env.step(np.zeros(12))
+    _, _, _, _, info = env.step(np.zeros(12))
+    assert info["reward_terms"]["yaw"] < 4.0
+    # trotting legs (diagonals together, left and right apart) earn the shoulder term, pacing pays for it
+    q = d.qvel[6:18].reshape(4, 3)
+    q[:] = 0
+    q[[0, 3], 1:] = 1.0
+    q[[1, 2], 1:] = -1.0
+    trot = env.reward_terms()
+    assert trot["joint_shoulder"] > 0 and trot["joint_diagonal"] == pytest.approx(0.0)
+    q[[0, 2], 1:] = 1.0
+    q[[1, 3], 1:] = -1.0
+    assert env.reward_terms()["joint_diagonal"] < 0
