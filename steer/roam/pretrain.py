@@ -173,6 +173,7 @@ def _train_job(job: tuple[str, Perturbation | None, PretrainConfig, int]) -> str
     torch.set_num_threads(1)
     run_str, condition, cfg, seed = job
     run = Path(run_str)
+    run.parent.mkdir(parents=True, exist_ok=True)
     train_from_scratch(run, condition, cfg, seed, log=_file_log(run))
     return run_str
 
