@@ -221,48 +221,69 @@ def test_bench_reports_merge_across_invocations(tmp_path):
     assert set(merge_into(path, other)["methods"]) == {"hlc"}
 
 
-def test_pretrain_starts_behaviors_from_a_saved_sets_walking(tiny_set, tmp_path):
+def test_pretrain_trains_every_behavior_from_scratch_resumes_and_writes_the_set(tmp_path):
+    from steer.rl.loop import load_run
     from steer.roam.pretrain import PretrainConfig, pretrain
 
-    loaded, path, _ = tiny_set
-    cfg = PretrainConfig(behavior_steps=30, keep=16, episode_steps=30, checkpoint_every=30)
-    assert pretrain("friction", tmp_path / "out", cfg, walk_run=path, only=[0], log=None) is None  # 1 of 4
-    from steer.rl.loop import load_run
-
-    agent, buffer, stats, _ = load_run(tmp_path / "out" / "runs" / "behavior_0")
-    assert stats.step == 30 and len(buffer) == 30
-    # Fine-tuned from the set's walking policy (a few Adam steps away), not from a fresh network.
-    w_walk = loaded.walking.agent.actor.state_dict()
-    w_fresh = SAC(44, 12, _cfg(), seed=123).actor.state_dict()
-    for name, w in agent.actor.state_dict().items():
-        assert (w - w_walk[name]).abs().max() < 0.05 < (w - w_fresh[name]).abs().max()
-    no_walking = tmp_path / "no_walking"
-    BehaviorSet("friction", loaded.behaviors).save(no_walking)
-    with pytest.raises(BehaviorSetError, match="no walking policy"):
-        pretrain("friction", tmp_path / "out2", cfg, walk_run=no_walking, log=None)
-    with pytest.raises(BehaviorSetError, match="neither a walking run"):
+    cfg = PretrainConfig(
+        steps=40,
+        keep=16,
+        episode_steps=20,
+        checkpoint_every=20,
+        select_every=20,
+        select_from=20,
+        start_steps=10,
+        sac=SACConfig(hidden=(16, 16), n_critics=2, n_min=2, batch_size=8),
+    )
+    out = tmp_path / "out"
+    assert pretrain("friction", out, cfg, only=[-1, 0], log=None) is None  # walking and 1 of 4: not yet a set
+    assert not (out / "manifest.json").exists()
+    agent0, buffer0, stats, _ = load_run(out / "runs" / "behavior_0")
+    assert stats.step == 40 and len(buffer0) == 40
+    walk, *_ = load_run(out / "runs" / "walk")
+    # each from its own fresh network (seeded apart), not a copy of walking
+    w0, ww = agent0.actor.state_dict(), walk.actor.state_dict()
+    assert max((w0[k] - ww[k]).abs().max() for k in w0) > 0.05
+    assert (out / "runs" / "behavior_0_best" / "score.json").is_file()
+    bset = pretrain("friction", out, cfg, workers=2, log=None)  # the rest, two processes at once
+    assert bset is not None and len(bset) == 4 and bset.walking is not None
+    assert bset.setup == "authors" and bset.info["budget"]["from_scratch"] is True
+    assert set(bset.info["scores"]) == {"walking", *bset.names}
+    assert all(len(b.buffer) == 16 for b in bset.behaviors)
+    loaded = BehaviorSet.load(out)
+    assert loaded.setup == "authors" and loaded.names == bset.names
+    # finished runs are loaded, not trained again
+    assert pretrain("friction", out, cfg, log=None) is not None
+    assert load_run(out / "runs" / "behavior_0")[2].step == 40
+    with pytest.raises(BehaviorSetError, match="not a walking run"):
         pretrain("friction", tmp_path / "out3", cfg, walk_run=tmp_path / "nowhere", log=None)
-    assert not (tmp_path / "out2").exists() and not (tmp_path / "out3").exists()
+    assert not (tmp_path / "out3").exists()
 
 
-def test_a_life_runs_the_spring_reference_its_behaviors_trained_with(tiny_set, tmp_path, monkeypatch):
+def test_a_life_runs_the_dynamics_its_behaviors_trained_with(tiny_set, tmp_path, monkeypatch):
     from sim_scenes.quadruped import SUITES
     from steer.roam import deploy
 
     loaded, path, original = tiny_set
-    assert loaded.spring_reference == "stand"  # a manifest without the field: the sets before it existed
+    # a manifest without the fields: the sets saved before they existed
+    assert loaded.spring_reference == "stand" and loaded.setup == "project"
     marked = tmp_path / "zero"
-    BehaviorSet("friction", original.behaviors, {"spring_reference": "zero"}, original.walking).save(marked)
+    info = {"spring_reference": "zero", "setup": "authors"}
+    BehaviorSet("friction", original.behaviors, info, original.walking).save(marked)
     made = []
     real = deploy.make_life_env
-    monkeypatch.setattr(
-        deploy, "make_life_env", lambda suite, ref="zero": made.append(ref) or real(suite, ref)
-    )
+
+    def spy(suite, ref="zero", setup="authors"):
+        made.append((ref, setup))
+        return real(suite, ref, setup)
+
+    monkeypatch.setattr(deploy, "make_life_env", spy)
     for bset in (loaded, BehaviorSet.load(marked, "friction")):
         env_cfg = DeployConfig(cap=3, min_online=8, batch_size=16, online_finetune=False)
         run_life(prepare("walking", bset), "friction", env_cfg)
-    assert made == ["stand", "zero"]
-    assert real(SUITES["stiffness"], "stand").config.spring_reference == "stand"
+    assert made == [("stand", "project"), ("zero", "authors")]
+    env = real(SUITES["stiffness"], "stand", "project")
+    assert env.config.spring_reference == "stand" and env.setup.name == "project"
 
 
 @pytest.mark.parametrize("online_values", [True, False])
