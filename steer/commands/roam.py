@@ -4,6 +4,7 @@ Subcommands::
 
     steer roam pretrain --suite stiffness --out outputs/roam/stiffness          # walking + 9 behaviors
     steer roam pretrain --suite friction --walk-run outputs/roam/stiffness/runs/walk   # reuse walking
+    steer roam matrix --suite friction --plot matrix.png      # each behavior under each condition: the gate
     steer roam bench --suite stiffness --seeds 10 --json roam_stiffness.json    # every method, the paper's table
     steer roam deploy --suite friction --seed 0 --record runs/roam_friction     # one single life with ROAM
     steer roam report a.json b.json --plot lives.png    # bench reports (split by seed or method) as one table
@@ -160,6 +161,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     dep.add_argument("--seed", type=int, default=0)
     dep.add_argument("--method", default="roam", choices=METHOD_NAMES + CEILING_NAMES)
     dep.add_argument("--record", default=None, help="write summary.json, steps.jsonl, behaviors.png here")
+    mat = sub.add_parser(
+        "matrix",
+        help="each behavior and walking under each prior, nominal and test condition: the gate before a bench",
+    )
+    mat.add_argument("--suite", required=True, choices=("stiffness", "friction"), help="ROAM suite")
+    mat.add_argument("--behaviors", default=None, help="behavior directory (default: the shipped behaviors)")
+    mat.add_argument("--steps", type=int, default=300, help="control steps per condition held (default 300)")
+    mat.add_argument("--seeds", type=int, default=2, help="runs per behavior and condition (default 2)")
+    mat.add_argument("--json", default=None, help="write the matrix here")
+    mat.add_argument("--plot", default=None, help="draw the matrix as a heat map to this PNG")
+    mat.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     return p
 
 
@@ -314,10 +326,30 @@ def _deploy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _matrix(args: argparse.Namespace) -> int:
+    from steer.rl.checkpoint import atomic_write_bytes
+    from steer.roam.ceiling import PROBE_SEEDS, behavior_matrix, format_matrix, plot_matrix
+
+    if args.steps < 1 or args.seeds < 1:
+        print("steer roam matrix: --steps and --seeds must be at least 1", file=sys.stderr)
+        return 2
+    bset, path = _load_set(args)
+    seeds = tuple(PROBE_SEEDS[0] + i for i in range(args.seeds))
+    m = behavior_matrix(bset, args.steps, seeds)
+    print(f"behaviors: {path} (set-up {bset.setup})")
+    print(format_matrix(m))
+    if args.json:
+        atomic_write_bytes(Path(args.json), json.dumps(m.summary(), indent=1).encode())
+        print(f"matrix written to {args.json}")
+    if args.plot:
+        print(f"plot written to {plot_matrix(m, args.plot)}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     if not args.roam_command:
         print(
-            "steer roam: choose a subcommand: pretrain, bench, deploy or report (see steer roam --help)",
+            "steer roam: choose a subcommand: pretrain, matrix, bench, deploy or report (see steer roam --help)",
             file=sys.stderr,
         )
         return 2
@@ -327,7 +359,13 @@ def run(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(max(1, args.threads))
-    commands = {"pretrain": _pretrain, "bench": _bench, "deploy": _deploy, "report": _report}
+    commands = {
+        "pretrain": _pretrain,
+        "matrix": _matrix,
+        "bench": _bench,
+        "deploy": _deploy,
+        "report": _report,
+    }
     try:
         return commands[args.roam_command](args)
     except RoamError as e:

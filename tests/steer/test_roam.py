@@ -440,3 +440,42 @@ def test_bench_table_states_roams_ratio_to_the_best_baseline_and_leaves_the_orac
     )
     del report["methods"]["hlc"], report["methods"]["rlpd"]
     assert roam_ratio(report) is None and "ROAM needs" not in format_table(report)
+
+
+def test_behavior_matrix_runs_every_behavior_and_walking_under_every_condition(tiny_set, tmp_path):
+    from steer.roam.ceiling import behavior_matrix, format_matrix, plot_matrix
+
+    loaded = tiny_set[0]
+    m = behavior_matrix(loaded, steps=4, seeds=(0,))
+    assert m.metres.shape == (4 + 1 + 2, 4 + 1) and m.behaviors[-1] == "walking"
+    assert m.kinds == ["prior"] * 4 + ["nominal"] + ["test"] * 2
+    assert np.all(np.isfinite(m.metres)) and np.all(m.falls >= 0)
+    assert "oracle needs" in format_matrix(m)
+    assert plot_matrix(m, tmp_path / "m.png").stat().st_size > 1000
+    with pytest.raises(RoamError, match="lacks"):
+        behavior_matrix(BehaviorSet("friction", loaded.behaviors), steps=2, seeds=(0,))
+
+
+def test_matrix_gate_needs_relevant_behaviors_to_beat_walking_and_a_twice_faster_oracle():
+    from steer.roam.ceiling import Matrix
+
+    def gate(test_rows):
+        metres = np.array([[1.0, 1.0, 1.0], *test_rows])  # one prior row, then the two test conditions
+        kinds = ["prior", "test", "test"]
+        m = Matrix(
+            ["p", "t0", "t1"],
+            kinds,
+            ["a", "b", "walking"],
+            metres,
+            np.zeros_like(metres),
+            10,
+            (0,),
+            [[0], [1]],
+        )
+        return m.gate()
+
+    good = gate([[2.0, 0.1, 0.9], [0.1, 2.2, 1.0]])
+    assert good["passed"] and good["tests"][0]["best_relevant"] == "a"
+    assert good["oracle_step_ratio"] == pytest.approx(0.95 / 2.1, abs=1e-3)
+    assert not gate([[2.0, 0.1, 0.9], [2.0, 0.5, 1.0]])["passed"]  # t1's relevant behavior b loses to walking
+    assert not gate([[1.5, 0.1, 0.9], [0.1, 1.5, 1.0]])["passed"]  # beats walking, but only 1.6x faster
