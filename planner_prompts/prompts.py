@@ -39,7 +39,7 @@ RULES: tuple[str, ...] = (
     "or o.position. Not allowed: def, class, lambda, try, with, comprehensions, method calls, names "
     "starting with '_', exec/eval/open.",
     "The program stops at the first call that does not succeed, so plan calls that follow on each other.",
-    "Grasp an object before lift, reorient or place; place it before grasping another one.",
+    "Grasp an object before lift, reorient, move or place; place it before grasping another one.",
 )
 
 

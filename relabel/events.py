@@ -523,6 +523,8 @@ class _Cycle:
 
 @functools.lru_cache(maxsize=4096)
 def _instruction(kind: str, obj: str, arg: str | None = None) -> str:
+    if kind == "move":
+        return templates.move_instruction(obj, str(arg))
     if kind == "grasp":
         return templates.grasp_instruction(obj, str(arg))
     if kind == "reorient":
@@ -530,6 +532,17 @@ def _instruction(kind: str, obj: str, arg: str | None = None) -> str:
     if kind == "lift":
         return templates.lift_instruction(obj)
     return templates.place_instruction(obj, arg)
+
+
+def _carry_start(height: np.ndarray, a: int, b: int, cfg: EventConfig) -> int:
+    """First frame of ``[a, b)`` at 95% of the window's peak height (the lift's end, as for released cycles),
+    or -1 when the arm did not rise by ``min_lift_m`` or the peak is the window's end (no carry after it)."""
+    h = height[a:b]
+    rise = float(h.max() - h[0])
+    if rise < cfg.min_lift_m:
+        return -1
+    first = int(np.argmax(h >= h[0] + 0.95 * rise))
+    return a + max(first, 1) if a + max(first, 1) < b - 1 else -1
 
 
 def _cycle_segments(
@@ -540,9 +553,11 @@ def _cycle_segments(
     height: np.ndarray,
     near: str | None,
     cfg: EventConfig,
+    over: str | None = None,
 ) -> int:
     """Append one cycle's segments to ``segs`` from frame ``cursor`` on (``height``: the episode's); returns
-    the frame the next segment starts at. Reorientations and warnings go to ``ep``."""
+    the frame the next segment starts at. Reorientations and warnings go to ``ep``. ``over``: the object a
+    "move X over Y" episode carries X over (the held tail after the lift becomes "move X over Y")."""
     obj = str(ep.object)
     segs.append(
         Segment("grasp", cursor, c.grasp_end, _instruction("grasp", obj, c.approach), approach=c.approach)
@@ -572,7 +587,12 @@ def _cycle_segments(
                 ep.warnings.append(
                     f"held from frame {c.grasp} to the end without lifting by {cfg.min_lift_m} m"
                 )
-            segs.append(Segment("lift", cursor, ep.length, _instruction("lift", obj)))
+            split = _carry_start(height, cursor, ep.length, cfg) if over and not c.reorientations else -1
+            if split > cursor:  # "move X over Y": the rise is the lift, the carry after its peak the move
+                segs.append(Segment("lift", cursor, split, _instruction("lift", obj)))
+                segs.append(Segment("move", split, ep.length, _instruction("move", obj, over)))
+            else:
+                segs.append(Segment("lift", cursor, ep.length, _instruction("lift", obj)))
             cursor = ep.length
         return cursor
     if c.lift_peak >= 0 and not c.reorientations:
@@ -591,6 +611,7 @@ def _label_episode(
     height: np.ndarray,
     near: str | None,
     cfg: EventConfig,
+    over: str | None = None,
 ) -> EpisodeLabels:
     """Fill ``ep`` from its cycles (``height``: the episode's), or set ``skipped`` with the reason."""
     if ep.length < 2:
@@ -618,7 +639,7 @@ def _label_episode(
             return ep
         if c.released:
             ep.release_frames.append(c.hold_end)
-        cursor = _cycle_segments(c, cursor, ep, segs, height, near, cfg)
+        cursor = _cycle_segments(c, cursor, ep, segs, height, near, cfg, over)
     if cursor < ep.length and segs:
         segs[-1].end = ep.length
     ep.segments = [s for s in segs if s.end > s.start]
@@ -684,6 +705,7 @@ def segment_episodes(
     tasks: list[str],
     objs: list[str],
     nears: list[str | None] | None = None,
+    overs: list[str | None] | None = None,
     state: np.ndarray,
     approach: np.ndarray,
     anchor_idx: np.ndarray,
@@ -696,7 +718,8 @@ def segment_episodes(
 
     ``state`` is the debounced gripper state (:func:`gripper_state`), ``anchor_idx`` the nearest anchor of
     every frame's ``approach`` vector, ``height`` the end-effector height. ``objs`` names each episode's
-    object, ``nears`` its place target ("place X near Y"; default none). An episode that cannot be labeled
+    object, ``nears`` its place target ("place X near Y"; default none), ``overs`` the object a held-to-the-end
+    episode carries its object over ("move X over Y"; default none). An episode that cannot be labeled
     (shorter than 2 frames, without a grasp, or with a grasp approach that has no instruction phrase) comes
     back with ``skipped`` set to the reason instead of raising.
     """
@@ -710,8 +733,9 @@ def segment_episodes(
     for i, (a, b) in enumerate(zip(starts.tolist(), stops.tolist(), strict=True)):
         ep = EpisodeLabels(episode_index=int(episode_index[i]), length=b - a, task=tasks[i], object=objs[i])
         near = nears[i] if nears is not None else None
+        over = overs[i] if overs is not None else None
         own = cycles[first[i] : first[i] + count[i]]
-        out.append(_label_episode(ep, own, b > a and bool(state[a] == 1), height[a:b], near, cfg))
+        out.append(_label_episode(ep, own, b > a and bool(state[a] == 1), height[a:b], near, cfg, over))
     return out
 
 

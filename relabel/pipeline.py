@@ -144,6 +144,12 @@ def _place_target(task: str) -> str | None:
     return parsed.obj2 if parsed is not None and parsed.kind == "move_near" else None
 
 
+def _move_target(task: str) -> str | None:
+    """The object a "move X over Y" task carries X over (its carry says "move X over Y"), else None."""
+    parsed = parse_original_task(task)
+    return parsed.obj2 if parsed is not None and parsed.kind == "move_over" else None
+
+
 @dataclass
 class ShardSignals:
     """The per-frame signals of one data shard that events are detected from (global frame arrays)."""
@@ -265,6 +271,7 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
     )
     objects = {t: _object_for(t, job) for t in set(tasks)}
     near = {t: _place_target(t) for t in objects}  # "move X near Y": the place segments say "near Y"
+    over = {t: _move_target(t) for t in objects}  # "move X over Y": the carry says "move X over Y"
     out = _unusable_episodes(job, sig, tasks, objects)
     sel = [i for i, e in enumerate(out) if e is None]
     if sel:
@@ -275,6 +282,7 @@ def label_shard(job: _ShardJob) -> list[EpisodeLabels]:
             tasks=[tasks[i] for i in sel],
             objs=[str(objects[tasks[i]][0]) for i in sel],
             nears=[near[tasks[i]] for i in sel],
+            overs=[over[tasks[i]] for i in sel],
             state=sig.state,
             approach=sig.approach,
             anchor_idx=sig.anchor_idx,

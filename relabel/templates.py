@@ -28,7 +28,7 @@ SIDE_PHRASES: dict[str, str] = {side: f"from the {side} side" for side in SIDES}
 #: Reorientation targets: the object ends lying ("horizontal") or standing ("vertical").
 REORIENT_TARGETS: tuple[str, ...] = ("horizontal", "vertical")
 
-PRIMITIVES: tuple[str, ...] = ("grasp", "lift", "reorient", "place")
+PRIMITIVES: tuple[str, ...] = ("grasp", "lift", "reorient", "place", "move")
 
 
 class TemplateError(ValueError):
@@ -91,9 +91,18 @@ def place_instruction(obj: str, near: str | None = None) -> str:
     return f"place the {obj} near the {near}" if near else f"place the {obj}"
 
 
+def move_instruction(obj: str, over: str) -> str:
+    """``move the pink cup over the blue bowl``: carry the held object until it hangs over the other, ready to
+    pour into it (the carry of a "move X over Y" demonstration)."""
+    if not over or over == obj:
+        raise TemplateError(f"move target {over!r} must name another object than {obj!r}")
+    return f"move the {obj} over the {over}"
+
+
 def primitive_instruction(primitive: str, obj: str, arg: str | None = None, side: str | None = None) -> str:
     """Build the instruction for ``primitive`` (grasp needs an approach, and may name the ``side`` of a side
-    approach; reorient needs a target; place's optional ``arg`` is the object to place near)."""
+    approach; reorient needs a target; place's optional ``arg`` is the object to place near; move's ``arg``
+    the object to move over)."""
     if primitive == "grasp":
         return grasp_instruction(obj, arg or "", side)
     if primitive == "reorient":
@@ -102,6 +111,8 @@ def primitive_instruction(primitive: str, obj: str, arg: str | None = None, side
         return lift_instruction(obj)
     if primitive == "place":
         return place_instruction(obj, arg)
+    if primitive == "move":
+        return move_instruction(obj, arg or "")
     raise TemplateError(f"unknown primitive {primitive!r}; valid: {', '.join(PRIMITIVES)}")
 
 
@@ -113,8 +124,8 @@ def original_task(kind: str, obj: str, obj2: str | None = None) -> str:
     """Build a coarse task string such as ``knock pink cup over``."""
     if kind not in ORIGINAL_TASKS:
         raise TemplateError(f"unknown task {kind!r}; valid: {', '.join(ORIGINAL_TASKS)}")
-    if kind == "move_near" and not obj2:
-        raise TemplateError("move_near needs a second object (obj2)")
+    if kind in ("move_near", "move_over") and not obj2:
+        raise TemplateError(f"{kind} needs a second object (obj2)")
     return ORIGINAL_TASKS[kind].format(obj=obj, obj2=obj2)
 
 
@@ -192,12 +203,12 @@ class ParsedInstruction:
     """What an instruction says, by :func:`parse_instruction`.
 
     Attributes:
-        primitive: ``grasp``, ``lift``, ``reorient`` or ``place``; None for a text in no primitive's template
+        primitive: ``grasp``, ``lift``, ``reorient``, ``place`` or ``move``; None for a text in no primitive's template
             (a coarse task such as "pick pink cup", a paraphrase that broke the template, an object name).
         obj: the object acted on: the first of the given object names the text mentions, the longest where
             names overlap; None when it mentions none. For any text, templated or not.
-        near: the destination of "place the pink cup near the blue bowl" (the first object name after
-            " near "), else None.
+        near: the destination of "place the pink cup near the blue bowl" or "move the pink cup over the blue
+            bowl" (the first object name after " near " / " over "), else None.
         approach: a grasp's approach (:data:`APPROACH_PHRASES`), else None.
         side: the side a side grasp names (:data:`SIDE_PHRASES`), else None.
         target: a reorientation's target (:data:`REORIENT_TARGETS`), else None.
@@ -222,6 +233,7 @@ _PRIMITIVE_PATTERNS: dict[str, re.Pattern[str]] = {
     "lift": re.compile(r"^lift the .+$"),
     "reorient": re.compile(r"^reorient the .+ to be (?P<target>" + "|".join(REORIENT_TARGETS) + r")$"),
     "place": re.compile(r"^place the .+?(?: near (?P<near>.+))?$"),
+    "move": re.compile(r"^move the .+? over (?P<near>.+)$"),
 }
 
 

@@ -53,6 +53,22 @@ def near(env: TabletopEnv, name: str, other: str, max_gap: float = 0.10) -> bool
     return footprint_gap(env, name, other) < max_gap
 
 
+#: How far (m) a held object's centre may hang from the spot over another that :func:`over` accepts: the
+#: demonstrator's pour offset (``scripted.POUR_REACH``, 7 cm) and the other's radius both fit within it.
+OVER_RADIUS = 0.12
+
+
+def over(env: TabletopEnv, name: str, other: str, radius: float = OVER_RADIUS) -> bool:
+    """``name`` is held above ``other``: grasped, its bottom higher than ``other``'s top, its centre within
+    ``radius`` of ``other``'s in the ground plane."""
+    if not env.is_grasped(name):
+        return False
+    p, q = env.object_pose(name)[:3], env.object_pose(other)[:3]
+    bottom = p[2] - env.geometry[name].height / 2
+    top = q[2] + env.geometry[other].height / 2
+    return bool(bottom > top and np.linalg.norm(p[:2] - q[:2]) < radius)
+
+
 def balls_in(env: TabletopEnv, container: str) -> int:
     """How many balls are inside the container's cylinder (a cup or a bowl), in its own frame."""
     pose = env.object_pose(container)
@@ -157,7 +173,8 @@ def moved(env: TabletopEnv, name: str) -> float:
 
 
 def task_success(env: TabletopEnv, kind: str, obj: str, obj2: str | None = None) -> bool:
-    """Success of an original task kind (``pick``, ``knock_over``, ``place_upright``, ``move_near``, ``pour``)."""
+    """Success of an original task kind (``pick``, ``knock_over``, ``place_upright``, ``move_near``,
+    ``move_over``, ``pour``)."""
     if kind == "pick":
         return lifted(env, obj)
     if kind == "knock_over":
@@ -166,13 +183,15 @@ def task_success(env: TabletopEnv, kind: str, obj: str, obj2: str | None = None)
         return is_upright(env, obj) and on_table(env, obj)
     if kind == "move_near":
         return near(env, obj, obj2) and on_table(env, obj) and moved(env, obj) > 0.03
+    if kind == "move_over":
+        return over(env, obj, obj2)
     if kind == "pour":
         return poured(env, obj)
     raise ValueError(f"no checker for task kind {kind!r}")
 
 
 #: Primitives a :class:`PrimitiveDetector` can judge.
-DETECTED_PRIMITIVES: tuple[str, ...] = ("grasp", "lift", "reorient", "place")
+DETECTED_PRIMITIVES: tuple[str, ...] = ("grasp", "lift", "reorient", "place", "move")
 #: A lift is done once the object is this much higher than when the call began (demonstrations: 8-15 cm).
 LIFT_DONE_M = 0.08
 #: A "horizontal" reorientation is done once the object's top is this far below the horizon: enough for a
@@ -189,14 +208,15 @@ class PrimitiveDetector:
     ``grasp`` is done when the object is held (both finger pads in contact), ``lift`` when it is held
     :data:`LIFT_DONE_M` above where the call found it, ``reorient`` when it is held with its up axis past
     :data:`HORIZONTAL_DONE_Z` or :data:`VERTICAL_DONE_Z`, ``place`` when it rests on the table released and
-    the hand is 6 cm away from it. Each condition must hold for ``hold_steps`` consecutive checks, so that a
+    the hand is 6 cm away from it, ``move`` when it is held :func:`over` the other object (``arg``) and the
+    hand has slowed below 1 cm per step. Each condition must hold for ``hold_steps`` consecutive checks, so that a
     grasp has settled and a tipped cup has run out. Build it when the call begins; call it once per step.
 
     Args:
         env: the environment, as the call begins.
-        primitive: ``grasp``, ``lift``, ``reorient`` or ``place``.
+        primitive: ``grasp``, ``lift``, ``reorient``, ``place`` or ``move``.
         obj: the object's scene name.
-        arg: the reorientation target (``horizontal`` / ``vertical``); ignored otherwise.
+        arg: the reorientation target (``horizontal`` / ``vertical``) or the object to move over.
         hold_steps: consecutive steps the goal must hold.
 
     Raises:
@@ -215,6 +235,7 @@ class PrimitiveDetector:
         self.primitive, self.obj, self.arg, self.hold_steps = primitive, obj, arg, hold_steps
         self.start_z = float(env.object_pose(obj)[2])
         self.streak = 0
+        self._last_eef = env.last_obs["eef_pos"].copy()
 
     def goal_reached(self, env: TabletopEnv) -> bool:
         """Whether the goal holds in the current state (one check, no streak)."""
@@ -229,6 +250,11 @@ class PrimitiveDetector:
         if self.primitive == "reorient":
             z = up_axis(env, obj)[2]
             return bool(z < HORIZONTAL_DONE_Z if self.arg == "horizontal" else z > VERTICAL_DONE_Z)
+        if self.primitive == "move":
+            eef = env.last_obs["eef_pos"]
+            slow = np.linalg.norm(eef - self._last_eef) < 0.01
+            self._last_eef = eef.copy()
+            return bool(slow and over(env, obj, str(self.arg)))
         return True  # grasp: held
 
     def __call__(self, env: TabletopEnv) -> bool:

@@ -9,6 +9,8 @@ Tasks and how they are done:
 - ``knock <obj> over``: side grasp, reorient to horizontal in the hand, place. Ends lying.
 - ``place <obj> upright``: the object starts lying; top-down grasp, reorient to vertical, place.
 - ``move <obj> near <obj2>``: grasp, lift, carry and place beside ``obj2``.
+- ``move <obj> over <obj2>``: grasp, lift, carry until it hangs over ``obj2`` ready to pour into it
+  (:func:`sim_scenes.scripted.carry_over`). Ends holding it there.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ def allowed_tasks(env_specs: dict) -> list[Task]:
         if spec.kind in REORIENTABLE:
             tasks += [Task("knock_over", n), Task("place_upright", n)]
             tasks += [Task("move_near", n, o) for o in names if env_specs[o].kind == "bowl"]
+            tasks += [Task("move_over", n, o) for o in names if env_specs[o].kind == "bowl"]
     return tasks
 
 
@@ -200,6 +203,12 @@ def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.rand
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
             ("place", {}, lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng))),
         ]
+    if task.kind == "move_over":
+        return [
+            ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
+            ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
+            ("move", {}, lambda: scripted.carry_over(env, o, task.obj2, style)),
+        ]
     raise SceneError(f"no demonstrator for task kind {task.kind!r}")
 
 
@@ -212,12 +221,13 @@ def primitive_actions(
     rng: np.random.Generator | None = None,
     side: str | None = None,
 ) -> Iterator[np.ndarray]:
-    """Scripted actions for one call: a primitive (``grasp``/``lift``/``reorient``/``place``) or a coarse task.
+    """Scripted actions for one call: a primitive (``grasp``/``lift``/``reorient``/``place``/``move``) or a
+    coarse task.
 
     The skill API's reference backend and the evaluation's oracle both execute calls through this, so they
-    are the same script. ``arg``: the approach (grasp), target (reorient), object to place near (place) or
-    the second object (``move_near``). Coarse kinds (``pick``, ``knock_over``, ``place_upright``,
-    ``move_near``) run the demonstrator's whole plan with its default strategy. ``side``: a side grasp's
+    are the same script. ``arg``: the approach (grasp), target (reorient), object to place near (place), object to
+    move over (move) or the second object (``move_near``, ``move_over``). Coarse kinds (``pick``,
+    ``knock_over``, ``place_upright``, ``move_near``, ``move_over``) run the demonstrator's whole plan with its default strategy. ``side``: a side grasp's
     side (``"left"``/``"right"``, :func:`sim_scenes.scripted.approach_vector`); None lets the script choose.
     """
     style = style or Style()
@@ -231,6 +241,8 @@ def primitive_actions(
     elif primitive == "place":
         at_xy = near_spot(env, obj, arg, rng) if arg is not None else None
         yield from scripted.place(env, obj, style, at_xy=at_xy)
+    elif primitive == "move":
+        yield from scripted.carry_over(env, obj, arg or "", style)
     elif primitive in ORIGINAL_TASKS:
         task = Task(primitive, obj, arg)
         approach = choose_approach(task, env, rng)
@@ -240,7 +252,8 @@ def primitive_actions(
                 return
     else:
         raise SceneError(
-            f"unknown primitive {primitive!r}; valid: grasp, lift, reorient, place, {', '.join(ORIGINAL_TASKS)}"
+            f"unknown primitive {primitive!r}; valid: grasp, lift, reorient, place, move, "
+            f"{', '.join(ORIGINAL_TASKS)}"
         )
 
 

@@ -519,19 +519,30 @@ def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Ite
     yield from servo(env, target, rot, 1.0, style, pos_tol=0.01)
 
 
-def carry_over(
-    env: TabletopEnv, name: str, over: str, style: Style, back: float = 0.0, clearance: float = 0.03
-) -> Iterator[np.ndarray]:
-    """Carry the held object until it hangs over ``over``: centred above it, its bottom ``clearance`` above.
+#: How far short of the target a reorientable object hangs, against the way it will tip (m): a "horizontal"
+#: reorientation swings its top about this far out, and what pours from it falls on beyond the mouth.
+POUR_REACH = 0.07
 
-    ``back`` shifts the spot that far towards the robot's midline side of ``over`` (a horizontal reorientation
-    tips the top outwards, so a cup's mouth then comes over ``over``'s middle). Keeps the gripper's orientation.
+
+def carry_over(
+    env: TabletopEnv, name: str, over: str, style: Style, clearance: float = 0.03
+) -> Iterator[np.ndarray]:
+    """Carry the held object until it hangs over ``over``, ready to pour into it, its bottom ``clearance`` above.
+
+    A cup or can hangs :data:`POUR_REACH` short of ``over``'s centre against the direction a "horizontal"
+    reorientation will tip it (:func:`pour_direction`), so that tipping it then empties it into ``over``
+    (centred over a bowl, 6 of 29 scripted pours put every ball in; so placed, 25 of 29); anything else hangs
+    centred. Keeps the gripper's orientation.
     """
+    if over not in env.object_names or over == name:
+        raise SceneError(f"cannot move the {name} over {over!r}; name another object in the scene")
     obs = env.last_obs
     rot = _current_rot(env)
     held = obs["objects"][name][:3]
     offset = obs["eef_pos"] - held
-    spot = obs["objects"][over][:2] - pour_direction(env, name) * back
+    spot = obs["objects"][over][:2].copy()
+    if env.specs[name].kind in REORIENTABLE:
+        spot -= pour_direction(env, name) * POUR_REACH
     bottom = held[2] - env.geometry[name].height / 2
     z = obs["eef_pos"][2] - bottom + object_top(env, over) + clearance
     target = np.array([spot[0] + offset[0], spot[1] + offset[1], z])

@@ -65,6 +65,7 @@ class PolicyBackend:
 
     ``knows_place_near`` (set by :meth:`load`): whether the checkpoint was trained on targeted place
     instructions ("place X near Y"); ``place(obj, near=...)`` is refused with the fix when it was not.
+    ``knows_move``: whether it was trained on "move X over Y"; ``move(obj, over)`` is refused otherwise.
     ``knows_sides`` likewise: whether it was trained on grasps that name their side (``steer relabel
     --name-sides``); ``grasp(obj, "side", side=...)`` is refused with the fix when it was not.
     """
@@ -84,6 +85,7 @@ class PolicyBackend:
         self._policy: Any = None
         self.knows_place_near = False
         self.knows_sides = False
+        self.knows_move = False
 
     def load(self) -> Any:
         """Load (once) and return the policy; raises :class:`BackendUnavailable` with the fix if it cannot."""
@@ -102,6 +104,7 @@ class PolicyBackend:
         said = [parse_instruction(t, names) for t in vocabulary]
         self.knows_place_near = any(p.primitive == "place" and p.near is not None for p in said)
         self.knows_sides = any(p.side is not None for p in said)
+        self.knows_move = any(p.primitive == "move" for p in said)
         return self._policy
 
     def execute(self, env: Any, command: Command, step: StepFn) -> CommandResult:
@@ -113,6 +116,12 @@ class PolicyBackend:
                 f"not know {command.instruction!r}; retrain it on a dataset relabeled by this version (its "
                 "'move X near Y' demonstrations become 'place X near Y'), use the reference backend, or call "
                 "place(obj) without near"
+            )
+        if command.primitive == "move" and not self.knows_move:
+            raise BackendUnavailable(
+                f"checkpoint {self.checkpoint!r} was trained without 'move X over Y' instructions, so it does not "
+                f"know {command.instruction!r}; retrain it with 'move X over Y' demonstrations (steer collect "
+                "--tasks 'move pink cup over blue bowl', then steer relabel) or use the reference backend"
             )
         if command.side is not None and not self.knows_sides:
             raise BackendUnavailable(

@@ -101,12 +101,15 @@ def _part_program(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None) 
     lines: list[str] = []
     if spec.kind == "pour":
         side = f", side={_q(pour_side)}" if pour_side else ""
+        carry = [f"move({o}, over={_q(spec.obj2)})"] if spec.obj2 else []
         lines += [
             f'grasp({o}, "side"{side})',
             f"lift({o})",
+            *carry,
             f'reorient({o}, "horizontal")',
             f'reorient({o}, "vertical")',
-            f"place({o})",
+            # set down beside the bowl: straight down from over it, the cup would land on its rim
+            f"place({o}, near={_q(spec.obj2)})" if spec.obj2 else f"place({o})",
         ]
     elif spec.kind == "pick":
         lines += [f"grasp({o}, {grip})", f"lift({o})"]

@@ -122,6 +122,11 @@ class PlaceRequest(BaseModel):
     near: Name | None = None
 
 
+class MoveRequest(BaseModel):
+    object: Name = Field(examples=["pink cup"])
+    over: Name = Field(examples=["blue bowl"])
+
+
 class ProgramRequest(BaseModel):
     source: str = Field(description="program text (checked by the sandbox before anything runs)")
     task: TaskText | None = Field(
@@ -456,6 +461,11 @@ def lift(req: ObjectRequest, service: ServiceDep) -> CallResultModel:
 @robot_routes.post("/reorient", description=_primitive_doc("reorient"))
 def reorient(req: ReorientRequest, service: ServiceDep) -> CallResultModel:
     return _call_model(service.run(f"reorient {req.object}", lambda s: s.reorient(req.object, req.to)))
+
+
+@robot_routes.post("/move", description=_primitive_doc("move"))
+def move(req: MoveRequest, service: ServiceDep) -> CallResultModel:
+    return _call_model(service.run(f"move {req.object}", lambda s: s.move(req.object, req.over)))
 
 
 @robot_routes.post("/place", description=_primitive_doc("place"))

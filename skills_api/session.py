@@ -39,7 +39,7 @@ from skills_api.recording import Recorder
 from steer.evaluation.executors import Command, Executor
 
 #: The functions a program (or planner) may call, in the order the system prompt lists them.
-PROGRAM_API: tuple[str, ...] = ("grasp", "lift", "reorient", "place", "objects")
+PROGRAM_API: tuple[str, ...] = ("grasp", "lift", "reorient", "move", "place", "objects")
 
 
 @dataclass
@@ -163,6 +163,8 @@ class CallResult:
         args = [json.dumps(self.object)] + ([] if self.arg is None else [json.dumps(self.arg)])
         if self.primitive == "place" and self.arg is not None:
             args[-1] = f"near={json.dumps(self.arg)}"
+        if self.primitive == "move":
+            args[-1] = f"over={json.dumps(self.arg)}"
         if self.side is not None:
             args.append(f"side={json.dumps(self.side)}")
         return f"{self.primitive}({', '.join(args)})"
@@ -301,6 +303,10 @@ class Session:
         """Rotate the held object `obj` by 90 degrees so that it ends `to` = "horizontal" (lying, its top tipped away from the robot; a cup's contents pour out) or "vertical" (standing upright). Only cups and cans can be reoriented."""
         return self._call("reorient", obj, to)
 
+    def move(self, obj: str, over: str) -> CallResult:
+        """Carry the held object `obj` until it hangs over the object `over` (e.g. a bowl), ready to pour into it: a cup or can hangs a little short of the middle, on the side it will tip away from, so that reorient(obj, "horizontal") then empties it into `over`. Call after lift."""
+        return self._call("move", obj, over)
+
     def place(self, obj: str, near: str | None = None) -> CallResult:
         """Set the held object `obj` down on the table in its current orientation and open the gripper. With `near` (another object's name) it is carried next to that object first."""
         return self._call("place", obj, near)
@@ -408,6 +414,10 @@ class Session:
             self._check_object(arg, "object to place near")
             if arg == obj:
                 raise InvalidCall(f"cannot place the {obj} near itself; name another object or omit near")
+        elif primitive == "move":
+            self._check_object(arg, "object to move over")
+            if arg == obj:
+                raise InvalidCall(f"cannot move the {obj} over itself; name another object")
         # the state each call needs, checked after its arguments and before any motion
         held = [n for n in env.object_names if env.is_grasped(n)]
         if primitive == "grasp" and held:
@@ -516,6 +526,8 @@ class Session:
         if primitive == "place":
             ok = checkers.on_table(env, obj)
             return bool(ok and (arg is None or checkers.near(env, obj, arg)))
+        if primitive == "move":
+            return checkers.over(env, obj, str(arg))
         return False
 
 
@@ -524,6 +536,7 @@ _FAILURE_REASONS = {
     "lift": "the {obj} is not held and raised",
     "reorient": "the {obj} is not {arg} in the gripper",
     "place": "the {obj} is not resting on the table",
+    "move": "the {obj} is not held over the {arg}",
 }
 
 

@@ -15,6 +15,7 @@ ORIGINAL_TASKS: dict[str, str] = {
     "knock_over": "knock {obj} over",
     "place_upright": "place {obj} upright",
     "move_near": "move {obj} near {obj2}",
+    "move_over": "move {obj} over {obj2}",
 }
 
 # Tried in this order ("pick" last: it would swallow the others' objects). Also accepts RT-1's articles,
@@ -23,6 +24,7 @@ _ORIGINAL_PATTERNS: list[tuple[str, re.Pattern[str]]] = [
     ("knock_over", re.compile(r"^knock (?:the )?(?P<obj>.+?) over$")),
     ("place_upright", re.compile(r"^place (?:the )?(?P<obj>.+?) upright$")),
     ("move_near", re.compile(r"^move (?:the )?(?P<obj>.+?) near (?:the )?(?P<obj2>.+)$")),
+    ("move_over", re.compile(r"^move (?:the )?(?P<obj>.+?) over (?:the )?(?P<obj2>.+)$")),
     ("pick", re.compile(r"^pick(?: up)? (?:the )?(?P<obj>.+?)(?: from .+)?$")),
 ]
 

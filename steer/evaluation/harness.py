@@ -54,6 +54,7 @@ from relabel.templates import (
     SIDE_PHRASES,
     grasp_instruction,
     lift_instruction,
+    move_instruction,
     name_variants,
     original_task,
     place_instruction,
@@ -67,6 +68,7 @@ LANGUAGES: tuple[str, ...] = ("dense", "original")
 
 #: Step caps per command (scripted grasps take 150-400 steps, the other primitives 30-150).
 GRASP_STEPS, LIFT_STEPS, REORIENT_STEPS, PLACE_STEPS, TASK_STEPS = 450, 120, 240, 200, 800
+MOVE_STEPS = 200
 #: Steps of holding still (arm at rest, last gripper command) after a program, before it is scored.
 SETTLE_STEPS = 10
 #: An object counts as undisturbed when it moved less than this (metres).
@@ -295,18 +297,25 @@ def new_object_trials(episodes: int, seed: int) -> list[Trial]:
     return trials
 
 
-def pouring_program(cup: str = "pink cup", side: str | None = None) -> dict[str, list[Command]]:
-    """The pouring programs: five STEER commands, or the best the coarse tasks allow (knock over, upright).
+def pouring_program(
+    cup: str = "pink cup", side: str | None = None, into: str | None = "blue bowl"
+) -> dict[str, list[Command]]:
+    """The pouring programs: the STEER commands, or the best the coarse tasks allow (knock over, upright).
 
     ``side`` (``"left"``/``"right"``) names the side of the first command's grasp; None says "from the side".
+    ``into``: the container poured into: the cup is carried over it ("move the pink cup over the blue bowl")
+    before it is tipped and set down beside it after (straight down it would land on the rim); None pours
+    where the cup was lifted and sets it down there.
     """
+    carry = [] if into is None else [Command(move_instruction(cup, into), "move", cup, into, MOVE_STEPS)]
     return {
         "dense": [
             Command(grasp_instruction(cup, "side", side), "grasp", cup, "side", GRASP_STEPS, side),
             Command(lift_instruction(cup), "lift", cup, None, LIFT_STEPS),
+            *carry,
             Command(reorient_instruction(cup, "horizontal"), "reorient", cup, "horizontal", REORIENT_STEPS),
             Command(reorient_instruction(cup, "vertical"), "reorient", cup, "vertical", REORIENT_STEPS),
-            Command(place_instruction(cup), "place", cup, None, PLACE_STEPS),
+            Command(place_instruction(cup, into), "place", cup, into, PLACE_STEPS),
         ],
         "original": [
             Command(original_task("knock_over", cup), "knock_over", cup, None, TASK_STEPS),
