@@ -101,6 +101,7 @@ def reference_segment_episode(
     task: str,
     obj: str,
     near: str | None = None,
+    over: str | None = None,
     state: np.ndarray,
     approach: np.ndarray,
     anchor_idx: np.ndarray,
@@ -109,7 +110,8 @@ def reference_segment_episode(
     label_map: LabelMap,
     cfg: EventConfig,
 ) -> EpisodeLabels:
-    """Segment one episode (all arrays are its frames; ``near``: the place target); ``skipped`` on failure."""
+    """Segment one episode (all arrays are its frames; ``near``: the place target, ``over``: the object a
+    held-to-the-end carry goes over); ``skipped`` on failure."""
     length = int(state.size)
     out = EpisodeLabels(episode_index=episode_index, length=length, task=task, object=obj)
     if length < 2:
@@ -193,7 +195,17 @@ def reference_segment_episode(
                     out.warnings.append(
                         f"held from frame {g} to the end without lifting by {cfg.min_lift_m} m"
                     )
-                segments.append(Segment("lift", cursor, length, templates.lift_instruction(obj)))
+                tail = height[cursor:]
+                rise = tail.max() - tail[0]
+                carry = -1
+                if over and not reos and rise >= cfg.min_lift_m:
+                    at_peak = next(i for i, h in enumerate(tail) if h >= tail[0] + 0.95 * rise)
+                    carry = cursor + max(at_peak, 1)
+                if cursor < carry < length - 1:
+                    segments.append(Segment("lift", cursor, carry, templates.lift_instruction(obj)))
+                    segments.append(Segment("move", carry, length, templates.move_instruction(obj, over)))
+                else:
+                    segments.append(Segment("lift", cursor, length, templates.lift_instruction(obj)))
                 cursor = length
             continue
         place_end = length if last else min(r + max(1, round(cfg.release_settle_s * fps)), nxt_grasp)
@@ -222,6 +234,7 @@ def reference_segment_episodes(
     tasks: list[str],
     objs: list[str],
     nears: list[str | None] | None = None,
+    overs: list[str | None] | None = None,
     state: np.ndarray,
     approach: np.ndarray,
     anchor_idx: np.ndarray,
@@ -238,6 +251,7 @@ def reference_segment_episodes(
             task=tasks[i],
             obj=objs[i],
             near=nears[i] if nears is not None else None,
+            over=overs[i] if overs is not None else None,
             state=state[a:b],
             approach=approach[a:b],
             anchor_idx=anchor_idx[a:b],

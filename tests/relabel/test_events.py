@@ -28,6 +28,7 @@ def segment_one(
     fps=20.0,
     task="pick pink cup",
     near=None,
+    over=None,
     label_map=None,
     episode_index=0,
 ):
@@ -51,11 +52,12 @@ def segment_one(
         tasks=[task],
         objs=["pink cup"],
         nears=[near],
+        overs=[over],
         state=state,
         **kwargs,
     )
     ref = reference_segment_episode(
-        episode_index=episode_index, task=task, obj="pink cup", near=near, state=state, **kwargs
+        episode_index=episode_index, task=task, obj="pink cup", near=near, over=over, state=state, **kwargs
     )
     assert ep.to_dict() == ref.to_dict()
     return ep
@@ -497,3 +499,21 @@ def test_mode_runs_merge_short_runs_and_equal_neighbours_at_the_boundary():
     assert merge([(1, 0, 2), (0, 2, 6), (1, 6, 7), (0, 7, 12)]) == [[0, 0, 12]]
     assert merge([(1, 0, 2), (0, 2, 6), (0, 6, 12)]) == [[0, 0, 12]]
     assert merge([(4, 0, 1)]) == [[4, 0, 1]] and merge([]) == []
+
+
+def test_a_move_over_episode_splits_its_held_tail_at_the_lift_peak():
+    """"move X over Y": the rise is the lift, the carry after its 95% peak "move the pink cup over the blue bowl";
+    without a rise, or a peak at the very end, the tail stays one lift."""
+    h = np.zeros(40)
+    h[9] = 0.2  # the grasp segment ends at the first frame 0.125 above the grasp height
+    h[10:15] = np.linspace(0.3, 0.5, 5)  # the lift: 0.3 up, its 95% at frame 14
+    h[15:] = 0.45  # the carry, a little lower than the peak
+    task = "move pink cup over blue bowl"
+    ep = segment_one(state=cycle_state(5, 35), height=h, task=task, over="blue bowl", cfg=EXACT)
+    assert spans(ep) == [("grasp", 0, 9), ("lift", 9, 14), ("move", 14, 40)]
+    assert ep.segments[-1].instruction == "move the pink cup over the blue bowl"
+    plain = segment_one(state=cycle_state(5, 35), height=h, cfg=EXACT)  # a pick: held and lifted to the end
+    assert [s.label for s in plain.segments] == ["grasp", "lift"]
+    rising = 0.5 * (np.arange(40) / 39) ** 20  # at 95% of its rise only in the last frame: no carry to label
+    ep = segment_one(state=cycle_state(5, 35), height=rising, task=task, over="blue bowl", cfg=EXACT)
+    assert [s.label for s in ep.segments] == ["grasp", "lift"]

@@ -120,3 +120,19 @@ def test_name_forms_for_evaluation_and_training():
     assert t.EVAL_ADJECTIVE not in " ".join(t.training_name_forms("pink cup"))
     names = t.swap_names()
     assert len(names) == 48 and names[:2] == ["orange bottle", "orange jar"] and names[-1] == "yellow vase"
+
+
+def test_move_over_instruction_reads_back_and_its_coarse_task_parses():
+    from steer_common.tasks import parse_original_task
+
+    text = t.primitive_instruction("move", "pink cup", "blue bowl")
+    assert text == t.move_instruction("pink cup", "blue bowl") == "move the pink cup over the blue bowl"
+    p = t.parse_instruction(text, ["pink cup", "blue bowl"])
+    assert (p.primitive, p.obj, p.near) == ("move", "pink cup", "blue bowl")
+    with pytest.raises(t.TemplateError, match="another object"):
+        t.move_instruction("pink cup", "pink cup")
+    task = parse_original_task("move the red can over the blue bowl")
+    assert (task.kind, task.obj, task.obj2) == ("move_over", "red can", "blue bowl")
+    assert task.text == t.original_task("move_over", "red can", "blue bowl") == "move red can over blue bowl"
+    near = parse_original_task("move red can near blue bowl")
+    assert near.kind == "move_near"  # "near" and "over" stay apart

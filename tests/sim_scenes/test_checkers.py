@@ -306,7 +306,7 @@ def test_task_success_rejects_an_unknown_kind():
 
 # ---------------------------------------------------------------------- PrimitiveDetector
 def test_detector_rejects_unknown_primitives_and_targets():
-    assert DETECTED_PRIMITIVES == ("grasp", "lift", "reorient", "place")
+    assert DETECTED_PRIMITIVES == ("grasp", "lift", "reorient", "place", "move")
     with pytest.raises(
         ValueError, match=r"no detector for primitive 'push'; valid: grasp, lift, reorient, place"
     ):
@@ -413,3 +413,34 @@ def test_each_tolerance_is_strict_at_its_exact_value():
     placed.poses["cup"][:3] = [0.0, 0.0, UPRIGHT_Z]
     placed.eef = np.array([0.06, 0.0, UPRIGHT_Z])
     assert not PrimitiveDetector(placed, "place", "cup").goal_reached(placed)
+
+
+def test_over_needs_the_object_held_above_the_other_within_the_radius():
+    from sim_scenes.checkers import OVER_RADIUS, over
+
+    s = FakeScene()
+    s.put("bowl", (0.0, 0.0, UPRIGHT_Z))
+    above = UPRIGHT_Z + H + 0.01  # the held cup's bottom 1 cm above the bowl's top
+    s.put("cup", (OVER_RADIUS - 0.001, 0.0, above))
+    assert not over(s, "cup", "bowl")  # not held
+    s.grasped = {"cup"}
+    assert over(s, "cup", "bowl")
+    s.put("cup", (OVER_RADIUS + 0.001, 0.0, above))
+    assert not over(s, "cup", "bowl")  # too far out
+    s.put("cup", (0.0, 0.0, UPRIGHT_Z + H - 0.01))
+    assert not over(s, "cup", "bowl")  # its bottom below the bowl's top: beside or in it, not over
+
+
+def test_move_is_reached_over_the_other_once_the_hand_slows():
+    s = FakeScene()
+    s.put("bowl", (0.0, 0.0, UPRIGHT_Z))
+    s.put("cup", (0.05, 0.0, UPRIGHT_Z + H + 0.02))
+    s.grasped = {"cup"}
+    d = PrimitiveDetector(s, "move", "cup", "bowl")
+    s.eef = s.eef + np.array([0.02, 0.0, 0.0])  # still moving 2 cm a step
+    assert not d.goal_reached(s)
+    s.eef = s.eef + np.array([0.002, 0.0, 0.0])
+    assert d.goal_reached(s)
+    assert task_success(s, "move_over", "cup", "bowl")
+    s.grasped = set()
+    assert not d.goal_reached(s) and not task_success(s, "move_over", "cup", "bowl")

@@ -27,10 +27,13 @@ POUR_TASK = "pour the balls from the pink cup into the bowl"
 POUR = [
     'grasp("pink cup", "side")',
     'lift("pink cup")',
+    'move("pink cup", over="blue bowl")',
     'reorient("pink cup", "horizontal")',
     'reorient("pink cup", "vertical")',
-    'place("pink cup")',
+    'place("pink cup", near="blue bowl")',
 ]
+#: Poured out where it was lifted when no bowl is named: no carry, set down where it is.
+POUR_OUT = [POUR[0], POUR[1], POUR[3], POUR[4], 'place("pink cup")']
 
 PHRASINGS = {
     ("pour", "pink cup"): [
@@ -77,10 +80,10 @@ def test_stub_parses_phrasings(kind: str, obj: str, text: str) -> None:
     assert program == _plan(text)  # deterministic
 
 
-def test_stub_pour_is_the_five_steer_commands() -> None:
+def test_stub_pour_carries_the_cup_over_the_bowl_it_is_poured_into() -> None:
     for text in PHRASINGS[("pour", "pink cup")]:
         body = [ln for ln in _plan(text).splitlines() if not ln.startswith("#")]
-        assert body == POUR
+        assert body == (POUR if "bowl" in text else POUR_OUT), text
 
 
 def test_stub_pour_names_the_side_with_room_only_where_the_backend_follows_it() -> None:
