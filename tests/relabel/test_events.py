@@ -502,7 +502,7 @@ def test_mode_runs_merge_short_runs_and_equal_neighbours_at_the_boundary():
 
 
 def test_a_move_over_episode_splits_its_held_tail_at_the_lift_peak():
-    """"move X over Y": the rise is the lift, the carry after its 95% peak "move the pink cup over the blue bowl";
+    """ "move X over Y": the rise is the lift, the carry after its 95% peak "move the pink cup over the blue bowl";
     without a rise, or a peak at the very end, the tail stays one lift."""
     h = np.zeros(40)
     h[9] = 0.2  # the grasp segment ends at the first frame 0.125 above the grasp height

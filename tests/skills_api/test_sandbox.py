@@ -85,9 +85,7 @@ def test_hostile_programs_are_refused_with_a_reason(program: str, fragment: str)
 
 
 _FIELDS = ", ".join(sorted(RESULT_ATTRIBUTES))
-_CALLABLE = (
-    "grasp, lift, objects, place, reorient, range, len, min, max, abs, round, print, str, int, float, bool"
-)
+_CALLABLE = "grasp, lift, move, objects, place, reorient, range, len, min, max, abs, round, print, str, int, float, bool"
 _UNKNOWN = "only API functions, allowed builtins and your own variables"
 
 # One program per validation rule, with the exact refusals: a dropped or inverted rule changes the list.

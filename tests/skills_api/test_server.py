@@ -104,7 +104,7 @@ def test_servers_bind_loopback_by_default_and_check_the_bind_first(monkeypatch) 
 def test_every_endpoint_but_health_and_the_docs_needs_the_token(bare_url: str) -> None:
     paths = httpx.get(f"{bare_url}/openapi.json").json()["paths"]
     gets = {"/health", "/status", "/scene", "/scene/image", "/locomotion/values"}
-    posts = {"/reset", "/grasp", "/lift", "/reorient", "/place", "/validate", "/program", "/task"}
+    posts = {"/reset", "/grasp", "/lift", "/reorient", "/move", "/place", "/validate", "/program", "/task"}
     posts |= {"/recording/start", "/recording/stop", "/locomotion/walk_forward"}
     assert {(p, m) for p, ms in paths.items() for m in ms} == {(p, "get") for p in gets} | {
         (p, "post") for p in posts

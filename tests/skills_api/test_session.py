@@ -63,6 +63,10 @@ def test_objects_and_api_errors_list_the_valid_choices(session: Session) -> None
         session.reorient("green block", "horizontal")
     with pytest.raises(InvalidCall, match="near itself"):
         session.place("red can", near="red can")
+    with pytest.raises(InvalidCall, match="over itself"):
+        session.move("red can", over="red can")
+    with pytest.raises(UnknownObjectError, match="object to move over"):
+        session.move("red can", over="plate")
     assert session.history == [] and session.total_steps == 0
 
 
@@ -165,6 +169,15 @@ def test_policy_backend_refuses_place_near_for_a_checkpoint_that_never_saw_it(
     monkeypatch.setattr(env, "is_grasped", lambda name: name == "pink cup")  # as if the cup were held
     with pytest.raises(BackendUnavailable, match="trained without targeted place"):
         s.place("pink cup", near="blue bowl")
+    with pytest.raises(BackendUnavailable, match="without 'move X over Y'"):
+        s.move("pink cup", over="blue bowl")
+
+
+def test_reference_move_carries_the_held_cup_over_the_bowl(session: Session) -> None:
+    assert session.grasp("pink cup", "side").success and session.lift("pink cup").success
+    r = session.move("pink cup", over="blue bowl")
+    assert r.success and r.terminated and r.call_text() == 'move("pink cup", over="blue bowl")'
+    assert r.instruction == "move the pink cup over the blue bowl"
 
 
 def test_objects_say_the_side_with_room_and_the_stub_pour_names_it(session: Session, env) -> None:
@@ -233,19 +246,20 @@ def test_pour_translates_each_call_and_records_the_rollout(session: Session, tmp
     assert [c.instruction for c in calls] == [
         templates.grasp_instruction("pink cup", "side", "left"),
         templates.lift_instruction("pink cup"),
+        templates.move_instruction("pink cup", "blue bowl"),
         templates.reorient_instruction("pink cup", "horizontal"),
         templates.reorient_instruction("pink cup", "vertical"),
-        templates.place_instruction("pink cup"),
+        templates.place_instruction("pink cup", "blue bowl"),
     ]
     assert calls[0].instruction == "grasp the pink cup from the left side" and calls[0].side == "left"
-    assert [c.line for c in calls] == [2, 3, 4, 5, 6]
+    assert [c.line for c in calls] == [2, 3, 4, 5, 6, 7]
     assert all(c.success for c in calls), [c.reason for c in calls]
     (check,) = outcome.checks
     assert check["full"] and not check["knocked"], "the scripted pour on seed 1 empties the cup cleanly"
-    # ... but the five commands tip the cup where it was lifted, not over the bowl
-    assert check["balls_in_bowl"] == 0 and not outcome.success
+    # carried over the bowl first, the balls land in it
+    assert check["balls_in_bowl"] == check["balls"] == 3 and outcome.success
     manifest, arrays = load_rollout(out)
-    assert manifest["format"] == "steer-rollout" and manifest["success"] is False
+    assert manifest["format"] == "steer-rollout" and manifest["success"] is True
     assert (
         manifest["task"] == POUR_TASK and manifest["planner"] == "stub" and manifest["backend"] == "reference"
     )
@@ -256,7 +270,7 @@ def test_pour_translates_each_call_and_records_the_rollout(session: Session, tmp
     assert arrays["gripper_qpos"].shape == (t, 2) and arrays["instruction"].shape == (t,)
     first = manifest["calls"][0]
     assert set(arrays["instruction"][first["start_step"] : first["end_step"]]) == {first["instruction"]}
-    assert list(np.unique(arrays["program_line"])) == [2, 3, 4, 5, 6]
+    assert list(np.unique(arrays["program_line"])) == [2, 3, 4, 5, 6, 7]
     json.dumps(manifest)
 
 

@@ -58,9 +58,10 @@ def test_the_stub_program_has_every_part_in_order():
     assert calls == [
         'grasp("cup", "side")',
         'lift("cup")',
+        'move("cup", over="bowl")',
         'reorient("cup", "horizontal")',
         'reorient("cup", "vertical")',
-        'place("cup")',
+        'place("cup", near="bowl")',
         'grasp("can", "side")',
         'lift("can")',
         'place("can", near="bowl")',

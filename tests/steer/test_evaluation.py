@@ -33,7 +33,7 @@ def test_build_trials_covers_every_suite_and_rejects_bad_names():
     naming = {t.case.split(":")[1] for t in build_trials("naming", 1, 0) if t.case.startswith("white kettle")}
     assert {"white kettle", "kettle", "white teapot", "shiny white kettle", "white object"} == naming
     dense, original = pouring_program()["dense"], pouring_program()["original"]
-    assert [c.primitive for c in dense] == ["grasp", "lift", "reorient", "reorient", "place"]
+    assert [c.primitive for c in dense] == ["grasp", "lift", "move", "reorient", "reorient", "place"]
     assert [c.instruction for c in original] == ["knock pink cup over", "place pink cup upright"]
     with pytest.raises(EvalError, match="valid: steerability"):
         build_trials("juggling", 1, 0)
@@ -74,7 +74,8 @@ def test_oracle_pours_with_the_dense_program():
     dense = next(run_trials(OracleExecutor(), "dense", trial))
     assert dense["success"], dense
     assert dense["balls_left"] == 0 and dense["cup_upright"]
-    assert [c["finished"] for c in dense["commands"]] == [True] * 5
+    assert [c["finished"] for c in dense["commands"]] == [True] * 6
+    assert dense["into_bowl"] and dense["balls_in_bowl"] == 3  # carried over the bowl, poured into it
     assert dense["steps"] == sum(c["steps"] for c in dense["commands"]) + SETTLE_STEPS
     table = format_table({"oracle": summarize([dense])})
     assert "pouring" in table and "100%" in table
