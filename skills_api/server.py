@@ -28,13 +28,15 @@ import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from concurrent.futures import ThreadPoolExecutor
+from http import HTTPStatus
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, FastAPI, Header, Request
+from fastapi import APIRouter, Depends, FastAPI, Header, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from skills_api.errors import (
     BackendUnavailable,
@@ -42,7 +44,7 @@ from skills_api.errors import (
     SessionBusy,
     SkillsApiError,
 )
-from skills_api.locomotion import LOCOMOTION_SUITES, LocomotionSkill, WalkResult
+from skills_api.locomotion import LocomotionSkill, WalkResult
 from skills_api.session import Session
 from skills_api.tasks import MAX_TASK_CHARS
 
@@ -58,6 +60,13 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 MAX_NAME_CHARS = 100
 Name = Annotated[str, Field(max_length=MAX_NAME_CHARS)]
 TaskText = Annotated[str, Field(max_length=MAX_TASK_CHARS)]
+
+
+class StrictRequest(BaseModel):
+    """A request body read strictly: a number where text is due, ``false`` for a seed or ``0`` for a flag is
+    refused (422), not converted."""
+
+    model_config = ConfigDict(strict=True)
 
 
 class ObjectModel(BaseModel):
@@ -97,37 +106,37 @@ class CallResultModel(BaseModel):
     side: str | None = Field(None, description="the side a side grasp was told to come from")
 
 
-class ResetRequest(BaseModel):
+class ResetRequest(StrictRequest):
     seed: int | None = Field(0, ge=0, le=2**32 - 1)
     lying: list[Name] = Field(default_factory=list, max_length=16, description="objects to lay on their side")
 
 
-class GraspRequest(BaseModel):
+class GraspRequest(StrictRequest):
     object: Name = Field(examples=["pink cup"])
     approach: Name = Field("top-down", examples=["side"])
     side: Name | None = Field(None, examples=["left"])
 
 
-class ObjectRequest(BaseModel):
+class ObjectRequest(StrictRequest):
     object: Name = Field(examples=["pink cup"])
 
 
-class ReorientRequest(BaseModel):
+class ReorientRequest(StrictRequest):
     object: Name = Field(examples=["pink cup"])
     to: Name = Field(examples=["horizontal"])
 
 
-class PlaceRequest(BaseModel):
+class PlaceRequest(StrictRequest):
     object: Name = Field(examples=["pink cup"])
     near: Name | None = None
 
 
-class MoveRequest(BaseModel):
+class MoveRequest(StrictRequest):
     object: Name = Field(examples=["pink cup"])
     over: Name = Field(examples=["blue bowl"])
 
 
-class ProgramRequest(BaseModel):
+class ProgramRequest(StrictRequest):
     source: str = Field(description="program text (checked by the sandbox before anything runs)")
     task: TaskText | None = Field(
         None, description="task description, for the success check and the recording"
@@ -149,7 +158,7 @@ class ProgramResponse(BaseModel):
     duration_s: float
 
 
-class TaskRequest(BaseModel):
+class TaskRequest(StrictRequest):
     task: TaskText = Field(examples=["pour the balls from the pink cup into the bowl"])
     planner: Name = Field("stub", description="stub or openai")
     seed: int | None = Field(0, ge=0, le=2**32 - 1)
@@ -169,14 +178,14 @@ class TaskResponse(BaseModel):
     record: str | None
 
 
-class RecordingStart(BaseModel):
+class RecordingStart(StrictRequest):
     name: str = Field(
         description="rollout directory name under the server's record directory ([A-Za-z0-9_.-])"
     )
     task: TaskText | None = None
 
 
-class RecordingStop(BaseModel):
+class RecordingStop(StrictRequest):
     success: bool | None = None
 
 
@@ -199,14 +208,19 @@ class StatusModel(BaseModel):
     walk_steps: int = Field(0, description="control steps the quadruped walked in all")
 
 
-class WalkRequest(BaseModel):
-    meters: float = Field(examples=[1.0], description="distance to walk forward (positive)")
-    seed: int = Field(0, description="scene seed of the fresh start (same seed, same walk)")
+#: A seed as the simulators take it.
+Seed = Annotated[int, Field(ge=0, le=2**32 - 1)]
+SuiteName = Literal["stiffness", "friction"]
+
+
+class WalkRequest(StrictRequest):
+    meters: float = Field(examples=[1.0], gt=0, le=100, description="distance to walk forward (m)")
+    seed: Seed = Field(0, description="scene seed of the fresh start (same seed, same walk)")
     # Capped so that one request cannot hold the robot lock indefinitely (10,000 steps is ROAM's single life).
     max_steps: int = Field(
-        2000, le=10_000, description="control steps (20 Hz) before giving up, at most 10000"
+        2000, ge=1, le=10_000, description="control steps (20 Hz) before giving up, at most 10000"
     )
-    suite: str = Field("friction", description=f"ROAM suite: {' or '.join(LOCOMOTION_SUITES)}")
+    suite: SuiteName = Field("friction", description="ROAM suite")
 
 
 class WalkResultModel(BaseModel):
@@ -254,7 +268,7 @@ class RobotService:
         self._session: Session | None = None
         self._locomotion_factory = locomotion_factory or LocomotionSkill
         self._skills: dict[str, LocomotionSkill] = {}
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="robot")
+        self._executor: ThreadPoolExecutor | None = None  # made on first use, again after a close()
         self._lock = threading.Lock()
         self.command: str | None = None
         self.since: float | None = None
@@ -299,6 +313,8 @@ class RobotService:
             )
         self.command, self.since = command, time.monotonic()
         try:
+            if self._executor is None:
+                self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="robot")
             return self._executor.submit(fn).result()
         except Exception as err:
             self.last_error = f"{type(err).__name__}: {err}"[:300]
@@ -322,7 +338,10 @@ class RobotService:
         )
 
     def close(self) -> None:
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        """Stop the worker thread (the app's shutdown); a later command starts a new one."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = None
 
 
 def _scene(session: Session) -> SceneModel:
@@ -382,6 +401,19 @@ async def _http_error(request: Request, err: _HTTPError) -> JSONResponse:
     return JSONResponse(ErrorModel(error=err.error, detail=err.detail).model_dump(), err.status)
 
 
+async def _framework_error(request: Request, err: StarletteHTTPException) -> JSONResponse:
+    """What the framework refuses before a route runs (a body that is not JSON, an unknown path or method),
+    with the documented error body."""
+    name = (
+        HTTPStatus(err.status_code).phrase.replace(" ", "") if err.status_code in HTTPStatus else "HTTPError"
+    )
+    return JSONResponse(
+        ErrorModel(error=name, detail=str(err.detail)[:300]).model_dump(),
+        err.status_code,
+        headers=err.headers,
+    )
+
+
 async def _invalid_request(request: Request, err: RequestValidationError) -> JSONResponse:
     """A request the schema refuses: 422 with the documented error body, naming each field (the input itself
     is not echoed: it may be megabytes)."""
@@ -421,11 +453,19 @@ def scene(service: ServiceDep) -> SceneModel:
     return service.run("scene", _scene)
 
 
+#: The cameras of the tabletop scenes (robosuite's table arena and Panda), as the schema lists them.
+CameraName = Literal[
+    "frontview", "birdview", "agentview", "sideview", "robot0_robotview", "robot0_eye_in_hand"
+]
+
+
 @robot_routes.get("/scene/image", response_class=Response)
-def image(service: ServiceDep, camera: str = "agentview", size: int = 256) -> Response:
+def image(
+    service: ServiceDep,
+    camera: CameraName = "agentview",
+    size: Annotated[int, Query(ge=16, le=1024, description="image side in pixels")] = 256,
+) -> Response:
     """PNG image of the scene."""
-    if not 16 <= size <= 1024:
-        raise _HTTPError(422, "InvalidSize", f"size must be between 16 and 1024, got {size}")
     png = service.run("image", lambda s: s.image_png(camera, size))
     return Response(png, media_type="image/png")
 
@@ -591,7 +631,11 @@ def walk_forward(req: WalkRequest, service: ServiceDep) -> WalkResultModel:
 
 
 @robot_routes.get("/locomotion/values")
-def locomotion_values(service: ServiceDep, suite: str = "friction", seed: int = 0) -> LocomotionValuesModel:
+def locomotion_values(
+    service: ServiceDep,
+    suite: SuiteName = "friction",
+    seed: Annotated[int, Query(ge=0, le=2**32 - 1)] = 0,
+) -> LocomotionValuesModel:
     """Each behavior's value at the start of a walk from ``seed``: a feasibility signal (all low: the
     quadruped is unlikely to make progress)."""
     values = service.exclusive(
@@ -641,6 +685,7 @@ def create_app(
     app.add_exception_handler(SkillsApiError, _skills_error)
     app.add_exception_handler(_HTTPError, _http_error)
     app.add_exception_handler(RequestValidationError, _invalid_request)
+    app.add_exception_handler(StarletteHTTPException, _framework_error)
     if allowed_hosts is None and token is None:
         allowed_hosts = LOOPBACK_HOSTS
     if allowed_hosts is not None:

@@ -128,12 +128,21 @@ def test_walk_forward_over_http_matches_the_direct_call():
         assert (status["walks"], status["walk_steps"], status["calls"]) == (1, walk["steps"], 0)
         values = client.get("/locomotion/values", params={"seed": 3}).json()
         assert values == {"suite": "friction", "seed": 3, "values": direct_skill.values(seed=3)}
-        bad = client.post("/locomotion/walk_forward", json={"meters": 1.0, "suite": "ice"})
-        assert bad.status_code == 400 and "valid: stiffness, friction" in bad.json()["detail"]
-        bad = client.post("/locomotion/walk_forward", json={"meters": 0})
-        assert bad.status_code == 400 and bad.json()["error"] == "LocomotionError"
-        too_long = client.post("/locomotion/walk_forward", json={"meters": 1.0, "max_steps": 10_001})
-        assert too_long.status_code == 422 and "max_steps" in too_long.text  # cannot hold the lock for long
+        # the schema refuses what the skill would: an unknown suite, a distance that is not positive, a seed
+        # the simulator cannot take, a step cap of 0 or past a life (one walk cannot hold the lock for long)
+        for field, body_bad in [
+            ("suite", {"meters": 1.0, "suite": "ice"}),
+            ("meters", {"meters": 0}),
+            ("seed", {"meters": 1.0, "seed": -1}),
+            ("seed", {"meters": 1.0, "seed": 2**64}),
+            ("max_steps", {"meters": 1.0, "max_steps": 0}),
+            ("max_steps", {"meters": 1.0, "max_steps": 10_001}),
+        ]:
+            bad = client.post("/locomotion/walk_forward", json=body_bad)
+            assert bad.status_code == 422 and bad.json()["error"] == "InvalidRequest", body_bad
+            assert bad.json()["problems"][0].startswith(f"body.{field}:"), bad.json()
+        for params in ({"seed": -1}, {"seed": 2**64}, {"suite": "ice"}):
+            assert client.get("/locomotion/values", params=params).status_code == 422, params
         # the quadruped shares the robot lock: a walk while another command runs is refused with 409
         release = threading.Event()
         holder = threading.Thread(target=lambda: service.exclusive("hold", lambda: release.wait(30)))
