@@ -115,6 +115,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     pre.add_argument("--workers", type=int, default=2, help="behaviors trained at once (default 2)")
     pre.add_argument(
+        "--utd",
+        type=int,
+        default=1,
+        help="critic updates per environment step (default 1; the paper's 20 costs 20x the time)",
+    )
+    pre.add_argument(
         "--export", default=None, help="also write a float16 copy here (e.g. steer/assets/roam/<suite>)"
     )
     pre.add_argument("--ft-steps", type=int, default=300, help="ROAM critic fine-tuning steps (default 300)")
@@ -205,7 +211,15 @@ def _pretrain(args: argparse.Namespace) -> int:
     from steer.roam.pretrain import PretrainConfig, pretrain
 
     out = Path(args.out or f"outputs/roam/{args.suite}")
+    from dataclasses import replace
+
+    from steer.roam.pretrain import default_sac_config
+
+    if args.utd < 1 or args.workers < 1:
+        print("steer roam pretrain: --utd and --workers must be at least 1", file=sys.stderr)
+        return 2
     cfg = PretrainConfig(
+        sac=replace(default_sac_config(), utd=args.utd),
         steps=args.steps,
         keep=args.keep,
         seed=args.seed,
