@@ -190,6 +190,9 @@ def task_success(env: TabletopEnv, kind: str, obj: str, obj2: str | None = None)
     raise ValueError(f"no checker for task kind {kind!r}")
 
 
+#: A move is done once the held object's centre is this close to the spot it is carried to (the
+#: demonstrator stops within 1 cm of it): near enough that the pour that follows lands in the bowl.
+MOVE_DONE_M = 0.03
 #: Primitives a :class:`PrimitiveDetector` can judge.
 DETECTED_PRIMITIVES: tuple[str, ...] = ("grasp", "lift", "reorient", "place", "move")
 #: A lift is done once the object is this much higher than when the call began (demonstrations: 8-15 cm).
@@ -208,8 +211,9 @@ class PrimitiveDetector:
     ``grasp`` is done when the object is held (both finger pads in contact), ``lift`` when it is held
     :data:`LIFT_DONE_M` above where the call found it, ``reorient`` when it is held with its up axis past
     :data:`HORIZONTAL_DONE_Z` or :data:`VERTICAL_DONE_Z`, ``place`` when it rests on the table released and
-    the hand is 6 cm away from it, ``move`` when it is held :func:`over` the other object (``arg``) and the
-    hand has slowed below 1 cm per step. Each condition must hold for ``hold_steps`` consecutive checks, so that a
+    the hand is 6 cm away from it, ``move`` when it is held :func:`over` the other object (``arg``), within
+    :data:`MOVE_DONE_M` of the spot the demonstrator carries it to (``scripted.pour_spot``), and the hand has
+    slowed below 1 cm per step. Each condition must hold for ``hold_steps`` consecutive checks, so that a
     grasp has settled and a tipped cup has run out. Build it when the call begins; call it once per step.
 
     Args:
@@ -251,10 +255,15 @@ class PrimitiveDetector:
             z = up_axis(env, obj)[2]
             return bool(z < HORIZONTAL_DONE_Z if self.arg == "horizontal" else z > VERTICAL_DONE_Z)
         if self.primitive == "move":
+            from sim_scenes.scripted import pour_spot
+
             eef = env.last_obs["eef_pos"]
             slow = np.linalg.norm(eef - self._last_eef) < 0.01
             self._last_eef = eef.copy()
-            return bool(slow and over(env, obj, str(self.arg)))
+            there = (
+                np.linalg.norm(env.object_pose(obj)[:2] - pour_spot(env, obj, str(self.arg))) < MOVE_DONE_M
+            )
+            return bool(slow and there and over(env, obj, str(self.arg)))
         return True  # grasp: held
 
     def __call__(self, env: TabletopEnv) -> bool:

@@ -524,6 +524,15 @@ def lift(env: TabletopEnv, name: str, style: Style, height: float = 0.12) -> Ite
 POUR_REACH = 0.07
 
 
+def pour_spot(env: TabletopEnv, name: str, over: str) -> np.ndarray:
+    """The ground-plane point over ``over`` where :func:`carry_over` hangs the held ``name``'s centre:
+    ``over``'s centre, or for a cup or can :data:`POUR_REACH` short of it against the way it will tip."""
+    spot = env.last_obs["objects"][over][:2].copy()
+    if env.specs[name].kind in REORIENTABLE:
+        spot -= pour_direction(env, name) * POUR_REACH
+    return spot
+
+
 def carry_over(
     env: TabletopEnv, name: str, over: str, style: Style, clearance: float = 0.03
 ) -> Iterator[np.ndarray]:
@@ -540,9 +549,7 @@ def carry_over(
     rot = _current_rot(env)
     held = obs["objects"][name][:3]
     offset = obs["eef_pos"] - held
-    spot = obs["objects"][over][:2].copy()
-    if env.specs[name].kind in REORIENTABLE:
-        spot -= pour_direction(env, name) * POUR_REACH
+    spot = pour_spot(env, name, over)
     bottom = held[2] - env.geometry[name].height / 2
     z = obs["eef_pos"][2] - bottom + object_top(env, over) + clearance
     target = np.array([spot[0] + offset[0], spot[1] + offset[1], z])

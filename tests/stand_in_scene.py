@@ -29,9 +29,13 @@ class FakeScene:
     balls: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     eef: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.5]))
     initial_poses: dict[str, np.ndarray] = field(default_factory=dict)
+    specs: dict[str, SimpleNamespace] = field(default_factory=dict)
 
-    def put(self, name: str, xyz, tilt_deg: float = 0.0, axis=(1.0, 0.0, 0.0), radius: float = R) -> None:
+    def put(
+        self, name: str, xyz, tilt_deg: float = 0.0, axis=(1.0, 0.0, 0.0), radius: float = R, kind: str = "cup"
+    ) -> None:
         self.geometry.setdefault(name, SimpleNamespace(height=H, radius=radius))
+        self.specs.setdefault(name, SimpleNamespace(kind=kind))
         self.poses[name] = np.concatenate([np.asarray(xyz, float), _quat_tilted(tilt_deg, axis)])
         self.initial_poses.setdefault(name, self.poses[name].copy())
 
@@ -46,4 +50,4 @@ class FakeScene:
 
     @property
     def last_obs(self) -> dict:
-        return {"eef_pos": self.eef}
+        return {"eef_pos": self.eef, "objects": self.poses}

@@ -431,13 +431,18 @@ def test_over_needs_the_object_held_above_the_other_within_the_radius():
     assert not over(s, "cup", "bowl")  # its bottom below the bowl's top: beside or in it, not over
 
 
-def test_move_is_reached_over_the_other_once_the_hand_slows():
+def test_move_is_reached_at_the_carry_spot_once_the_hand_slows():
+    """A block hangs centred over the bowl (a cup or can short of it, scripted.pour_spot): over the bowl but
+    5 cm off that spot is not there yet, even with the hand slowed down (a move just starting)."""
     s = FakeScene()
-    s.put("bowl", (0.0, 0.0, UPRIGHT_Z))
-    s.put("cup", (0.05, 0.0, UPRIGHT_Z + H + 0.02))
+    s.put("bowl", (0.0, 0.0, UPRIGHT_Z), kind="bowl")
+    s.put("cup", (0.05, 0.0, UPRIGHT_Z + H + 0.02), kind="block")
     s.grasped = {"cup"}
     d = PrimitiveDetector(s, "move", "cup", "bowl")
-    s.eef = s.eef + np.array([0.02, 0.0, 0.0])  # still moving 2 cm a step
+    s.eef = s.eef + np.array([0.002, 0.0, 0.0])
+    assert not d.goal_reached(s)  # over the bowl, slow, but 5 cm from the spot
+    s.put("cup", (0.02, 0.0, UPRIGHT_Z + H + 0.02))
+    s.eef = s.eef + np.array([0.02, 0.0, 0.0])  # there, still moving 2 cm a step
     assert not d.goal_reached(s)
     s.eef = s.eef + np.array([0.002, 0.0, 0.0])
     assert d.goal_reached(s)
