@@ -116,6 +116,7 @@ def run_task(
             api=session.api_description(),
             image_png=session.image_png() if send_image else None,
             named_sides=session.names_sides(),
+            carries_over=session.carries_over(),
         )
         plan = planner.plan(ctx)
         program, raw, name = plan.program, plan.raw_reply, plan.planner

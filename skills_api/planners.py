@@ -46,6 +46,9 @@ class PlanContext:
         named_sides: whether the backend follows ``grasp(obj, "side", side=...)``
             (:meth:`skills_api.session.Session.names_sides`); the stub planner then names the side of its
             pour's grasp (the object's ``side_room``).
+        carries_over: whether the backend can ``move(obj, over)``
+            (:meth:`skills_api.session.Session.carries_over`); the stub planner's pour into a bowl then carries
+            the cup over it first, else tips it where it was lifted.
     """
 
     task: str
@@ -53,6 +56,7 @@ class PlanContext:
     api: list[dict[str, Any]] = field(default_factory=list)
     image_png: bytes | None = None
     named_sides: bool = False
+    carries_over: bool = True
 
 
 @dataclass
@@ -78,9 +82,12 @@ def _q(s: str) -> str:
     return json.dumps(s)
 
 
-def program_for(spec: TaskSpec, kinds: dict[str, str], sides: dict[str, str | None] | None = None) -> str:
+def program_for(
+    spec: TaskSpec, kinds: dict[str, str], sides: dict[str, str | None] | None = None, carry: bool = True
+) -> str:
     """The stub planner's program for a parsed task, every part in order (``kinds``: object name -> kind;
-    ``sides``: per object, the side to name in a pour's grasp, or None for the plain "side")."""
+    ``sides``: per object, the side to name in a pour's grasp, or None for the plain "side"; ``carry``: a
+    pour into a bowl carries the cup over it first, else it is tipped where it was lifted)."""
     lines = [f"# task: {spec.text or spec.kind}"]
     for i, part in enumerate(spec.parts, 1):
         if len(spec.parts) > 1:
@@ -88,11 +95,11 @@ def program_for(spec: TaskSpec, kinds: dict[str, str], sides: dict[str, str | No
                 f"# part {i}: {part.kind.replace('_', ' ')} {part.obj}"
                 + (f", {part.obj2}" if part.obj2 else "")
             )
-        lines += _part_program(part, kinds, (sides or {}).get(part.obj))
+        lines += _part_program(part, kinds, (sides or {}).get(part.obj), carry)
     return "\n".join(lines) + "\n"
 
 
-def _part_program(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None) -> list[str]:
+def _part_program(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None, carry: bool) -> list[str]:
     from sim_scenes.objects import default_grasp
 
     o = _q(spec.obj)
@@ -101,15 +108,15 @@ def _part_program(spec: TaskSpec, kinds: dict[str, str], pour_side: str | None) 
     lines: list[str] = []
     if spec.kind == "pour":
         side = f", side={_q(pour_side)}" if pour_side else ""
-        carry = [f"move({o}, over={_q(spec.obj2)})"] if spec.obj2 else []
+        into = spec.obj2 if carry else None
         lines += [
             f'grasp({o}, "side"{side})',
             f"lift({o})",
-            *carry,
+            *([f"move({o}, over={_q(into)})"] if into else []),
             f'reorient({o}, "horizontal")',
             f'reorient({o}, "vertical")',
             # set down beside the bowl: straight down from over it, the cup would land on its rim
-            f"place({o}, near={_q(spec.obj2)})" if spec.obj2 else f"place({o})",
+            f"place({o}, near={_q(into)})" if into else f"place({o})",
         ]
     elif spec.kind == "pick":
         lines += [f"grasp({o}, {grip})", f"lift({o})"]
@@ -135,7 +142,8 @@ class StubPlanner:
         # where the backend follows a named side, say the one with room: a learned policy left to choose
         # sometimes comes in on a neighbour's side and stalls there (docs/experiments.md)
         rooms = {o["name"]: o.get("side_room") for o in context.objects}
-        return Plan(program_for(spec, kinds, rooms if context.named_sides else None), self.name, spec=spec)
+        sides = rooms if context.named_sides else None
+        return Plan(program_for(spec, kinds, sides, context.carries_over), self.name, spec=spec)
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -272,6 +272,15 @@ class Session:
         load()
         return bool(getattr(self.backend, "knows_sides", True))
 
+    def carries_over(self) -> bool:
+        """Whether this session's backend can ``move(obj, over)``: the scripted reference can; a learned
+        policy can when its checkpoint was trained on "move X over Y" (loads it)."""
+        load = getattr(self.backend, "load", None)
+        if load is None:
+            return True
+        load()
+        return bool(getattr(self.backend, "knows_move", True))
+
     def image(self, camera: str | None = None, size: int | None = None) -> np.ndarray:
         """An RGB image (H, W, 3 uint8) of the scene from ``camera`` (default the config's)."""
         env = self.env

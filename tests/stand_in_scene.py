@@ -32,7 +32,13 @@ class FakeScene:
     specs: dict[str, SimpleNamespace] = field(default_factory=dict)
 
     def put(
-        self, name: str, xyz, tilt_deg: float = 0.0, axis=(1.0, 0.0, 0.0), radius: float = R, kind: str = "cup"
+        self,
+        name: str,
+        xyz,
+        tilt_deg: float = 0.0,
+        axis=(1.0, 0.0, 0.0),
+        radius: float = R,
+        kind: str = "cup",
     ) -> None:
         self.geometry.setdefault(name, SimpleNamespace(height=H, radius=radius))
         self.specs.setdefault(name, SimpleNamespace(kind=kind))

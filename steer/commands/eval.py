@@ -111,6 +111,19 @@ def _auto_pour_side(source: str) -> str:
     return "named" if SteerPolicyConfig.load(source).side_code > 0 else "plain"
 
 
+def knows_move(source: str) -> bool:
+    """Whether ``source`` can carry a cup over the bowl: the oracle, or a checkpoint trained on "move X over Y"
+    (its training vocabulary, ``train_log.json``); the pouring program carries the cup there only then."""
+    if source == "oracle":
+        return True
+    path = os.path.join(source, "train_log.json")
+    if not os.path.isfile(path):
+        return False
+    with open(path) as f:
+        vocabulary = json.load(f).get("vocabulary", [])
+    return any(text.startswith("move the ") and " over the " in text for text in vocabulary)
+
+
 def run(args: argparse.Namespace) -> int:
     from steer import DEFAULT_BASELINE, DEFAULT_POLICY
     from steer.evaluation.harness import EvalError, build_trials
@@ -142,7 +155,11 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         methods = [
-            replace(m, pour_side=args.pour_side if args.pour_side != "auto" else _auto_pour_side(m.source))
+            replace(
+                m,
+                pour_side=args.pour_side if args.pour_side != "auto" else _auto_pour_side(m.source),
+                pour_into=knows_move(m.source),
+            )
             for m in methods
         ]
         n = len(build_trials(args.suite, args.episodes, args.seed, methods[0].pour_side))
@@ -171,7 +188,12 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"  {m.label}: {m.source}"
             + ("" if m.source == "oracle" else f" (termination: {m.termination}, gripper: {m.gripper})")
-            + (f", pour side: {m.pour_side}" if args.suite in ("pouring", "all") else "")
+            + (
+                f", pour side: {m.pour_side}, "
+                + ("carried over the bowl" if m.pour_into else "poured where lifted (no 'move X over Y')")
+                if args.suite in ("pouring", "all")
+                else ""
+            )
         )
     print(format_table(summaries))
     print(f"{sum(len(r) for r in rows.values())} episodes in {time.perf_counter() - t0:.0f} s")
@@ -184,6 +206,7 @@ def run(args: argparse.Namespace) -> int:
             "termination": args.termination,
             "pour_side": args.pour_side,
             "pour_sides": {m.label: m.pour_side for m in methods},
+            "pour_into": {m.label: m.pour_into for m in methods},
             "gripper": args.gripper,
             "summary": summaries,
             "rows": rows,

@@ -69,6 +69,8 @@ LANGUAGES: tuple[str, ...] = ("dense", "original")
 #: Step caps per command (scripted grasps take 150-400 steps, the other primitives 30-150).
 GRASP_STEPS, LIFT_STEPS, REORIENT_STEPS, PLACE_STEPS, TASK_STEPS = 450, 120, 240, 200, 800
 MOVE_STEPS = 200
+#: Setting a cup down beside the bowl from over it: the demonstrator's carry and descent take up to 300 steps.
+PLACE_NEAR_STEPS = 400
 #: Steps of holding still (arm at rest, last gripper command) after a program, before it is scored.
 SETTLE_STEPS = 10
 #: An object counts as undisturbed when it moved less than this (metres).
@@ -315,7 +317,13 @@ def pouring_program(
             *carry,
             Command(reorient_instruction(cup, "horizontal"), "reorient", cup, "horizontal", REORIENT_STEPS),
             Command(reorient_instruction(cup, "vertical"), "reorient", cup, "vertical", REORIENT_STEPS),
-            Command(place_instruction(cup, into), "place", cup, into, PLACE_STEPS),
+            Command(
+                place_instruction(cup, into),
+                "place",
+                cup,
+                into,
+                PLACE_STEPS if into is None else PLACE_NEAR_STEPS,
+            ),
         ],
         "original": [
             Command(original_task("knock_over", cup), "knock_over", cup, None, TASK_STEPS),
@@ -328,8 +336,13 @@ def pouring_program(
 POUR_SIDES: tuple[str, ...] = ("plain", "named")
 
 
-def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[Trial]:
-    """Pour the balls out of the pink cup; ``episodes`` seeds. ``pour_side``: :data:`POUR_SIDES`."""
+def pouring_trials(episodes: int, seed: int, pour_side: str = "plain", pour_into: bool = True) -> list[Trial]:
+    """Pour the balls out of the pink cup; ``episodes`` seeds. ``pour_side``: :data:`POUR_SIDES`.
+
+    ``pour_into``: the dense program carries the cup over the bowl first (for an executor that knows "move
+    X over Y"); otherwise it tips the cup where it was lifted and sets it down there.
+    """
+    into = "blue bowl" if pour_into else None
     if pour_side not in POUR_SIDES:
         raise EvalError(f"unknown pour side {pour_side!r}; valid: {', '.join(POUR_SIDES)}")
 
@@ -355,12 +368,14 @@ def pouring_trials(episodes: int, seed: int, pour_side: str = "plain") -> list[T
 
         return PourJudge("pink cup", "blue bowl")
 
-    programs: dict[str, Any] = pouring_program()
+    programs: dict[str, Any] = pouring_program(into=into)
     if pour_side == "named":
         from sim_scenes.scripted import side_with_room
 
         # the side the scripted demonstrator comes from, read from the scene after the reset
-        programs["dense"] = lambda env: pouring_program("pink cup", side_with_room(env, "pink cup"))["dense"]
+        programs["dense"] = lambda env: pouring_program("pink cup", side_with_room(env, "pink cup"), into)[
+            "dense"
+        ]
     return _seeds(
         episodes,
         seed,
@@ -473,13 +488,16 @@ SUITE_BUILDERS: dict[str, Callable[[int, int], list[Trial]]] = {
 }
 
 
-def build_trials(suite: str, episodes: int, seed: int, pour_side: str = "plain") -> list[Trial]:
-    """Trials of one suite (or ``all``); ``pour_side`` words the pouring grasp (:data:`POUR_SIDES`)."""
+def build_trials(
+    suite: str, episodes: int, seed: int, pour_side: str = "plain", pour_into: bool = True
+) -> list[Trial]:
+    """Trials of one suite (or ``all``); ``pour_side`` words the pouring grasp (:data:`POUR_SIDES`),
+    ``pour_into`` carries the cup over the bowl first (:func:`pouring_trials`)."""
     if suite not in (*SUITE_BUILDERS, "all"):
         raise EvalError(f"unknown suite {suite!r}; valid: {', '.join(SUITE_BUILDERS)}, all")
     if episodes < 1:
         raise EvalError("--episodes must be at least 1")
-    builders = SUITE_BUILDERS | {"pouring": partial(pouring_trials, pour_side=pour_side)}
+    builders = SUITE_BUILDERS | {"pouring": partial(pouring_trials, pour_side=pour_side, pour_into=pour_into)}
     names = SUITES if suite == "all" else (suite,)
     return [t for name in names for t in builders[name](episodes, seed)]
 

@@ -32,6 +32,7 @@ class MethodSpec:
     termination: str = "state"
     gripper: str = "policy"
     pour_side: str | None = None
+    pour_into: bool = True  # the pouring program carries the cup over the bowl (the policy knows "move")
 
     def make_executor(self) -> tuple[Executor, str]:
         """``(executor, language)`` for this method (loads the checkpoint; imports torch)."""
@@ -56,7 +57,7 @@ class MethodSpec:
 def _worker(args: tuple[MethodSpec, str, int, int, list[int], str]) -> list[dict[str, Any]]:
     method, suite, episodes, seed, indices, pour_side = args
     executor, language = method.make_executor()
-    trials = build_trials(suite, episodes, seed, method.pour_side or pour_side)
+    trials = build_trials(suite, episodes, seed, method.pour_side or pour_side, method.pour_into)
     rows = list(run_trials(executor, language, [trials[i] for i in indices]))
     for r in rows:
         r["method"] = method.label
@@ -85,7 +86,7 @@ def evaluate(
         if workers <= 1:
             executor, language = method.make_executor()
             rows = []
-            trials = build_trials(suite, episodes, seed, method.pour_side or pour_side)
+            trials = build_trials(suite, episodes, seed, method.pour_side or pour_side, method.pour_into)
             for row in run_trials(executor, language, trials):
                 row["method"] = method.label
                 rows.append(row)

@@ -227,3 +227,9 @@ def test_openai_planner_errors(chat_server: str) -> None:
     down = OpenAIConfig(base_url="http://127.0.0.1:9/v1", model="m", timeout_s=2)
     with pytest.raises(PlannerError, match="cannot reach"):
         make_planner("openai", config=down).plan(PlanContext("pour", OBJECTS, api_description()))
+
+
+def test_stub_pour_tips_where_lifted_for_a_backend_that_cannot_move_over() -> None:
+    ctx = PlanContext(POUR_TASK, OBJECTS, api_description(), carries_over=False)
+    body = [ln for ln in make_planner("stub").plan(ctx).program.splitlines() if not ln.startswith("#")]
+    assert body == POUR_OUT

@@ -380,3 +380,22 @@ def test_eval_cli_refuses_a_checkpoint_whose_config_is_unreadable(tmp_path, caps
     assert main([*args, "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "config.json is not valid JSON" in err and "Traceback" not in err
+
+
+def test_the_pour_carries_over_the_bowl_only_for_an_executor_that_knows_move(tmp_path) -> None:
+    import json
+
+    import steer
+    from steer.commands.eval import knows_move
+
+    assert knows_move("oracle")
+    (tmp_path / "train_log.json").write_text(json.dumps({"vocabulary": ["lift the pink cup"]}))
+    assert not knows_move(str(tmp_path)) and not knows_move(str(tmp_path / "nowhere"))
+    (tmp_path / "train_log.json").write_text(
+        json.dumps({"vocabulary": ["move the pink cup over the blue bowl"]})
+    )
+    assert knows_move(str(tmp_path))
+    assert isinstance(knows_move(str(steer.DEFAULT_POLICY)), bool)
+    plain = build_trials("pouring", 1, 0, pour_into=False)[0].programs["dense"]
+    assert [c.primitive for c in plain] == ["grasp", "lift", "reorient", "reorient", "place"]
+    assert plain[-1].arg is None  # set down where it was tipped
