@@ -167,7 +167,7 @@ class OracleExecutor:
 
     def execute(self, env: Any, command: Command, step: StepFn) -> CommandResult:
         from sim_scenes.demonstrators import primitive_actions
-        from sim_scenes.errors import SceneError
+        from sim_scenes.errors import DemonstrationFailed, SceneError
 
         rng = np.random.default_rng(self.seed)
         n = 0
@@ -180,6 +180,6 @@ class OracleExecutor:
                     return CommandResult(n, False)
                 step(action)
                 n += 1
-        except SceneError as err:  # the script refused the situation (e.g. nothing held): not finished
+        except (SceneError, DemonstrationFailed) as err:  # the script refused the situation: not finished
             return CommandResult(n, False, str(err))
         return CommandResult(n, True)

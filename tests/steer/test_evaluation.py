@@ -399,3 +399,20 @@ def test_the_pour_carries_over_the_bowl_only_for_an_executor_that_knows_move(tmp
     plain = build_trials("pouring", 1, 0, pour_into=False)[0].programs["dense"]
     assert [c.primitive for c in plain] == ["grasp", "lift", "reorient", "reorient", "place"]
     assert plain[-1].arg is None  # set down where it was tipped
+
+
+def test_an_oracle_command_whose_script_gives_up_is_unfinished_not_an_error(monkeypatch) -> None:
+    """The demonstrator's place near found no free spot: that command failed, the evaluation goes on."""
+    from sim_scenes import demonstrators
+    from sim_scenes.errors import DemonstrationFailed
+
+    def no_spot(*args, **kwargs):
+        raise DemonstrationFailed("no free spot near blue bowl")
+
+    monkeypatch.setattr(demonstrators, "near_spot", no_spot)
+    result = OracleExecutor().execute(
+        None,
+        Command("place the pink cup near the blue bowl", "place", "pink cup", "blue bowl", 10),
+        lambda a: None,
+    )
+    assert not result.finished and "no free spot" in result.reason
