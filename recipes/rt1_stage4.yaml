@@ -1,5 +1,5 @@
 # scripts/train_default_policies.sh, the RT-1-style baseline (the episodes' coarse tasks).
-# Stage 4: continued (--init the stage-3 checkpoint) on the "move X over Y" demonstrations and more of the
+# Stage 4 (a candidate, not shipped): continued (--init the stage-3 checkpoint) on the "move X over Y" demonstrations and more of the
 # default tasks, with the STEER policy's stage-4 options (recipes/steer_stage4.yaml).
 # The script passes --dataset, --out and --init; every other option is set here.
 

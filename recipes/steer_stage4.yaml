@@ -1,5 +1,5 @@
 # scripts/train_default_policies.sh, the STEER policy.
-# Stage 4: continued (--init the stage-3 checkpoint) on "move X over Y" demonstrations (the carry that a pour
+# Stage 4 (a candidate, not shipped): continued (--init the stage-3 checkpoint) on "move X over Y" demonstrations (the carry that a pour
 # into a bowl needs) beside more of the default tasks, so that what stage 3 learned stays; stage 3's options.
 # The script passes --dataset, --out and --init; every other option is set here.
 

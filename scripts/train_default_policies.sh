@@ -94,11 +94,11 @@ tail -n 4 "$WORK/train_steer_stage2.log" "$WORK/train_rt1_stage2.log"
 collect sim31 31 --name-sides --episodes 320 --press-prob 0.5
 DATA=("$WORK/cupcan_lb_steer" "$WORK/sim11_steer" "$WORK/sim31_steer" "$WORK/upright13_steer"
   "$WORK/side_lb_steer" "$WORK/side_lb_steer" "$WORK/sim_picks_steer" "$WORK/sim_picks_steer")
-train steer_stage3 steer_stage3 --init "$WORK/steer_stage2" > "$WORK/train_steer_stage3.log" 2>&1
-train rt1_stage3 rt1_stage3 --init "$WORK/rt1_stage2" > "$WORK/train_rt1_stage3.log" 2>&1
-tail -n 4 "$WORK/train_steer_stage3.log" "$WORK/train_rt1_stage3.log"
+train steer steer_stage3 --init "$WORK/steer_stage2" > "$WORK/train_steer.log" 2>&1
+train rt1_baseline rt1_stage3 --init "$WORK/rt1_stage2" > "$WORK/train_rt1.log" 2>&1
+tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
 
-# stage 4: the carry a pour into a bowl needs. 360 "move X over Y" demonstrations of the cup and the can over
+# stage 4 (a candidate, not shipped: docs/policy.md): the carry a pour into a bowl needs. 360 "move X over Y" demonstrations of the cup and the can over
 # the bowl (240 with any grasp, seed 41; 120 from the side, seed 43), whose relabeled carry after the lift
 # says "move the pink cup over the blue bowl", and 240 more of the 8 default tasks (seed 45) so that what the
 # earlier stages learned stays; 2000 steps on from stage 3 at lr 1e-4, stage 3's options otherwise
@@ -108,9 +108,9 @@ collect overside43 43 --name-sides --episodes 120 --approach side --other-side 0
   --tasks "move pink cup over blue bowl" "move red can over blue bowl"
 collect replay45 45 --name-sides --episodes 240 --press-prob 0.5
 DATA=("$WORK/over41_steer" "$WORK/overside43_steer" "$WORK/replay45_steer")
-train steer steer_stage4 --init "$WORK/steer_stage3" > "$WORK/train_steer.log" 2>&1
-train rt1_baseline rt1_stage4 --init "$WORK/rt1_stage3" > "$WORK/train_rt1.log" 2>&1
-tail -n 4 "$WORK/train_steer.log" "$WORK/train_rt1.log"
+train steer_stage4 steer_stage4 --init "$WORK/steer" > "$WORK/train_steer_stage4.log" 2>&1
+train rt1_stage4 rt1_stage4 --init "$WORK/rt1_baseline" > "$WORK/train_rt1_stage4.log" 2>&1
+tail -n 4 "$WORK/train_steer_stage4.log" "$WORK/train_rt1_stage4.log"
 
 evaluate() {  # evaluate SUITE EPISODES SEED JSON [steer eval options...]: both checkpoints, side by side
   local suite=$1 episodes=$2 seed=$3 json=$4
