@@ -54,7 +54,7 @@ from sim_scenes.quadruped_model import (
     standing_height,
     torque_limits,
 )
-from sim_scenes.quadruped_reward import AuthorsReward
+from sim_scenes.quadruped_reward import AuthorsReward, RewardWeights
 
 OBS_DIM = 44
 ACT_DIM = 12
@@ -262,20 +262,6 @@ class RobotState:
     roll: float
     pitch: float
     yaw: float
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """ROAM's simulated reward parameters (table 4); penalties are rates times the control period."""
-
-    target_velocity: float = 1.0
-    energy: float = 0.008
-    qpos: float = 10.0
-    smooth_torque: float = 0.005
-    pitch_rate: float = 0.6
-    roll_rate: float = 0.6
-    joint_diagonal: float = 0.1
-    joint_shoulder: float = 0.15
 
 
 @dataclass

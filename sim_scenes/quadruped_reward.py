@@ -31,11 +31,11 @@ import numpy as np
 
 
 @dataclass(frozen=True)
-class AuthorsRewardWeights:
-    """The authors' reward weights (their task config; ROAM table 4)."""
+class RewardWeights:
+    """ROAM's simulated reward weights (table 4). The project's reward multiplies its penalties by the
+    control period; the authors' (:class:`AuthorsRewardWeights`) applies them per step, with offsets."""
 
     target_velocity: float = 1.0
-    velocity_scale: float = 15.0
     energy: float = 0.008
     qpos: float = 10.0
     smooth_torque: float = 0.005
@@ -43,6 +43,14 @@ class AuthorsRewardWeights:
     roll_rate: float = 0.6
     joint_diagonal: float = 0.1
     joint_shoulder: float = 0.15
+
+
+@dataclass(frozen=True)
+class AuthorsRewardWeights(RewardWeights):
+    """Table 4's weights plus what the authors' code adds: the velocity scale, the yaw term, the PD gains of
+    the torque-change term."""
+
+    velocity_scale: float = 15.0
     yaw: float = 5.0
     yaw_steps: int = 5
     kp: float = 40.0
