@@ -51,7 +51,7 @@ def test_the_recipe_files_set_every_option_and_flags_override_them(tmp_path):
     from steer.policies.steer_policy.train_config import config_from, option_fields, read_recipe
 
     recipes = sorted((ROOT / "recipes").glob("*.yaml"))
-    assert [p.name for p in recipes] == [f"{w}_stage{n}.yaml" for w in ("rt1", "steer") for n in (1, 2, 3)]
+    assert [p.name for p in recipes] == [f"{w}_stage{n}.yaml" for w in ("rt1", "steer") for n in (1, 2, 3, 4)]
     script = (ROOT / "scripts" / "train_default_policies.sh").read_text()
     per_run = {"dataset", "out", "init", "resume"}  # given by the script
     for path in recipes:
@@ -62,6 +62,11 @@ def test_the_recipe_files_set_every_option_and_flags_override_them(tmp_path):
         read_recipe(ROOT / "recipes/rt1_stage3.yaml"),
     )
     assert {k for k in steer3 if steer3[k] != rt13[k]} == {"labels", "side_code"}
+    steer4, rt14 = (
+        read_recipe(ROOT / "recipes/steer_stage4.yaml"),
+        read_recipe(ROOT / "recipes/rt1_stage4.yaml"),
+    )
+    assert {k for k in steer4 if steer4[k] != rt14[k]} == {"labels", "side_code"}
     cfg = config_from(
         _parse(["--config", str(ROOT / "recipes/steer_stage3.yaml"), "--dataset", "d", "--out", "o"])
     )
