@@ -46,7 +46,7 @@ WALK = "/locomotion/walk_forward"
 
 
 @schema.exclude(path=WALK).parametrize()
-@settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 def test_every_endpoint_answers_as_its_schema_says(case) -> None:
     case.call_and_validate(
         headers={"Authorization": f"Bearer {TOKEN}"}, excluded_checks=[positive_data_acceptance], timeout=300
