@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim_scenes.scripted import pour_spot
 from sim_scenes.tabletop import TABLE_TOP_Z, TabletopEnv
 from steer_common.rotations import quat_to_matrix
 
@@ -255,8 +256,6 @@ class PrimitiveDetector:
             z = up_axis(env, obj)[2]
             return bool(z < HORIZONTAL_DONE_Z if self.arg == "horizontal" else z > VERTICAL_DONE_Z)
         if self.primitive == "move":
-            from sim_scenes.scripted import pour_spot
-
             eef = env.last_obs["eef_pos"]
             slow = np.linalg.norm(eef - self._last_eef) < 0.01
             self._last_eef = eef.copy()

@@ -35,7 +35,7 @@ Example::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +54,7 @@ from sim_scenes.quadruped_model import (
     standing_height,
     torque_limits,
 )
-from sim_scenes.quadruped_reward import AuthorsReward, RewardWeights
+from sim_scenes.quadruped_reward import AuthorsReward, AuthorsRewardWeights, RewardWeights
 
 OBS_DIM = 44
 ACT_DIM = 12
@@ -192,6 +192,8 @@ class Setup:
     (the authors' 10-deep observation queue leaves it 9 substeps, 18 ms, old). ``foot_force_scale``: foot
     contact forces are divided by these (N, FR FL RR RL), or by the robot's weight and clipped to [0, 2]
     when ``None``. ``pitch_limits``: a fall is a pitch below the first or above the second (radians).
+    ``get_up_keeps_heading``: a get-up after a fall stands the robot facing where it faced (the authors'
+    resetter), else facing +x again.
     """
 
     name: str
@@ -206,6 +208,7 @@ class Setup:
     pitch_limits: tuple[float, float]
     reset_noise: float
     prior_episode_steps: int
+    get_up_keeps_heading: bool
 
 
 #: The ROAM authors' simulated Go1 (gchada/ROAM ``sim/``; docs/roam.md lists what still differs).
@@ -222,6 +225,7 @@ AUTHORS_SETUP = Setup(
     pitch_limits=(float(np.deg2rad(-25.0)), float(np.deg2rad(20.0))),
     reset_noise=0.0,
     prior_episode_steps=600,
+    get_up_keeps_heading=True,
 )
 #: The set-up the first shipped behaviors trained on (kept to run them).
 PROJECT_SETUP = Setup(
@@ -237,6 +241,7 @@ PROJECT_SETUP = Setup(
     pitch_limits=(float(np.deg2rad(-30.0)), float(np.deg2rad(30.0))),
     reset_noise=0.05,
     prior_episode_steps=400,
+    get_up_keeps_heading=False,
 )
 SETUPS: dict[str, Setup] = {"authors": AUTHORS_SETUP, "project": PROJECT_SETUP}
 
@@ -269,7 +274,7 @@ class QuadrupedConfig:
     """Scene options. ``setup``: a name in :data:`SETUPS` ("authors", the default, or "project").
 
     ``foot_friction`` and ``reset_noise`` left ``None`` take the set-up's values (0.8 and none for the
-    authors'). ``xml_path``: a user-supplied Go1 MJCF (menagerie names) instead of our own model; the
+    authors'). ``reward``: table 4's weights, for either set-up's reward. ``xml_path``: a user-supplied Go1 MJCF (menagerie names) instead of our own model; the
     set-up's contacts and motor limits still apply to it.
     """
 
@@ -368,9 +373,8 @@ class QuadrupedEnv:
         self.q_stand = stand_pose(params)
         self.q_lo, self.q_hi = joint_limits(params)
         self.tau_max = torque_limits(params)
-        if (
-            setup.action_map == "asymmetric"
-        ):  # a = +1 / -1: this fraction of the way to the upper / lower limit
+        # a = +1 / -1: this fraction of the way to the upper / lower limit, or of the half-range either way
+        if setup.action_map == "asymmetric":
             self.action_up = cfg.action_fraction * (self.q_hi - self.q_stand)
             self.action_down = cfg.action_fraction * (self.q_stand - self.q_lo)
         else:
@@ -382,7 +386,11 @@ class QuadrupedEnv:
         self.reset_noise = setup.reset_noise if cfg.reset_noise is None else cfg.reset_noise
         self.stand_height = standing_height(params) + 0.005
         self._authors_reward = (
-            AuthorsReward(self.q_stand, cfg.control_dt) if setup.reward == "authors" else None
+            AuthorsReward(
+                self.q_stand, cfg.control_dt, cfg.kp, cfg.kd, AuthorsRewardWeights(**asdict(cfg.reward))
+            )
+            if setup.reward == "authors"
+            else None
         )
         self._prev_target = self.q_stand.copy()
         self._state: RobotState | None = None
@@ -474,7 +482,7 @@ class QuadrupedEnv:
         episode counter restarts.
         """
         x, y = self.data.qpos[self._root_q], self.data.qpos[self._root_q + 1]
-        yaw = self.heading if self.setup.name == "authors" else 0.0
+        yaw = self.heading if self.setup.get_up_keeps_heading else 0.0
         self.episode_step = 0
         self._place_standing(float(x), float(y), 0.0, yaw)
         return self._obs(self._state)

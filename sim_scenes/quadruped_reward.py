@@ -47,14 +47,11 @@ class RewardWeights:
 
 @dataclass(frozen=True)
 class AuthorsRewardWeights(RewardWeights):
-    """Table 4's weights plus what the authors' code adds: the velocity scale, the yaw term, the PD gains of
-    the torque-change term."""
+    """Table 4's weights plus what the authors' code adds: the velocity scale and the yaw term."""
 
     velocity_scale: float = 15.0
     yaw: float = 5.0
     yaw_steps: int = 5
-    kp: float = 40.0
-    kd: float = 5.0
 
 
 #: Half-width of the qpos tolerance per part (abduction, thigh, calf), the authors' ``joint_qpos_offset``.
@@ -76,10 +73,21 @@ def near_quadratic_bound(x: float, margin: float, power: float, value_at_margin:
 
 
 class AuthorsReward:
-    """The reward with its memory (the previous PD torque, recent yaw changes); :meth:`reset` per life."""
+    """The reward with its memory (the previous PD torque, recent yaw changes); :meth:`reset` per life.
 
-    def __init__(self, q_stand: np.ndarray, control_dt: float, weights: AuthorsRewardWeights | None = None):
+    ``kp``, ``kd``: the scene's PD gains (the torque-change term is of the PD torque toward the new target).
+    """
+
+    def __init__(
+        self,
+        q_stand: np.ndarray,
+        control_dt: float,
+        kp: float,
+        kd: float,
+        weights: AuthorsRewardWeights | None = None,
+    ):
         self.w = weights or AuthorsRewardWeights()
+        self.kp, self.kd = kp, kd
         self.q_stand = q_stand
         self.yaw_margin = np.pi / 4 * control_dt  # 45°/s over one control step
         self._yaw_changes: deque[float] = deque(maxlen=self.w.yaw_steps)
@@ -100,7 +108,7 @@ class AuthorsReward:
         up = (0.5 * float(s.rot[2, 2]) + 0.5) ** 2
         out = np.maximum(np.abs(s.q - self.q_stand) - QPOS_MARGIN, 0.0) / QPOS_MARGIN
         qpos_ok = float(np.prod(np.exp(-0.5 * (out * _TOLERANCE_SCALE) ** 2)))
-        tau_pd = w.kp * (target - s.q) - w.kd * s.qd
+        tau_pd = self.kp * (target - s.q) - self.kd * s.qd
         qd = s.qd.reshape(4, 3)[:, 1:]  # FR FL RR RL x (thigh, calf)
         speed = 0.5 + float(np.linalg.norm(s.lin_vel))
         diagonal = float(np.linalg.norm(qd[0] - qd[3]) + np.linalg.norm(qd[1] - qd[2]))

@@ -262,24 +262,24 @@ class Session:
             )
         return out
 
-    def names_sides(self) -> bool:
-        """Whether this session's backend follows a named side, ``grasp(obj, "side", side=...)``: the
-        scripted reference does; a learned policy does when its checkpoint was trained on named sides
-        (loads it)."""
+    def _backend_knows(self, flag: str) -> bool:
+        """A capability of the backend: the scripted reference has them all; a learned policy's ``flag``
+        (``knows_sides``, ``knows_move``) is read from its checkpoint (loads it)."""
         load = getattr(self.backend, "load", None)
         if load is None:
             return True
         load()
-        return bool(getattr(self.backend, "knows_sides", True))
+        return bool(getattr(self.backend, flag, True))
+
+    def names_sides(self) -> bool:
+        """Whether this session's backend follows a named side, ``grasp(obj, "side", side=...)``: the
+        scripted reference does; a learned policy does when its checkpoint was trained on named sides."""
+        return self._backend_knows("knows_sides")
 
     def carries_over(self) -> bool:
         """Whether this session's backend can ``move(obj, over)``: the scripted reference can; a learned
-        policy can when its checkpoint was trained on "move X over Y" (loads it)."""
-        load = getattr(self.backend, "load", None)
-        if load is None:
-            return True
-        load()
-        return bool(getattr(self.backend, "knows_move", True))
+        policy can when its checkpoint was trained on "move X over Y"."""
+        return self._backend_knows("knows_move")
 
     def image(self, camera: str | None = None, size: int | None = None) -> np.ndarray:
         """An RGB image (H, W, 3 uint8) of the scene from ``camera`` (default the config's)."""

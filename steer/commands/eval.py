@@ -119,9 +119,11 @@ def knows_move(source: str) -> bool:
     path = os.path.join(source, "train_log.json")
     if not os.path.isfile(path):
         return False
+    from relabel.templates import parse_instruction
+
     with open(path) as f:
         vocabulary = json.load(f).get("vocabulary", [])
-    return any(text.startswith("move the ") and " over the " in text for text in vocabulary)
+    return any(parse_instruction(text, []).primitive == "move" for text in vocabulary)
 
 
 def run(args: argparse.Namespace) -> int:
