@@ -53,8 +53,6 @@ class CollectConfig:
         other_side: chance that an episode's side and diagonal grasps come from the other side of the object
             than the demonstrator would choose, where that side is clear (:func:`sim_scenes.demonstrators.run_demo`);
             0 (default): never.
-        over_first: chance that a "move X near Y" carries X over Y first, where a pour into Y would tip it
-            (:func:`sim_scenes.demonstrators.run_demo`); 0 (default): never.
         lower_blockers: where neighbours block both sides of a side or diagonal grasp, come from the side
             whose tallest blocker is lower (:func:`sim_scenes.scripted.lower_blocked_side`); False (default):
             the demonstrator's preferred side.
@@ -78,7 +76,6 @@ class CollectConfig:
     lying_inward: float = 0.0
     approach: str | None = None
     other_side: float = 0.0
-    over_first: float = 0.0
     lower_blockers: bool = False
 
 
@@ -115,7 +112,7 @@ def episode_seed(seed: int, episode: int, attempt: int) -> int:
 # Worker side: one environment per process.
 
 _ENV = None
-# run_demo keywords: press_prob, lying_inward, approach, other_side, lower_blockers, over_first
+# run_demo keywords: press_prob, lying_inward, approach, other_side, lower_blockers
 _DEMO_OPTIONS: dict[str, Any] = {}
 
 
@@ -180,7 +177,6 @@ def _demo_options(cfg: CollectConfig) -> dict[str, Any]:
         "approach": cfg.approach,
         "other_side": cfg.other_side,
         "lower_blockers": cfg.lower_blockers,
-        "over_first": cfg.over_first,
     }
 
 

@@ -177,24 +177,8 @@ def near_spot(env: TabletopEnv, obj: str, other: str, rng: np.random.Generator) 
     return best
 
 
-def _over_then_place_near(env: TabletopEnv, obj: str, other: str, style: Style, rng: np.random.Generator):
-    """Carry ``obj`` over ``other`` ready to pour into it, then set it down beside ``other``."""
-    yield from scripted.carry_over(env, obj, other, style)
-    yield from scripted.place(env, obj, style, at_xy=near_spot(env, obj, other, rng))
-
-
-def plan(
-    task: Task,
-    env: TabletopEnv,
-    approach: str,
-    style: Style,
-    rng: np.random.Generator,
-    over_first: bool = False,
-):
-    """The primitive sequence for ``task``: a list of ``(label, extra, generator factory)``.
-
-    ``over_first``: a ``move_near`` carries the object over the other first (where a pour into it would
-    tip it), then sets it down beside it, all one "place" (what a pour's last call starts from)."""
+def plan(task: Task, env: TabletopEnv, approach: str, style: Style, rng: np.random.Generator):
+    """The primitive sequence for ``task``: a list of ``(label, extra, generator factory)``."""
     o = task.obj
     if task.kind == "pick":
         return [
@@ -214,15 +198,10 @@ def plan(
             ("place", {}, lambda: scripted.place(env, o, style)),
         ]
     if task.kind == "move_near":
-        put = (
-            (lambda: _over_then_place_near(env, o, task.obj2, style, rng))
-            if over_first
-            else (lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng)))
-        )
         return [
             ("grasp", {"approach": approach}, lambda: scripted.grasp(env, o, approach, style)),
             ("lift", {}, lambda: scripted.lift(env, o, style, height=float(rng.uniform(0.08, 0.12)))),
-            ("place", {}, put),
+            ("place", {}, lambda: scripted.place(env, o, style, at_xy=near_spot(env, o, task.obj2, rng))),
         ]
     if task.kind == "move_over":
         return [
@@ -290,7 +269,6 @@ def run_demo(
     lying_inward: float = 0.0,
     other_side: float = 0.0,
     lower_blockers: bool = False,
-    over_first: float = 0.0,
 ) -> Demo:
     """Reset ``env`` with ``seed`` and execute ``task``; returns the demo (check ``demo.truth.success``).
 
@@ -309,8 +287,6 @@ def run_demo(
             drawn from its own stream). The script's choice follows from the layout, so without this a
             demonstration's side is a function of the scene and an instruction naming it (``steer relabel
             --name-sides``) tells a policy nothing the scene does not. 0: never.
-        over_first: chance that a ``move_near`` carries the object over the other first, where a pour into
-            it would tip it, before setting it down beside it (drawn from its own stream); 0: never.
         lower_blockers: where neighbours stand in the corridors of both sides of a side or diagonal grasp,
             come from the side whose tallest blocker is lower (:func:`sim_scenes.scripted.lower_blocked_side`)
             instead of the script's preferred side, whose hand may land on a can beside the cup and stall.
@@ -345,12 +321,7 @@ def run_demo(
     )
     observations, actions = [], []
     aborted = False
-    detour = (
-        over_first > 0
-        and task.kind == "move_near"
-        and np.random.default_rng([seed, 23]).random() < over_first
-    )
-    for label, extra, factory in plan(task, env, approach, style, rng, over_first=detour):
+    for label, extra, factory in plan(task, env, approach, style, rng):
         start = len(actions)
         gen: Iterator[np.ndarray] = factory()
         try:

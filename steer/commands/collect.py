@@ -83,15 +83,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "layout and an instruction naming it (relabel --name-sides) can steer it; own stream (default 0)",
     )
     p.add_argument(
-        "--over-first",
-        type=float,
-        default=0.0,
-        metavar="P",
-        help="chance that a 'move X near Y' carries X over Y first, where a pour into Y would tip it, before "
-        "setting it down beside Y (what the last call of a pour into a bowl starts from); own stream "
-        "(default 0: never)",
-    )
-    p.add_argument(
         "--lower-blockers",
         action="store_true",
         help="where neighbours stand in the way of both sides of a side or diagonal grasp, come from the side "
@@ -111,7 +102,6 @@ def run(args: argparse.Namespace) -> int:
         ("--press-prob", args.press_prob),
         ("--lying-inward", args.lying_inward),
         ("--other-side", args.other_side),
-        ("--over-first", args.over_first),
     ):
         if not 0.0 <= value <= 1.0:
             print(f"steer collect: error: {flag} must be in [0, 1], got {value}", file=sys.stderr)
@@ -133,7 +123,6 @@ def run(args: argparse.Namespace) -> int:
         approach=args.approach,
         other_side=args.other_side,
         lower_blockers=args.lower_blockers,
-        over_first=args.over_first,
     )
     try:
         with tqdm(total=cfg.episodes, desc="collect", unit="episode") as bar:

@@ -226,7 +226,15 @@ def _pretrain(args: argparse.Namespace) -> int:
         select_every=args.select_every,
         select_from=args.select_from,
     )
-    only = [int(x) for x in args.only.split(",")] if args.only else None
+    try:
+        only = [int(x) for x in args.only.split(",")] if args.only else None
+    except ValueError:
+        print(
+            f"steer roam pretrain: --only {args.only!r}: give behavior indices separated by commas, e.g. -1,0,1 "
+            "(-1: walking)",
+            file=sys.stderr,
+        )
+        return 2
     bset = pretrain(args.suite, out, cfg, args.walk_run, only=only, workers=args.workers)
     if bset is None:
         print("steer roam pretrain: some behaviors are still to train; run again (without --only) to finish")
