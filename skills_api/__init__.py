@@ -1,8 +1,8 @@
 """The skill API: the System 2 interface through which a human or a code-writing model steers the robot.
 
 A :class:`Session` exposes ``grasp(obj, approach, side=None)``, ``lift(obj)``, ``reorient(obj, to)``,
-``place(obj)``, ``reset()``, ``objects()`` and ``image()``; each primitive call becomes the exact instruction
-the policy was trained on (:mod:`relabel.templates`) and returns a typed :class:`CallResult`. Planners
+``move(obj, over)``, ``place(obj)``, ``reset()``, ``objects()`` and ``image()``; each primitive call becomes
+the exact instruction the policy was trained on (:mod:`relabel.templates`) and returns a typed :class:`CallResult`. Planners
 (``stub``, ``human``, ``openai``) write programs, the sandbox (:mod:`skills_api.sandbox`) checks and runs
 them, and :mod:`skills_api.server` serves the same API over HTTP (``steer serve``). :class:`LocomotionSkill`
 walks the quadruped (``walk_forward``, ROAM behavior selection); its API is listed in the planner's system

@@ -157,7 +157,7 @@ class SandboxLimits:
 
     Attributes:
         max_seconds: wall time for the whole program (checked before each API call and loop iteration).
-        max_calls: API calls (grasp, lift, reorient, place, objects) per program.
+        max_calls: API calls (grasp, lift, reorient, move, place, objects) per program.
         max_iterations: loop iterations over the whole program.
         max_source_chars: longest accepted source.
         max_nodes: largest accepted syntax tree.
@@ -184,7 +184,7 @@ class ProgramRun:
     """What running a program did.
 
     Attributes:
-        calls: results of the API calls that changed the robot (grasp, lift, reorient, place), in order.
+        calls: results of the API calls that changed the robot (grasp, lift, reorient, move, place), in order.
         output: lines the program printed, one per ``print`` call, control characters escaped
             (:func:`printable`).
         completed: it ran to its end without error, budget stop or failure stop.

@@ -674,7 +674,7 @@ def create_app(
         lifespan=_lifespan,
         title="steer skill API",
         version="1",
-        description="Steer a robot through language-steerable skills: grasp, lift, reorient, place; and a "
+        description="Steer a robot through language-steerable skills: grasp, lift, reorient, move, place; and a "
         "quadruped: walk_forward.",
         # every refusal has the one error body, the schema's own 422 included (see _invalid_request)
         responses={code: {"model": ErrorModel} for code in (400, 401, 409, 422, 503)},

@@ -98,7 +98,7 @@ class PolicyExecutor:
             (``steer.load_policy``).
         name: label in reports (e.g. ``steer`` or ``baseline``).
         termination: ``head`` (the policy's ``done``; without one a command runs to the cap) or ``state``
-            (:class:`sim_scenes.checkers.PrimitiveDetector`, for the four primitives; the head otherwise).
+            (:class:`sim_scenes.checkers.PrimitiveDetector`, for the five primitives; the head otherwise).
         min_steps: steps before termination is consulted (guards against a stop at a command's first frame).
         gripper: ``policy`` (the network opens and closes the gripper at every step) or ``hold`` (in the
             primitives that carry a held object, :data:`HOLDING_PRIMITIVES`, the gripper stays closed
